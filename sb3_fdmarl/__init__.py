@@ -1,0 +1,25 @@
+"""sb3_fdmarl: fully decentralized multi-agent communication (FD-MARL) on Stable-Baselines3."""
+
+from sb3_fdmarl.buffers import CommRolloutBuffer
+from sb3_fdmarl.callbacks import InfluenceRewardCallback
+from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.evaluation import evaluate_team
+from sb3_fdmarl.moc import ModelOfOtherCommunication
+from sb3_fdmarl.policies import CommActorCriticPolicy, LstmCommPolicy, MlpCommPolicy
+from sb3_fdmarl.router import MessageRouter
+from sb3_fdmarl.team import FDMARL
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CommA2C",
+    "CommActorCriticPolicy",
+    "CommRolloutBuffer",
+    "FDMARL",
+    "InfluenceRewardCallback",
+    "LstmCommPolicy",
+    "MessageRouter",
+    "MlpCommPolicy",
+    "ModelOfOtherCommunication",
+    "evaluate_team",
+]

@@ -1,0 +1,264 @@
+"""CommA2C: SB3's A2C with a message head trained on its own communication reward."""
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import A2C
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
+
+from sb3_fdmarl.buffers import CommRolloutBuffer
+from sb3_fdmarl.influence import KL_ESTIMATORS, KLEstimator, influence_reward, unsquash_messages
+from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy, LstmCommPolicy, check_agent_observation_space
+
+SelfCommA2C = TypeVar("SelfCommA2C", bound="CommA2C")
+
+
+def _masked_mean(values: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    return (values * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def _flatten_steps(array: np.ndarray) -> np.ndarray:
+    return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
+
+
+class CommA2C(A2C):
+    """
+    A2C agent with a learned message channel (one agent of an FD-MARL team).
+
+    The loss is SB3's A2C loss on the env head (env advantage) plus, with a channel, a message policy
+    gradient on the comm advantage, a comm value loss and a message entropy bonus. Steps where the agent was
+    absent are masked out of every term. The comm reward is ``r_env_weight * r_env`` at collection time;
+    :class:`sb3_fdmarl.callbacks.InfluenceRewardCallback` adds ``influence_coef * i`` at rollout end. The MOC
+    is trained by its own optimizer on the same rollout.
+
+    Constructor parameters are A2C's plus:
+
+    :param comm_dim: message length (0: independent A2C learner, no channel)
+    :param influence_coef: weight of the influence reward; a float or an SB3 schedule of the progress remaining
+    :param r_env_weight: weight of the env reward in the communication reward
+    :param comm_coef: weight of the message policy-gradient term
+    :param comm_ent_coef: entropy coefficient of the message head
+    :param comm_vf_coef: weight of the comm value loss
+    :param n_counterfactuals: counterfactual messages drawn per step for the influence marginal
+    :param n_kl_samples: Monte-Carlo samples per KL estimate
+    :param influence_clip: upper clip of each pairwise KL
+    :param kl_estimator: ``"mc"`` (exact mixture, Monte Carlo) or ``"moment"`` (moment-matched Gaussian)
+    :param moc_gradient_steps: MOC optimizer steps per rollout
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {  # type: ignore[assignment]
+        "MlpCommPolicy": CommActorCriticPolicy,
+        "LstmCommPolicy": LstmCommPolicy,
+    }
+    policy: CommActorCriticPolicy
+    rollout_buffer: CommRolloutBuffer
+
+    def __init__(
+        self,
+        policy: str | type[CommActorCriticPolicy],
+        env: GymEnv,
+        comm_dim: int = 8,
+        influence_coef: float | Schedule = 0.1,
+        r_env_weight: float = 1.0,
+        comm_coef: float = 1.0,
+        comm_ent_coef: float = 0.0,
+        comm_vf_coef: float = 0.5,
+        n_counterfactuals: int = 16,
+        n_kl_samples: int = 16,
+        influence_clip: float = 10.0,
+        kl_estimator: KLEstimator = "mc",
+        moc_gradient_steps: int = 1,
+        policy_kwargs: dict[str, Any] | None = None,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ):
+        if isinstance(policy, str) and policy not in self.policy_aliases:
+            raise ValueError(f"unknown policy {policy!r}; allowed: {sorted(self.policy_aliases)} or a CommActorCriticPolicy class")
+        if isinstance(comm_dim, bool) or not isinstance(comm_dim, (int, np.integer)) or comm_dim < 0:
+            raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
+        if kl_estimator not in KL_ESTIMATORS:
+            raise ValueError(f"unknown kl_estimator {kl_estimator!r}; allowed: {KL_ESTIMATORS}")
+        for name, value in (("n_counterfactuals", n_counterfactuals), ("n_kl_samples", n_kl_samples)):
+            if value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        self.comm_dim = int(comm_dim)
+        self.influence_coef = influence_coef
+        self.r_env_weight = r_env_weight
+        self.comm_coef = comm_coef
+        self.comm_ent_coef = comm_ent_coef
+        self.comm_vf_coef = comm_vf_coef
+        self.n_counterfactuals = n_counterfactuals
+        self.n_kl_samples = n_kl_samples
+        self.influence_clip = influence_clip
+        self.kl_estimator = kl_estimator
+        self.moc_gradient_steps = moc_gradient_steps
+        policy_kwargs = dict(policy_kwargs or {})
+        policy_kwargs["comm_dim"] = self.comm_dim
+        super().__init__(
+            policy,
+            env,
+            policy_kwargs=policy_kwargs,
+            rollout_buffer_class=CommRolloutBuffer,
+            _init_setup_model=False,
+            **kwargs,
+        )
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        n_other_agents = check_agent_observation_space(self.observation_space, self.comm_dim)
+        self.rollout_buffer_kwargs = dict(self.rollout_buffer_kwargs, comm_dim=self.comm_dim, n_other_agents=n_other_agents)
+        super()._setup_model()
+        self.influence_coef_schedule = FloatSchedule(self.influence_coef)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "influence_coef_schedule"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        if self.policy.moc_optimizer is not None:
+            state_dicts.append("policy.moc_optimizer")
+        return state_dicts, variables
+
+    def current_influence_coef(self) -> float:
+        """``influence_coef`` at the current training progress."""
+        return float(self.influence_coef_schedule(self._current_progress_remaining))
+
+    def _buffer_tensor(self, array: np.ndarray) -> th.Tensor:
+        return th.as_tensor(_flatten_steps(array), device=self.device)
+
+    def _observations_with_final(self) -> dict[str, np.ndarray]:
+        """Stored inputs followed by the inputs after the last step: ``(n_steps + 1, n_envs, ...)``."""
+        buffer = self.rollout_buffer
+        assert buffer.final_observations is not None, "set_final_observation() must be called before influence/MOC use"
+        return {key: np.concatenate([obs, buffer.final_observations[key][None]]) for key, obs in buffer.observations.items()}
+
+    def _episode_starts_with_final(self) -> np.ndarray:
+        buffer = self.rollout_buffer
+        return np.concatenate([buffer.episode_starts, buffer.last_dones[None]])
+
+    def _moc_features(self, observations: dict[str, np.ndarray]) -> th.Tensor:
+        obs_tensor = obs_as_tensor({key: _flatten_steps(value) for key, value in observations.items()}, self.device)
+        return self.policy.moc_features(obs_tensor)
+
+    def compute_influence_rewards(self) -> np.ndarray:
+        """
+        Influence reward of every stored step, ``(n_steps, n_envs)``, from this agent's MOC (no gradient).
+
+        Step ``t`` gets 0 where the agent was absent or the episode ended at ``t`` (nobody can answer).
+        """
+        buffer = self.rollout_buffer
+        if self.policy.moc is None:
+            return np.zeros_like(buffer.rewards)
+        n_steps, n_envs = buffer.rewards.shape
+        observations = self._observations_with_final()
+        episode_starts = self._episode_starts_with_final()
+        present = np.concatenate([buffer.inbox_present, buffer.final_inbox_present[None]])
+        valid = buffer.active * (1.0 - episode_starts[1:])
+        with th.no_grad():
+            next_features = self._moc_features({key: value[1:] for key, value in observations.items()})
+            current_obs = obs_as_tensor({key: _flatten_steps(value[:-1]) for key, value in observations.items()}, self.device)
+            actions = self._buffer_tensor(buffer.actions)
+            if isinstance(self.action_space, spaces.Discrete):
+                actions = actions.long().flatten()
+            message_distribution = self.policy.message_distribution(current_obs, actions)
+            counterfactuals = th.tanh(message_distribution.distribution.sample((self.n_counterfactuals,)))
+            influence = influence_reward(
+                self.policy.moc,
+                next_features,
+                th.tanh(self._buffer_tensor(buffer.messages)),
+                counterfactuals,
+                self._buffer_tensor(present[1:]),
+                estimator=self.kl_estimator,
+                n_kl_samples=self.n_kl_samples,
+                clip=self.influence_clip,
+            )
+        return influence.cpu().numpy().reshape(n_steps, n_envs) * valid
+
+    def _train_moc(self) -> float | None:
+        """
+        Gaussian NLL of the messages received at ``t+2`` given own features at ``t+1`` and own message at ``t``.
+
+        :return: the last MOC loss, or ``None`` when no transition of this rollout is usable
+        """
+        buffer = self.rollout_buffer
+        if self.policy.moc is None or buffer.buffer_size < 2:
+            return None
+        assert self.policy.moc_optimizer is not None
+        observations = self._observations_with_final()
+        episode_starts = self._episode_starts_with_final()
+        present = np.concatenate([buffer.inbox_present, buffer.final_inbox_present[None]])
+        continues = (1.0 - episode_starts[1:-1]) * (1.0 - episode_starts[2:])
+        pair_mask = present[2:] * (buffer.active[:-1] * continues)[..., None]
+        if pair_mask.sum() == 0:
+            return None
+        n_others = self.policy.n_other_agents
+        inbox_targets = observations[INBOX_KEY][2:].reshape(*pair_mask.shape[:2], -1)[..., -n_others * self.comm_dim :]
+        targets = unsquash_messages(self._buffer_tensor(inbox_targets.reshape(*pair_mask.shape, self.comm_dim)))
+        with th.no_grad():
+            features = self._moc_features({key: value[1:-1] for key, value in observations.items()})
+        own_messages = th.tanh(self._buffer_tensor(buffer.messages[:-1]))
+        target_mask = self._buffer_tensor(pair_mask)
+        for _ in range(self.moc_gradient_steps):
+            loss = self.policy.moc.nll(features, own_messages, targets, target_mask)
+            self.policy.moc_optimizer.zero_grad()
+            loss.backward()
+            self.policy.moc_optimizer.step()
+        return loss.item()
+
+    def train(self) -> None:
+        """One A2C gradient step on both heads (masked), after one MOC update."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        moc_loss = self._train_moc()
+        buffer = self.rollout_buffer
+        explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
+        comm_explained_var = explained_variance(buffer.comm_values.flatten(), buffer.comm_returns.flatten())
+        for data in buffer.get(batch_size=None):
+            actions = data.actions
+            if isinstance(self.action_space, spaces.Discrete):
+                actions = actions.long().flatten()
+            messages = data.messages if self.comm_dim > 0 else None
+            values, log_prob, entropy, comm_values, comm_log_prob, comm_entropy = self.policy.evaluate_actions_and_messages(
+                data.observations, actions, messages
+            )
+            mask = data.active
+            advantages = data.advantages
+            if self.normalize_advantage:
+                advantages = (advantages - _masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
+            policy_loss = -_masked_mean(advantages * log_prob, mask)
+            value_loss = _masked_mean((data.returns - values.flatten()) ** 2, mask)
+            entropy_loss = -_masked_mean(-log_prob if entropy is None else entropy, mask)
+            loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+            if self.comm_dim > 0:
+                assert comm_values is not None and comm_log_prob is not None and comm_entropy is not None
+                comm_policy_loss = -_masked_mean(data.comm_advantages * comm_log_prob, mask)
+                comm_value_loss = _masked_mean((data.comm_returns - comm_values.flatten()) ** 2, mask)
+                comm_entropy_loss = -_masked_mean(comm_entropy, mask)
+                loss = loss + self.comm_coef * comm_policy_loss + self.comm_ent_coef * comm_entropy_loss
+                loss = loss + self.comm_vf_coef * comm_value_loss
+            if mask.sum() > 0:
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.policy_parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+
+        self._n_updates += 1
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/explained_variance", explained_var)
+        self.logger.record("train/entropy_loss", entropy_loss.item())
+        self.logger.record("train/policy_loss", policy_loss.item())
+        self.logger.record("train/value_loss", value_loss.item())
+        self.logger.record("train/active_fraction", float(mask.mean().item()))
+        if self.comm_dim > 0:
+            self.logger.record("train/comm_policy_loss", comm_policy_loss.item())
+            self.logger.record("train/comm_value_loss", comm_value_loss.item())
+            self.logger.record("train/comm_entropy_loss", comm_entropy_loss.item())
+            self.logger.record("train/comm_explained_variance", comm_explained_var)
+            self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
+        if moc_loss is not None:
+            self.logger.record("train/moc_loss", moc_loss)

@@ -1,0 +1,109 @@
+"""Counterfactual influence reward (FD-MARL paper eq. 2) estimated with the agent's own MOC."""
+
+import math
+from typing import Literal
+
+import torch as th
+
+from sb3_fdmarl.moc import ModelOfOtherCommunication
+
+KLEstimator = Literal["mc", "moment"]
+KL_ESTIMATORS = ("mc", "moment")
+SQUASH_EPS = 1e-6
+
+
+def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor:
+    """``atanh`` of received messages, clipped away from +-1 so it stays finite."""
+    return th.atanh(th.clamp(messages, -1.0 + eps, 1.0 - eps))
+
+
+def _diag_gaussian_log_prob(x: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
+    """Log-density of a diagonal Gaussian, summed over the last axis."""
+    return (-0.5 * ((x - mean) / std) ** 2 - th.log(std) - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+def mixture_kl_monte_carlo(
+    mean: th.Tensor,
+    std: th.Tensor,
+    mixture_means: th.Tensor,
+    mixture_stds: th.Tensor,
+    n_samples: int = 16,
+    generator: th.Generator | None = None,
+) -> th.Tensor:
+    """
+    Monte-Carlo estimate of ``KL(p || (1/M) sum_m q_m)`` with the exact log-mixture density.
+
+    :param mean: ``(..., d)`` mean of the diagonal Gaussian ``p``
+    :param std: ``(..., d)`` its standard deviation
+    :param mixture_means: ``(M, ..., d)`` means of the ``M`` mixture components (equal weights)
+    :param mixture_stds: ``(M, ..., d)`` their standard deviations
+    :param n_samples: number of samples ``S`` drawn from ``p``
+    :param generator: optional torch generator for the samples
+    :return: ``(...)`` KL estimate (can be slightly negative: clip it where a reward is needed)
+    """
+    noise = th.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
+    samples = mean + std * noise  # (S, ..., d)
+    log_p = _diag_gaussian_log_prob(samples, mean, std)  # (S, ...)
+    n_components = mixture_means.shape[0]
+    log_q_components = _diag_gaussian_log_prob(samples.unsqueeze(1), mixture_means.unsqueeze(0), mixture_stds.unsqueeze(0))
+    log_mixture = th.logsumexp(log_q_components, dim=1) - math.log(n_components)  # (S, ...)
+    return (log_p - log_mixture).mean(0)
+
+
+def mixture_kl_moment_matched(
+    mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor
+) -> th.Tensor:
+    """
+    Closed-form ``KL(p || g)`` where ``g`` is the diagonal Gaussian with the mixture's mean and variance.
+
+    Cheaper than :func:`mixture_kl_monte_carlo` and deterministic; it underestimates the KL to a multimodal
+    mixture. Shapes as in :func:`mixture_kl_monte_carlo`.
+    """
+    mix_mean = mixture_means.mean(0)
+    mix_var = (mixture_stds**2 + mixture_means**2).mean(0) - mix_mean**2
+    mix_var = th.clamp(mix_var, min=1e-8)
+    var = std**2
+    kl = 0.5 * (th.log(mix_var / var) + (var + (mean - mix_mean) ** 2) / mix_var - 1.0)
+    return kl.sum(-1)
+
+
+def influence_reward(
+    moc: ModelOfOtherCommunication,
+    next_features: th.Tensor,
+    own_messages: th.Tensor,
+    counterfactual_messages: th.Tensor,
+    receiver_mask: th.Tensor,
+    estimator: KLEstimator = "mc",
+    n_kl_samples: int = 16,
+    clip: float = 10.0,
+    generator: th.Generator | None = None,
+) -> th.Tensor:
+    """
+    Influence of each sent message on the others' next messages, as predicted by the agent's own MOC.
+
+    ``i = sum_j clip(KL[q(c^j | c, L) || (1/M) sum_m q(c^j | c~_m, L)], 0, clip)`` where ``L`` are the
+    features the MOC conditions on and ``c~_m`` are counterfactual messages drawn from the agent's own
+    message policy.
+
+    :param moc: the agent's model of the others' communication
+    :param next_features: ``(B, features_dim)`` the agent's features at ``t+1``
+    :param own_messages: ``(B, d)`` squashed messages actually sent at ``t``
+    :param counterfactual_messages: ``(M, B, d)`` squashed counterfactual messages
+    :param receiver_mask: ``(B, n_other_agents)``, 1 for partners that can answer
+    :param estimator: ``"mc"`` (Monte-Carlo against the exact mixture) or ``"moment"`` (moment-matched Gaussian)
+    :param n_kl_samples: Monte-Carlo samples per KL
+    :param clip: upper clip of each pairwise KL
+    :param generator: optional torch generator for the Monte-Carlo samples
+    :return: ``(B,)`` influence rewards
+    """
+    if estimator not in KL_ESTIMATORS:
+        raise ValueError(f"unknown KL estimator {estimator!r}, allowed: {KL_ESTIMATORS}")
+    n_counterfactuals = counterfactual_messages.shape[0]
+    mean, std = moc(next_features, own_messages)
+    repeated_features = next_features.unsqueeze(0).expand(n_counterfactuals, *next_features.shape)
+    mixture_means, mixture_stds = moc(repeated_features, counterfactual_messages)
+    if estimator == "mc":
+        kl = mixture_kl_monte_carlo(mean, std, mixture_means, mixture_stds, n_samples=n_kl_samples, generator=generator)
+    else:
+        kl = mixture_kl_moment_matched(mean, std, mixture_means, mixture_stds)
+    return (th.clamp(kl, 0.0, clip) * receiver_mask).sum(-1)

@@ -1,0 +1,39 @@
+"""Sliding windows of past agent inputs for windowed-LSTM trunks."""
+
+import numpy as np
+from gymnasium import spaces
+
+
+def windowed_space(space: spaces.Space, window: int) -> spaces.Box:
+    """``Box`` with a leading window axis (oldest input first)."""
+    if not isinstance(space, spaces.Box):
+        raise ValueError(f"a window of past inputs needs Box observations, got {space}; flatten or one-hot it first")
+    low = np.broadcast_to(space.low, space.shape)
+    high = np.broadcast_to(space.high, space.shape)
+    return spaces.Box(np.stack([low] * window), np.stack([high] * window), dtype=space.dtype)
+
+
+class InputWindow:
+    """
+    The last ``window`` inputs of one agent in each env copy; a new life of the agent empties its window.
+
+    :param shapes: per input key, the shape of one input
+    :param dtypes: per input key, its dtype
+    :param window: number of inputs kept
+    :param n_envs: number of env copies
+    """
+
+    def __init__(self, shapes: dict[str, tuple[int, ...]], dtypes: dict[str, np.dtype], window: int, n_envs: int):
+        self.history = {key: np.zeros((n_envs, window, *shape), dtype=dtypes[key]) for key, shape in shapes.items()}
+
+    def push(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
+        """Append the newest inputs (after emptying the windows where ``new_life``) and return the windows."""
+        for key, history in self.history.items():
+            history[new_life.astype(bool)] = 0
+            history[:, :-1] = history[:, 1:]
+            history[:, -1] = inputs[key]
+        return {key: history.copy() for key, history in self.history.items()}
+
+    def peek(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The windows that ``push(inputs)`` would give, without changing the state."""
+        return {key: np.concatenate([history[:, 1:], inputs[key][:, None]], axis=1) for key, history in self.history.items()}

@@ -1,0 +1,63 @@
+"""Model of the others' communication (MOC): one agent's private predictor of its partners' next messages."""
+
+import torch as th
+from stable_baselines3.common.torch_layers import create_mlp
+from torch import nn
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+class ModelOfOtherCommunication(nn.Module):
+    """
+    Predict, for every other agent ``j``, a diagonal Gaussian over ``j``'s next pre-squash message.
+
+    Input: the agent's own features at ``t+1`` (its observation and the inbox it received) and its own sent
+    message ``c_t``; target: ``atanh(c_{t+1}^j)``, read from the inbox at ``t+2``. Everything it sees is the
+    agent's own data or a message it received (DESIGN.md §1.1).
+
+    :param features_dim: size of the agent's features
+    :param comm_dim: message length
+    :param n_other_agents: number of inbox slots
+    :param net_arch: hidden layer sizes
+    :param activation_fn: activation of the hidden layers
+    """
+
+    def __init__(
+        self,
+        features_dim: int,
+        comm_dim: int,
+        n_other_agents: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.Tanh,
+    ):
+        super().__init__()
+        self.comm_dim = comm_dim
+        self.n_other_agents = n_other_agents
+        self.net = nn.Sequential(
+            *create_mlp(features_dim + comm_dim, 2 * comm_dim * n_other_agents, net_arch, activation_fn)
+        )
+
+    def forward(self, features: th.Tensor, own_message: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param features: ``(..., features_dim)``
+        :param own_message: ``(..., comm_dim)``, the squashed message the agent sent
+        :return: mean and standard deviation, each ``(..., n_other_agents, comm_dim)``
+        """
+        out = self.net(th.cat([features, own_message], dim=-1))
+        out = out.reshape(*out.shape[:-1], self.n_other_agents, 2, self.comm_dim)
+        mean, log_std = out[..., 0, :], out[..., 1, :]
+        return mean, th.clamp(log_std, LOG_STD_MIN, LOG_STD_MAX).exp()
+
+    def nll(
+        self, features: th.Tensor, own_message: th.Tensor, targets: th.Tensor, target_mask: th.Tensor
+    ) -> th.Tensor:
+        """
+        Mean Gaussian negative log-likelihood of the received messages.
+
+        :param targets: ``(batch, n_other_agents, comm_dim)`` pre-squash targets
+        :param target_mask: ``(batch, n_other_agents)``, 1 where a message was actually received
+        """
+        mean, std = self(features, own_message)
+        log_prob = th.distributions.Normal(mean, std).log_prob(targets).sum(-1)
+        n_targets = target_mask.sum().clamp(min=1.0)
+        return -(log_prob * target_mask).sum() / n_targets

@@ -1,0 +1,261 @@
+"""Dual-head actor-critic policies: SB3's action head plus a message head, a second value head and a MOC."""
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim, preprocess_obs
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, create_mlp
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_fdmarl.moc import ModelOfOtherCommunication
+from sb3_fdmarl.window_lstm import WindowedLstmExtractor
+
+OBS_KEY = "obs"
+INBOX_KEY = "inbox"
+
+
+def check_agent_observation_space(observation_space: spaces.Space, comm_dim: int) -> int:
+    """
+    Check that ``observation_space`` is an agent input space and return the number of other agents.
+
+    :param observation_space: ``Dict(obs=<env space>[, inbox=Box(..., (n_others * comm_dim,))])``
+    :param comm_dim: message length
+    :return: number of message slots in the inbox
+    """
+    if not isinstance(observation_space, spaces.Dict) or OBS_KEY not in observation_space.spaces:
+        raise ValueError(
+            f"Comm policies need a Dict observation space with key {OBS_KEY!r} (and {INBOX_KEY!r} when comm_dim > 0), "
+            f"got {observation_space}"
+        )
+    if comm_dim < 0:
+        raise ValueError(f"comm_dim must be >= 0 (0 means no channel), got {comm_dim}")
+    inbox_space = observation_space.spaces.get(INBOX_KEY)
+    if comm_dim == 0:
+        return 0
+    if not isinstance(inbox_space, spaces.Box) or inbox_space.shape[-1] % comm_dim != 0:
+        raise ValueError(
+            f"with comm_dim={comm_dim} the {INBOX_KEY!r} key must be a Box whose last dimension is a multiple of "
+            f"comm_dim, got {inbox_space}"
+        )
+    return inbox_space.shape[-1] // comm_dim
+
+
+class CommActorCriticPolicy(ActorCriticPolicy):
+    """
+    Actor-critic policy of one communicating agent (FD-MARL, paper Fig. 3).
+
+    The env action head, the env value head, ``forward``, ``evaluate_actions``, ``predict`` and
+    ``predict_values`` are SB3's own. Beside them sit a message head (a diagonal Gaussian over ``comm_dim``
+    pre-squash values ``u``; the agent sends ``tanh(u)``) conditioned on the actor latent and the action just
+    chosen, a value head for the communication reward, and the agent's model of the others' communication
+    (MOC) with its own optimizer.
+
+    :param observation_space: ``Dict(obs=<env observation space>, inbox=Box(-1, 1, (n_others * comm_dim,)))``
+    :param action_space: the env's action space for this agent
+    :param lr_schedule: learning-rate schedule of the policy optimizer
+    :param comm_dim: message length; 0 builds a plain actor-critic (no channel)
+    :param comm_net_arch: hidden layers of the message head
+    :param comm_log_std_init: initial log standard deviation of the message distribution
+    :param moc_net_arch: hidden layers of the MOC
+    :param moc_learning_rate: Adam learning rate of the MOC
+    :param window: number of past inputs the features extractor sees (1 for MLP trunks)
+    :param kwargs: forwarded to ``ActorCriticPolicy``
+    """
+
+    default_window = 1
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        comm_dim: int = 8,
+        comm_net_arch: list[int] | None = None,
+        comm_log_std_init: float = 0.0,
+        moc_net_arch: list[int] | None = None,
+        moc_learning_rate: float = 1e-3,
+        window: int | None = None,
+        features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
+        **kwargs: Any,
+    ):
+        self.n_other_agents = check_agent_observation_space(observation_space, comm_dim)
+        self.comm_dim = comm_dim
+        self.comm_net_arch = [64] if comm_net_arch is None else list(comm_net_arch)
+        self.comm_log_std_init = comm_log_std_init
+        self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
+        self.moc_learning_rate = moc_learning_rate
+        self.window = self.default_window if window is None else int(window)
+        if self.window < 1:
+            raise ValueError(f"window must be >= 1, got {self.window}")
+        self.comm_dist = DiagGaussianDistribution(comm_dim) if comm_dim > 0 else None
+        self.action_encoding_dim = get_flattened_obs_dim(action_space)
+        super().__init__(observation_space, action_space, lr_schedule, features_extractor_class=features_extractor_class, **kwargs)
+
+    @property
+    def has_channel(self) -> bool:
+        return self.comm_dim > 0
+
+    @property
+    def has_moc(self) -> bool:
+        return self.comm_dim > 0 and self.n_other_agents > 0
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        self.moc: ModelOfOtherCommunication | None = None
+        if self.has_channel:
+            assert self.comm_dist is not None
+            latent_dim_pi = self.mlp_extractor.latent_dim_pi
+            self.comm_latent_net = nn.Sequential(
+                *create_mlp(latent_dim_pi + self.action_encoding_dim, -1, self.comm_net_arch, self.activation_fn)
+            )
+            comm_latent_dim = self.comm_net_arch[-1] if self.comm_net_arch else latent_dim_pi + self.action_encoding_dim
+            self.comm_net, self.comm_log_std = self.comm_dist.proba_distribution_net(
+                latent_dim=comm_latent_dim, log_std_init=self.comm_log_std_init
+            )
+            self.comm_value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
+            if self.ortho_init:
+                self.comm_latent_net.apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
+                self.comm_net.apply(lambda module: self.init_weights(module, gain=0.01))
+                self.comm_value_net.apply(lambda module: self.init_weights(module, gain=1.0))
+        if self.has_moc:
+            self.moc = ModelOfOtherCommunication(
+                self.features_dim, self.comm_dim, self.n_other_agents, net_arch=self.moc_net_arch, activation_fn=self.activation_fn
+            )
+        # The MOC is trained by its own optimizer only: the policy optimizer must not see its parameters.
+        self.optimizer = self.optimizer_class(self.policy_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.moc_optimizer = th.optim.Adam(self.moc.parameters(), lr=self.moc_learning_rate) if self.moc is not None else None
+
+    def policy_parameters(self) -> list[nn.Parameter]:
+        """Parameters trained by the policy optimizer (everything but the MOC)."""
+        moc_ids = {id(p) for p in self.moc.parameters()} if self.moc is not None else set()
+        return [p for p in self.parameters() if id(p) not in moc_ids]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                comm_dim=self.comm_dim,
+                comm_net_arch=self.comm_net_arch,
+                comm_log_std_init=self.comm_log_std_init,
+                moc_net_arch=self.moc_net_arch,
+                moc_learning_rate=self.moc_learning_rate,
+                window=self.window,
+            )
+        )
+        return data
+
+    def _latents(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        features = self.extract_features(obs)
+        if self.share_features_extractor:
+            return self.mlp_extractor(features)
+        pi_features, vf_features = features
+        return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
+
+    def _message_distribution_from_latent(self, latent_pi: th.Tensor, actions: th.Tensor) -> DiagGaussianDistribution:
+        assert self.comm_dist is not None
+        encoded_actions = preprocess_obs(actions, self.action_space).float().reshape(len(latent_pi), -1)
+        comm_latent = self.comm_latent_net(th.cat([latent_pi, encoded_actions], dim=1))
+        return self.comm_dist.proba_distribution(self.comm_net(comm_latent), self.comm_log_std)
+
+    def forward_with_messages(
+        self, obs: PyTorchObs, deterministic: bool = False
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None, th.Tensor | None, th.Tensor | None]:
+        """
+        Act and speak: sample the env action, then the message given that action.
+
+        :return: actions, values, action log-probs, pre-squash messages ``u``, comm values, message log-probs
+            (the last three are ``None`` when ``comm_dim == 0``)
+        """
+        latent_pi, latent_vf = self._latents(obs)
+        values = self.value_net(latent_vf)
+        distribution = self._get_action_dist_from_latent(latent_pi)
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        messages = comm_values = comm_log_prob = None
+        if self.has_channel:
+            message_distribution = self._message_distribution_from_latent(latent_pi, actions)
+            messages = message_distribution.get_actions(deterministic=deterministic)
+            comm_log_prob = message_distribution.log_prob(messages)
+            comm_values = self.comm_value_net(latent_vf)
+        actions = actions.reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        return actions, values, log_prob, messages, comm_values, comm_log_prob
+
+    def evaluate_actions_and_messages(
+        self, obs: PyTorchObs, actions: th.Tensor, messages: th.Tensor | None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None, th.Tensor | None, th.Tensor | None, th.Tensor | None]:
+        """
+        Evaluate stored actions and pre-squash messages under the current policy.
+
+        :return: values, action log-probs, action entropy, comm values, message log-probs, message entropy
+        """
+        latent_pi, latent_vf = self._latents(obs)
+        distribution = self._get_action_dist_from_latent(latent_pi)
+        log_prob = distribution.log_prob(actions)
+        values = self.value_net(latent_vf)
+        entropy = distribution.entropy()
+        comm_values = comm_log_prob = comm_entropy = None
+        if self.has_channel:
+            assert messages is not None
+            message_distribution = self._message_distribution_from_latent(latent_pi, actions)
+            comm_log_prob = message_distribution.log_prob(messages)
+            comm_entropy = message_distribution.entropy()
+            comm_values = self.comm_value_net(latent_vf)
+        return values, log_prob, entropy, comm_values, comm_log_prob, comm_entropy
+
+    def message_distribution(self, obs: PyTorchObs, actions: th.Tensor) -> DiagGaussianDistribution:
+        """Distribution of the pre-squash message given the inputs and the chosen action."""
+        latent_pi, _ = self._latents(obs)
+        return self._message_distribution_from_latent(latent_pi, actions)
+
+    def moc_features(self, obs: PyTorchObs) -> th.Tensor:
+        """Actor features of the inputs, the MOC's conditioning (detach them before use as a target)."""
+        return super(ActorCriticPolicy, self).extract_features(obs, self.pi_features_extractor)
+
+    def predict_all_values(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor | None]:
+        """Env value and comm value (``None`` without a channel) of the given inputs."""
+        _, latent_vf = self._latents(obs)
+        comm_values = self.comm_value_net(latent_vf) if self.has_channel else None
+        return self.value_net(latent_vf), comm_values
+
+    def predict_with_message(
+        self, observation: dict[str, np.ndarray], deterministic: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """
+        Like ``predict`` but also return the message to send (squashed, in [-1, 1]).
+
+        :param observation: one agent input (``{"obs": ..., "inbox": ...}``), batched or not
+        :return: env actions and messages (``None`` when ``comm_dim == 0``)
+        """
+        self.set_training_mode(False)
+        obs_tensor, vectorized = self.obs_to_tensor(observation)
+        with th.no_grad():
+            actions, _, _, messages, _, _ = self.forward_with_messages(obs_tensor, deterministic=deterministic)
+        actions_np = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        if isinstance(self.action_space, spaces.Box):
+            actions_np = np.clip(actions_np, self.action_space.low, self.action_space.high)
+        messages_np = None if messages is None else th.tanh(messages).cpu().numpy()
+        if not vectorized:
+            actions_np = actions_np.squeeze(axis=0)
+            messages_np = None if messages_np is None else messages_np.squeeze(axis=0)
+        return actions_np, messages_np
+
+
+class LstmCommPolicy(CommActorCriticPolicy):
+    """
+    ``CommActorCriticPolicy`` with a windowed-LSTM trunk: an LSTM runs over the last ``window`` inputs
+    (paper Sec. V-D: "LSTM with fixed sequence length 4"), so no hidden state is stored in the buffer.
+    The team trainer stacks the window; see :class:`sb3_fdmarl.window_lstm.WindowedLstmExtractor`.
+    """
+
+    default_window = 4
+
+    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = WindowedLstmExtractor, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
+MlpCommPolicy = CommActorCriticPolicy
