@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
 
-from sb3_fdmarl.buffers import CommRolloutBuffer
+from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.influence import KL_ESTIMATORS, KLEstimator, influence_reward, unsquash_messages
 from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy, LstmCommPolicy, check_agent_observation_space
 
@@ -210,6 +210,47 @@ class CommA2C(A2C):
             self.policy.moc_optimizer.step()
         return loss.item()
 
+    def compute_loss(self, data: CommRolloutBufferSamples) -> tuple[th.Tensor, dict[str, float]]:
+        """
+        Masked A2C loss of both heads on one batch; steps with ``active == 0`` contribute nothing.
+
+        :return: the loss and its terms (for logging)
+        """
+        actions = data.actions
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions.long().flatten()
+        messages = data.messages if self.comm_dim > 0 else None
+        values, log_prob, entropy, comm_values, comm_log_prob, comm_entropy = self.policy.evaluate_actions_and_messages(
+            data.observations, actions, messages
+        )
+        mask = data.active
+        advantages = data.advantages
+        if self.normalize_advantage:
+            advantages = (advantages - _masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
+        policy_loss = -_masked_mean(advantages * log_prob, mask)
+        value_loss = _masked_mean((data.returns - values.flatten()) ** 2, mask)
+        entropy_loss = -_masked_mean(-log_prob if entropy is None else entropy, mask)
+        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        terms = {
+            "policy_loss": policy_loss.item(),
+            "value_loss": value_loss.item(),
+            "entropy_loss": entropy_loss.item(),
+            "active_fraction": mask.mean().item(),
+        }
+        if self.comm_dim > 0:
+            assert comm_values is not None and comm_log_prob is not None and comm_entropy is not None
+            comm_policy_loss = -_masked_mean(data.comm_advantages * comm_log_prob, mask)
+            comm_value_loss = _masked_mean((data.comm_returns - comm_values.flatten()) ** 2, mask)
+            comm_entropy_loss = -_masked_mean(comm_entropy, mask)
+            loss = loss + self.comm_coef * comm_policy_loss + self.comm_ent_coef * comm_entropy_loss
+            loss = loss + self.comm_vf_coef * comm_value_loss
+            terms.update(
+                comm_policy_loss=comm_policy_loss.item(),
+                comm_value_loss=comm_value_loss.item(),
+                comm_entropy_loss=comm_entropy_loss.item(),
+            )
+        return loss, terms
+
     def train(self) -> None:
         """One A2C gradient step on both heads (masked), after one MOC update."""
         self.policy.set_training_mode(True)
@@ -219,29 +260,8 @@ class CommA2C(A2C):
         explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
         comm_explained_var = explained_variance(buffer.comm_values.flatten(), buffer.comm_returns.flatten())
         for data in buffer.get(batch_size=None):
-            actions = data.actions
-            if isinstance(self.action_space, spaces.Discrete):
-                actions = actions.long().flatten()
-            messages = data.messages if self.comm_dim > 0 else None
-            values, log_prob, entropy, comm_values, comm_log_prob, comm_entropy = self.policy.evaluate_actions_and_messages(
-                data.observations, actions, messages
-            )
-            mask = data.active
-            advantages = data.advantages
-            if self.normalize_advantage:
-                advantages = (advantages - _masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
-            policy_loss = -_masked_mean(advantages * log_prob, mask)
-            value_loss = _masked_mean((data.returns - values.flatten()) ** 2, mask)
-            entropy_loss = -_masked_mean(-log_prob if entropy is None else entropy, mask)
-            loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-            if self.comm_dim > 0:
-                assert comm_values is not None and comm_log_prob is not None and comm_entropy is not None
-                comm_policy_loss = -_masked_mean(data.comm_advantages * comm_log_prob, mask)
-                comm_value_loss = _masked_mean((data.comm_returns - comm_values.flatten()) ** 2, mask)
-                comm_entropy_loss = -_masked_mean(comm_entropy, mask)
-                loss = loss + self.comm_coef * comm_policy_loss + self.comm_ent_coef * comm_entropy_loss
-                loss = loss + self.comm_vf_coef * comm_value_loss
-            if mask.sum() > 0:
+            loss, terms = self.compute_loss(data)
+            if data.active.sum() > 0:
                 self.policy.optimizer.zero_grad()
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.policy_parameters(), self.max_grad_norm)
@@ -250,14 +270,9 @@ class CommA2C(A2C):
         self._n_updates += 1
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/explained_variance", explained_var)
-        self.logger.record("train/entropy_loss", entropy_loss.item())
-        self.logger.record("train/policy_loss", policy_loss.item())
-        self.logger.record("train/value_loss", value_loss.item())
-        self.logger.record("train/active_fraction", float(mask.mean().item()))
+        for name, value in terms.items():
+            self.logger.record(f"train/{name}", value)
         if self.comm_dim > 0:
-            self.logger.record("train/comm_policy_loss", comm_policy_loss.item())
-            self.logger.record("train/comm_value_loss", comm_value_loss.item())
-            self.logger.record("train/comm_entropy_loss", comm_entropy_loss.item())
             self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
         if moc_loss is not None:

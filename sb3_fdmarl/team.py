@@ -235,10 +235,15 @@ class FDMARL:
         return AgentInputs(inputs, self._active[agent_id].copy(), self._episode_starts[agent_id].copy(), present)
 
     # ----------------------------------------------------------------- rollout
-    def _decide(self, agent: CommA2C, inputs: AgentInputs) -> AgentDecision:
+    def _decide(self, agent_id: str, inputs: AgentInputs) -> AgentDecision:
+        agent = self.agents[agent_id]
         with th.no_grad():
             obs_tensor = obs_as_tensor(inputs.inputs, agent.device)
-            actions, values, log_probs, messages, comm_values, comm_log_probs = agent.policy.forward_with_messages(obs_tensor)
+            try:
+                outputs = agent.policy.forward_with_messages(obs_tensor)
+            except ValueError as error:  # e.g. torch's check of NaN distribution parameters
+                raise ValueError(f"the policy of agent {agent_id!r} failed on its input: {error}") from error
+            actions, values, log_probs, messages, comm_values, comm_log_probs = outputs
         sent = None if messages is None else th.tanh(messages).cpu().numpy()
         return AgentDecision(actions.cpu().numpy(), values, log_probs, messages, comm_values, comm_log_probs, sent)
 
@@ -329,17 +334,19 @@ class FDMARL:
         actions = decision.actions
         if isinstance(agent.action_space, spaces.Discrete):
             actions = actions.reshape(-1, 1)
+        # Absent steps are stored with zero values so that their advantages are exactly zero (they are masked too).
+        active = th.as_tensor(inputs.active, dtype=th.float32, device=agent.device).reshape(-1, 1)
         agent.rollout_buffer.add(
             inputs.inputs,
             actions,
             rewards,
             inputs.episode_starts,
-            decision.values,
+            decision.values * active,
             decision.log_probs,
             active=inputs.active.astype(np.float32),
             comm_reward=comm_rewards,
             message=decision.messages,
-            comm_value=decision.comm_values,
+            comm_value=None if decision.comm_values is None else decision.comm_values * active,
             comm_log_prob=decision.comm_log_probs,
             inbox_present=inputs.inbox_present,
         )
@@ -376,7 +383,7 @@ class FDMARL:
 
         for _ in range(self.n_steps):
             inputs = {agent_id: self._agent_inputs(agent_id) for agent_id in self.possible_agents}
-            decisions = {agent_id: self._decide(self.agents[agent_id], inputs[agent_id]) for agent_id in self.possible_agents}
+            decisions = {agent_id: self._decide(agent_id, inputs[agent_id]) for agent_id in self.possible_agents}
             steps = self._step_envs(decisions)
             for agent_id, decision in decisions.items():
                 if decision.sent is not None:

@@ -1,0 +1,229 @@
+"""The team trainer: running on many envs, routing, early exits, truncation, save/load and bad input."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from mpe2 import simple_reference_v3, simple_speaker_listener_v4
+from helpers import collect_rollout
+from toy_envs import CountingEnv, ReferentialGame
+
+from sb3_fdmarl import FDMARL, CommA2C, evaluate_team
+from sb3_fdmarl.envs import grid_meet_v0
+
+TINY = dict(policy_kwargs=dict(net_arch=[16]), agent_kwargs=dict(n_steps=5))
+
+
+def grid_env():
+    return grid_meet_v0.parallel_env(size=8)
+
+
+def speaker_listener_env():
+    return simple_speaker_listener_v4.parallel_env(continuous_actions=False, max_cycles=25)
+
+
+def reference_env():
+    return simple_reference_v3.parallel_env(continuous_actions=False, max_cycles=25)
+
+
+@pytest.mark.parametrize("policy", ["MlpCommPolicy", "LstmCommPolicy"])
+@pytest.mark.parametrize("env_fn", [grid_env, speaker_listener_env, reference_env, CountingEnv], ids=lambda f: f.__name__)
+def test_team_learns_and_evaluates(policy, env_fn):
+    team = FDMARL(policy, env_fn, n_envs=2, comm_dim=4, seed=0, **TINY)
+    team.learn(100)
+    assert team.num_timesteps >= 100
+    for agent in team.agents.values():
+        assert agent.num_timesteps == team.num_timesteps
+        assert agent._n_updates == team.num_timesteps // (team.n_envs * team.n_steps)
+    result = evaluate_team(team, env_fn, n_episodes=2, seed=0)
+    assert set(result["agent_returns"]) == set(team.possible_agents)
+    assert np.isfinite(result["episode_return"]["mean"])
+
+
+def test_heterogeneous_agents_get_their_own_spaces():
+    team = FDMARL("MlpCommPolicy", speaker_listener_env, comm_dim=3, **TINY)
+    speaker, listener = team.agents["speaker_0"], team.agents["listener_0"]
+    assert speaker.observation_space["obs"].shape == (3,) and listener.observation_space["obs"].shape == (11,)
+    assert speaker.action_space.n == 3 and listener.action_space.n == 5
+    assert speaker.observation_space["inbox"].shape == (3,)
+
+
+def test_independent_learners_have_no_channel():
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=0, **TINY)
+    for agent in team.agents.values():
+        assert set(agent.observation_space.spaces) == {"obs"}
+        assert agent.policy.moc is None and not hasattr(agent.policy, "comm_net")
+    team.learn(50)
+    actions, messages = team.predict({"alpha": np.zeros(11, np.float32), "beta": np.zeros(11, np.float32)})
+    assert set(actions) == {"alpha", "beta"} and messages == {}
+
+
+def test_messages_arrive_one_step_late_and_absent_senders_are_silent():
+    team = FDMARL("MlpCommPolicy", lambda: CountingEnv(max_steps=5, short_life=2), n_envs=1, comm_dim=2, seed=0,
+                  policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=10))
+    team.learn(10)
+    sent_log = _record_posts(team)
+    collect_rollout(team)
+    buffer = team.agents["long"].rollout_buffer  # inbox slots: short, box
+    inbox, present = buffer.observations["inbox"][:, 0], buffer.inbox_present[:, 0]
+    for t in range(10):
+        episode_step = t % 5
+        if episode_step == 0:  # first step of an episode: empty inbox
+            np.testing.assert_array_equal(inbox[t], 0.0)
+            np.testing.assert_array_equal(present[t], 0.0)
+            continue
+        np.testing.assert_allclose(inbox[t, 2:], sent_log[t - 1]["box"], rtol=1e-6)
+        short_alive_at_previous_step = episode_step <= 2  # "short" acts at episode steps 0 and 1
+        assert present[t, 0] == float(short_alive_at_previous_step)
+        if short_alive_at_previous_step:
+            np.testing.assert_allclose(inbox[t, :2], sent_log[t - 1]["short"], rtol=1e-6)
+            assert np.abs(inbox[t, :2]).sum() > 0
+        else:
+            np.testing.assert_array_equal(inbox[t, :2], 0.0)
+
+
+def _record_posts(team: FDMARL) -> list[dict[str, np.ndarray]]:
+    """Log, per step, every agent's delivered message (zeros where it was absent)."""
+    sent_log: list[dict[str, np.ndarray]] = []
+    original_post = team.router.post
+
+    def recording_post(agent_id, messages, sent):
+        if agent_id == team.possible_agents[0]:
+            sent_log.append({})
+        sent_log[-1][agent_id] = np.where(np.asarray(sent)[:, None], messages, 0.0)[0]
+        original_post(agent_id, messages, sent)
+
+    team.router.post = recording_post
+    return sent_log
+
+
+def test_early_exit_truncation_bootstrap_and_episode_info():
+    team = FDMARL("MlpCommPolicy", lambda: CountingEnv(max_steps=5, short_life=2), n_envs=1, comm_dim=2, seed=0,
+                  policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=10, gamma=0.9))
+    team.learn(10)
+    assert [episode["r"] for episode in team.agents["short"].ep_info_buffer] == [2.0, 2.0]
+    assert [episode["l"] for episode in team.agents["long"].ep_info_buffer] == [5, 5]
+    assert [episode["r"] for episode in team.ep_info_buffer] == [12.0, 12.0]
+    sent_log = _record_posts(team)
+    collect_rollout(team)
+    short, long = team.agents["short"].rollout_buffer, team.agents["long"].rollout_buffer
+    np.testing.assert_array_equal(short.active[:, 0], [1, 1, 0, 0, 0] * 2)
+    np.testing.assert_array_equal(short.rewards[:, 0], [1, 1, 0, 0, 0] * 2)  # terminated: no bootstrap
+    np.testing.assert_array_equal(short.episode_starts[:, 0], [1, 0, 1, 1, 1] * 2)
+    np.testing.assert_array_equal(long.active[:, 0], 1)
+    np.testing.assert_array_equal(long.episode_starts[:, 0], [1, 0, 0, 0, 0] * 2)
+    np.testing.assert_array_equal(long.rewards[[0, 1, 2, 3], 0], 1.0)
+    # Truncated at the 5th step: reward 1 + gamma * V(terminal obs, inbox of the messages sent at that step).
+    terminal_input = {"obs": np.array([[5.0, 0.0]], np.float32), "inbox": np.concatenate([sent_log[4]["short"], sent_log[4]["box"]])[None]}
+    policy = team.agents["long"].policy
+    with th.no_grad():
+        value, comm_value = policy.predict_all_values(policy.obs_to_tensor(terminal_input)[0])
+    assert long.rewards[4, 0] == pytest.approx(1.0 + 0.9 * value.item(), rel=1e-5)
+    assert long.comm_rewards[4, 0] == pytest.approx(1.0 + 0.9 * comm_value.item(), rel=1e-5)
+
+
+def test_env_receives_actions_in_its_own_spaces():
+    env = CountingEnv()
+    team = FDMARL("MlpCommPolicy", lambda: env, comm_dim=2, seed=0, **TINY)
+    team.learn(10)
+    for actions in env.received_actions:
+        for agent_id, action in actions.items():
+            assert env.action_space(agent_id).contains(np.asarray(action, dtype=env.action_space(agent_id).dtype))
+
+
+def test_save_load_round_trip(tmp_path):
+    team = FDMARL("MlpCommPolicy", speaker_listener_env, n_envs=2, comm_dim=3, seed=0,
+                  policy_kwargs=dict(net_arch=[16], comm_net_arch=[12], moc_net_arch=[10]), agent_kwargs=dict(n_steps=5))
+    team.learn(100)
+    team.save(tmp_path / "team")
+    assert sorted(p.name for p in (tmp_path / "team").iterdir()) == ["listener_0.zip", "manifest.json", "speaker_0.zip"]
+    loaded = FDMARL.load(tmp_path / "team", speaker_listener_env)
+    assert loaded.num_timesteps == team.num_timesteps and loaded.comm_dim == 3
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        observations = {"speaker_0": rng.normal(size=3).astype(np.float32), "listener_0": rng.normal(size=11).astype(np.float32)}
+        inbox = {"speaker_0": np.tanh(rng.normal(size=3)), "listener_0": np.tanh(rng.normal(size=3))}
+        expected = team.predict(observations, inbox, deterministic=True)
+        got = loaded.predict(observations, inbox, deterministic=True)
+        assert expected[0] == got[0]
+        for agent_id in expected[1]:
+            np.testing.assert_array_equal(expected[1][agent_id], got[1][agent_id])
+    policy = loaded.agents["speaker_0"].policy
+    assert (policy.comm_dim, policy.comm_net_arch, policy.moc_net_arch) == (3, [12], [10])
+    for agent_id in team.possible_agents:
+        for p_saved, p_loaded in zip(team.agents[agent_id].policy.moc.parameters(), loaded.agents[agent_id].policy.moc.parameters(),
+                                     strict=True):
+            assert th.equal(p_saved, p_loaded)
+    # Each agent is an ordinary SB3 zip, loadable alone by its owner.
+    alone = CommA2C.load(tmp_path / "team" / "listener_0.zip")
+    assert alone.policy.comm_dim == 3
+    loaded.learn(50, reset_num_timesteps=False)
+    assert loaded.num_timesteps >= team.num_timesteps + 50
+
+
+class WiderListenerGame(ReferentialGame):
+    def __init__(self):
+        super().__init__()
+        self._spaces["listener"] = (spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Discrete(2))
+
+
+def test_load_rejects_mismatched_envs(tmp_path):
+    FDMARL("MlpCommPolicy", ReferentialGame, comm_dim=2, **TINY).save(tmp_path / "team")
+    with pytest.raises(ValueError, match="listener.*Observation spaces do not match"):
+        FDMARL.load(tmp_path / "team", WiderListenerGame)
+    with pytest.raises(ValueError, match=r"do not match the saved team's agents \['speaker', 'listener'\]"):
+        FDMARL.load(tmp_path / "team", grid_env)
+    with pytest.raises(ValueError, match="not an FD-MARL team folder"):
+        FDMARL.load(tmp_path, grid_env)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(policy="MlpPolicy"), r"unknown policy 'MlpPolicy'; allowed: \['LstmCommPolicy', 'MlpCommPolicy'\]"),
+        (dict(comm_dim=-1), "comm_dim must be an integer >= 0"),
+        (dict(comm_dim=2.5), "comm_dim must be an integer >= 0"),
+        (dict(n_envs=0), "n_envs must be >= 1"),
+    ],
+)
+def test_bad_arguments_are_rejected_early(kwargs, message):
+    arguments = dict(policy="MlpCommPolicy", env_fn=grid_env, comm_dim=2)
+    arguments.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        FDMARL(**arguments)
+
+
+def test_agents_renamed_mid_episode_are_rejected():
+    team = FDMARL("MlpCommPolicy", lambda: CountingEnv(max_steps=5, rename_at=3), comm_dim=2, **TINY)
+    with pytest.raises(ValueError, match=r"\['intruder'\].*not in possible_agents"):
+        team.learn(20)
+
+
+def test_non_finite_messages_are_rejected():
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, **TINY)
+    policy = team.agents["alpha"].policy
+    honest_forward = policy.forward_with_messages
+
+    def nan_speaking_forward(*args, **kwargs):
+        actions, values, log_probs, messages, comm_values, comm_log_probs = honest_forward(*args, **kwargs)
+        return actions, values, log_probs, th.full_like(messages, float("nan")), comm_values, comm_log_probs
+
+    policy.forward_with_messages = nan_speaking_forward
+    with pytest.raises(ValueError, match=r"agent 'alpha' sent a non-finite message \(NaN or inf\) in env copies \[0\]"):
+        team.learn(10)
+    with pytest.raises(ValueError, match="agent 'beta' sent a non-finite message"):
+        team.predict({"alpha": np.zeros(11, np.float32)}, inbox={"beta": np.array([np.nan, 0.0])})
+    with th.no_grad():
+        team.agents["beta"].policy.comm_net.bias.fill_(float("nan"))
+    with pytest.raises(ValueError, match="the policy of agent 'beta' failed on its input"):
+        team.learn(10)
+
+
+def test_a_channel_needs_partners():
+    class Solo(ReferentialGame):
+        def __init__(self):
+            super().__init__()
+            self.possible_agents = ["speaker"]
+
+    with pytest.raises(ValueError, match="needs at least 2 agents"):
+        FDMARL("MlpCommPolicy", Solo, comm_dim=2)
