@@ -85,7 +85,9 @@ class CommRolloutBuffer(DictRolloutBuffer):
     ):
         self.comm_dim = comm_dim
         self.n_other_agents = n_other_agents
-        super().__init__(buffer_size, observation_space, action_space, device, gae_lambda=gae_lambda, gamma=gamma, n_envs=n_envs)
+        super().__init__(
+            buffer_size, observation_space, action_space, device, gae_lambda=gae_lambda, gamma=gamma, n_envs=n_envs
+        )
 
     def reset(self) -> None:
         shape = (self.buffer_size, self.n_envs)

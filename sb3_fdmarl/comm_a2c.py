@@ -77,7 +77,9 @@ class CommA2C(A2C):
         **kwargs: Any,
     ):
         if isinstance(policy, str) and policy not in self.policy_aliases:
-            raise ValueError(f"unknown policy {policy!r}; allowed: {sorted(self.policy_aliases)} or a CommActorCriticPolicy class")
+            raise ValueError(
+                f"unknown policy {policy!r}; allowed: {sorted(self.policy_aliases)} or a CommActorCriticPolicy class"
+            )
         if isinstance(comm_dim, bool) or not isinstance(comm_dim, (int, np.integer)) or comm_dim < 0:
             raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
         if kl_estimator not in KL_ESTIMATORS:

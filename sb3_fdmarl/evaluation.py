@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_fdmarl.team import EnvFn, FDMARL
+from sb3_fdmarl.team import FDMARL, EnvFn
 
 DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_reward")
 

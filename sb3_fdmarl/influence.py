@@ -50,9 +50,7 @@ def mixture_kl_monte_carlo(
     return (log_p - log_mixture).mean(0)
 
 
-def mixture_kl_moment_matched(
-    mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor
-) -> th.Tensor:
+def mixture_kl_moment_matched(mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor) -> th.Tensor:
     """
     Closed-form ``KL(p || g)`` where ``g`` is the diagonal Gaussian with the mixture's mean and variance.
 

@@ -33,9 +33,7 @@ class ModelOfOtherCommunication(nn.Module):
         super().__init__()
         self.comm_dim = comm_dim
         self.n_other_agents = n_other_agents
-        self.net = nn.Sequential(
-            *create_mlp(features_dim + comm_dim, 2 * comm_dim * n_other_agents, net_arch, activation_fn)
-        )
+        self.net = nn.Sequential(*create_mlp(features_dim + comm_dim, 2 * comm_dim * n_other_agents, net_arch, activation_fn))
 
     def forward(self, features: th.Tensor, own_message: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -48,9 +46,7 @@ class ModelOfOtherCommunication(nn.Module):
         mean, log_std = out[..., 0, :], out[..., 1, :]
         return mean, th.clamp(log_std, LOG_STD_MIN, LOG_STD_MAX).exp()
 
-    def nll(
-        self, features: th.Tensor, own_message: th.Tensor, targets: th.Tensor, target_mask: th.Tensor
-    ) -> th.Tensor:
+    def nll(self, features: th.Tensor, own_message: th.Tensor, targets: th.Tensor, target_mask: th.Tensor) -> th.Tensor:
         """
         Mean Gaussian negative log-likelihood of the received messages.
 

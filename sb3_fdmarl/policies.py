@@ -94,7 +94,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             raise ValueError(f"window must be >= 1, got {self.window}")
         self.comm_dist = DiagGaussianDistribution(comm_dim) if comm_dim > 0 else None
         self.action_encoding_dim = get_flattened_obs_dim(action_space)
-        super().__init__(observation_space, action_space, lr_schedule, features_extractor_class=features_extractor_class, **kwargs)
+        super().__init__(
+            observation_space, action_space, lr_schedule, features_extractor_class=features_extractor_class, **kwargs
+        )
 
     @property
     def has_channel(self) -> bool:
@@ -124,7 +126,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 self.comm_value_net.apply(lambda module: self.init_weights(module, gain=1.0))
         if self.has_moc:
             self.moc = ModelOfOtherCommunication(
-                self.features_dim, self.comm_dim, self.n_other_agents, net_arch=self.moc_net_arch, activation_fn=self.activation_fn
+                self.features_dim,
+                self.comm_dim,
+                self.n_other_agents,
+                net_arch=self.moc_net_arch,
+                activation_fn=self.activation_fn,
             )
         # The MOC is trained by its own optimizer only: the policy optimizer must not see its parameters.
         self.optimizer = self.optimizer_class(self.policy_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
@@ -254,7 +260,9 @@ class LstmCommPolicy(CommActorCriticPolicy):
 
     default_window = 4
 
-    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = WindowedLstmExtractor, **kwargs: Any):
+    def __init__(
+        self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = WindowedLstmExtractor, **kwargs: Any
+    ):
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 

@@ -64,7 +64,9 @@ def resolve_policy_class(policy: str | type[CommActorCriticPolicy]) -> type[Comm
             raise ValueError(f"unknown policy {policy!r}; allowed: {sorted(CommA2C.policy_aliases)}")
         return CommA2C.policy_aliases[policy]  # type: ignore[return-value]
     if not (isinstance(policy, type) and issubclass(policy, CommActorCriticPolicy)):
-        raise ValueError(f"policy must be one of {sorted(CommA2C.policy_aliases)} or a CommActorCriticPolicy subclass, got {policy!r}")
+        raise ValueError(
+            f"policy must be one of {sorted(CommA2C.policy_aliases)} or a CommActorCriticPolicy subclass, got {policy!r}"
+        )
     return policy
 
 
@@ -149,7 +151,9 @@ class FDMARL:
         """Input space and action space of one agent."""
         env = self.envs[0]
         n_others = len(self.possible_agents) - 1
-        return agent_input_space(env.observation_space(agent_id), n_others, self.comm_dim, self.window), env.action_space(agent_id)
+        return agent_input_space(env.observation_space(agent_id), n_others, self.comm_dim, self.window), env.action_space(
+            agent_id
+        )
 
     def _make_agent(self, agent_id: str, index: int) -> CommA2C:
         observation_space, action_space = self.agent_spaces(agent_id)
@@ -295,7 +299,9 @@ class FDMARL:
                 agent_out["next_present"][env_index] = present
         return out
 
-    def _bootstrap_truncated(self, agent_id: str, agent: CommA2C, step: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    def _bootstrap_truncated(
+        self, agent_id: str, agent: CommA2C, step: dict[str, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Env and comm rewards with ``gamma * V(terminal input)`` added where the agent was truncated."""
         rewards = step["rewards"].copy()
         comm_rewards = agent.r_env_weight * step["rewards"]
@@ -421,7 +427,7 @@ class FDMARL:
         window = self._windows[agent_id]
         peeked = window.peek(inputs)
         new_life = self._episode_starts[agent_id].astype(bool)
-        for key, value in peeked.items():
+        for _key, value in peeked.items():
             value[new_life, :-1] = 0
         return peeked
 
@@ -541,7 +547,10 @@ class FDMARL:
                 if agent_id not in self._predict_windows:
                     space = agent.observation_space
                     self._predict_windows[agent_id] = InputWindow(
-                        {k: s.shape[1:] for k, s in space.spaces.items()}, {k: s.dtype for k, s in space.spaces.items()}, self.window, 1
+                        {k: s.shape[1:] for k, s in space.spaces.items()},
+                        {k: s.dtype for k, s in space.spaces.items()},
+                        self.window,
+                        1,
                     )
                 inputs = self._predict_windows[agent_id].push(inputs, np.zeros(1))
             action, message = agent.policy.predict_with_message(inputs, deterministic=deterministic)
@@ -596,7 +605,9 @@ class FDMARL:
         with open(manifest_path) as file:
             manifest = json.load(file)
         if manifest.get("format") != MANIFEST_FORMAT:
-            raise ValueError(f"unsupported team format {manifest.get('format')!r} in {manifest_path}; expected {MANIFEST_FORMAT!r}")
+            raise ValueError(
+                f"unsupported team format {manifest.get('format')!r} in {manifest_path}; expected {MANIFEST_FORMAT!r}"
+            )
         policy = manifest["policy"]
         if policy not in CommA2C.policy_aliases:
             raise ValueError(f"team saved with custom policy {policy!r}: load its agents with CommA2C.load instead")

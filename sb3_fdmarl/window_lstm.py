@@ -21,7 +21,9 @@ class WindowedLstmExtractor(BaseFeaturesExtractor):
         super().__init__(observation_space, features_dim=hidden_size)
         windows = {key: space.shape[0] for key, space in observation_space.spaces.items() if isinstance(space, spaces.Box)}
         if len(windows) != len(observation_space.spaces) or len(set(windows.values())) != 1:
-            raise ValueError(f"WindowedLstmExtractor needs Box spaces sharing one leading window axis, got {observation_space}")
+            raise ValueError(
+                f"WindowedLstmExtractor needs Box spaces sharing one leading window axis, got {observation_space}"
+            )
         self.window = next(iter(windows.values()))
         input_size = sum(int(th.tensor(space.shape[1:]).prod()) for space in observation_space.spaces.values())
         self.lstm = nn.LSTM(input_size, hidden_size, batch_first=True)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import RolloutBuffer
 from helpers import collect_rollout
+from stable_baselines3.common.buffers import RolloutBuffer
 from toy_envs import CountingEnv
 
 from sb3_fdmarl import FDMARL, InfluenceRewardCallback
@@ -28,7 +28,9 @@ def test_env_gae_is_sb3s():
     values = rng.normal(size=(n_steps, n_envs)).astype(np.float32)
     starts = (rng.random((n_steps, n_envs)) < 0.3).astype(np.float32)
     for t in range(n_steps):
-        reference.add(np.zeros((n_envs, 2)), np.zeros((n_envs, 1)), rewards[t], starts[t], th.tensor(values[t]), th.zeros(n_envs))
+        reference.add(
+            np.zeros((n_envs, 2)), np.zeros((n_envs, 1)), rewards[t], starts[t], th.tensor(values[t]), th.zeros(n_envs)
+        )
     last_values, dones = rng.normal(size=n_envs).astype(np.float32), np.array([True, False, False])
     reference.compute_returns_and_advantage(th.tensor(last_values), dones)
     advantages, returns = compute_gae(rewards, values, starts, last_values, dones, 0.97, 0.9)
@@ -39,14 +41,25 @@ def test_env_gae_is_sb3s():
 def test_comm_gae_matches_a_hand_computation():
     gamma, lam = 0.9, 0.5
     space = spaces.Dict({"obs": spaces.Box(-1, 1, (1,)), "inbox": spaces.Box(-1, 1, (2,))})
-    buffer = CommRolloutBuffer(3, space, spaces.Discrete(2), gamma=gamma, gae_lambda=lam, n_envs=1, comm_dim=2, n_other_agents=1)
+    buffer = CommRolloutBuffer(
+        3, space, spaces.Discrete(2), gamma=gamma, gae_lambda=lam, n_envs=1, comm_dim=2, n_other_agents=1
+    )
     comm_rewards, comm_values, starts = [1.0, 2.0, 3.0], [0.5, 1.0, -1.0], [1.0, 0.0, 1.0]
     obs = {"obs": np.zeros((1, 1)), "inbox": np.zeros((1, 2))}
     for t in range(3):
         buffer.add(
-            obs, np.zeros((1, 1)), np.zeros(1), np.array([starts[t]]), th.zeros(1), th.zeros(1),
-            active=np.ones(1), comm_reward=np.array([comm_rewards[t]]), message=th.zeros(1, 2),
-            comm_value=th.tensor([comm_values[t]]), comm_log_prob=th.zeros(1), inbox_present=np.ones((1, 1)),
+            obs,
+            np.zeros((1, 1)),
+            np.zeros(1),
+            np.array([starts[t]]),
+            th.zeros(1),
+            th.zeros(1),
+            active=np.ones(1),
+            comm_reward=np.array([comm_rewards[t]]),
+            message=th.zeros(1, 2),
+            comm_value=th.tensor([comm_values[t]]),
+            comm_log_prob=th.zeros(1),
+            inbox_present=np.ones((1, 1)),
         )
     buffer.compute_returns_and_advantage(th.zeros(1), np.array([False]), last_comm_values=th.tensor([2.0]))
     # Episode boundary before step 2: step 1 does not bootstrap from step 2.
@@ -74,7 +87,12 @@ def test_influence_callback_changes_only_comm_fields():
     assert buffer.influence_rewards.max() > 0.0
     np.testing.assert_allclose(buffer.comm_rewards, env_part + 0.7 * buffer.influence_rewards, rtol=1e-6)
     expected_adv, expected_ret = compute_gae(
-        buffer.comm_rewards, buffer.comm_values, buffer.episode_starts, buffer.last_comm_values, buffer.last_dones, agent.gamma,
+        buffer.comm_rewards,
+        buffer.comm_values,
+        buffer.episode_starts,
+        buffer.last_comm_values,
+        buffer.last_dones,
+        agent.gamma,
         agent.gae_lambda,
     )
     np.testing.assert_array_equal(buffer.comm_advantages, expected_adv)
@@ -90,8 +108,13 @@ def test_influence_schedule_follows_progress():
 
 def test_absent_steps_get_no_gradient():
     team = FDMARL(
-        "MlpCommPolicy", lambda: CountingEnv(max_steps=5, short_life=2), n_envs=2, comm_dim=2, seed=0,
-        policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=10),
+        "MlpCommPolicy",
+        lambda: CountingEnv(max_steps=5, short_life=2),
+        n_envs=2,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8]),
+        agent_kwargs=dict(n_steps=10),
     )
     collect_rollout(team)
     agent = team.agents["short"]

@@ -78,7 +78,7 @@ def test_truncation_after_four_times_size_steps():
     env = grid_meet_v0.parallel_env(size=8, wall_prob=0.0)
     env.reset(seed=3)
     env.positions = np.array([[0, 0], [7, 7]])
-    for step in range(32):
+    for _step in range(32):
         assert env.agents
         _, _, terminations, truncations, infos = env.step({"alpha": STAY, "beta": STAY})
     assert all(truncations.values()) and not any(terminations.values())

@@ -99,7 +99,9 @@ def test_influence_is_clipped_and_masked():
     generator = th.Generator().manual_seed(0)
     kwargs = dict(n_kl_samples=256, generator=generator)
     own, counterfactuals = th.tensor([[0.9]]), th.full((16, 1, 1), -0.9)
-    clipped = influence_reward(LinearGaussianMOC(50.0, 0.1), th.zeros(1, 1), own, counterfactuals, th.ones(1, 1), clip=10.0, **kwargs)
+    clipped = influence_reward(
+        LinearGaussianMOC(50.0, 0.1), th.zeros(1, 1), own, counterfactuals, th.ones(1, 1), clip=10.0, **kwargs
+    )
     assert clipped.item() == pytest.approx(10.0)
     masked = influence_reward(LinearGaussianMOC(50.0, 0.1), th.zeros(1, 1), own, counterfactuals, th.zeros(1, 1), **kwargs)
     assert masked.item() == 0.0

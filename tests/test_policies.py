@@ -54,7 +54,9 @@ def test_policy_save_load_keeps_comm_settings(tmp_path):
 
 
 def test_lstm_policy_runs_over_a_window():
-    window_space = spaces.Dict({key: spaces.Box(-1, 1, (4, *space.shape), np.float32) for key, space in INPUT_SPACE.spaces.items()})
+    window_space = spaces.Dict(
+        {key: spaces.Box(-1, 1, (4, *space.shape), np.float32) for key, space in INPUT_SPACE.spaces.items()}
+    )
     policy = LstmCommPolicy(window_space, spaces.Discrete(2), ConstantSchedule(1e-3), comm_dim=3, net_arch=[16])
     assert policy.window == 4
     batch = {key: th.as_tensor(np.stack([window_space[key].sample() for _ in range(3)])) for key in window_space.spaces}

@@ -16,8 +16,15 @@ def speaker_listener_env():
 
 
 def _team(env_fn=speaker_listener_env, n_envs=2) -> FDMARL:
-    return FDMARL("MlpCommPolicy", env_fn, n_envs=n_envs, comm_dim=3, seed=0, policy_kwargs=dict(net_arch=[16]),
-                  agent_kwargs=dict(n_steps=5))
+    return FDMARL(
+        "MlpCommPolicy",
+        env_fn,
+        n_envs=n_envs,
+        comm_dim=3,
+        seed=0,
+        policy_kwargs=dict(net_arch=[16]),
+        agent_kwargs=dict(n_steps=5),
+    )
 
 
 def _storages(agent) -> set[int]:
@@ -56,7 +63,7 @@ def test_inputs_hold_only_own_observation_and_inbox_of_detached_numpy_messages()
     team = _team(CountingEnv, n_envs=1)
     collect_rollout(team)
     assert isinstance(team.router.messages, np.ndarray)
-    for index, (agent_id, agent) in enumerate(team.agents.items()):
+    for index, (_agent_id, agent) in enumerate(team.agents.items()):
         buffer = agent.rollout_buffer
         assert set(buffer.observations) == {"obs", "inbox"}
         active = buffer.active[:, 0] > 0

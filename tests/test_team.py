@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from mpe2 import simple_reference_v3, simple_speaker_listener_v4
 from helpers import collect_rollout
+from mpe2 import simple_reference_v3, simple_speaker_listener_v4
 from toy_envs import CountingEnv, ReferentialGame
 
 from sb3_fdmarl import FDMARL, CommA2C, evaluate_team
@@ -59,8 +59,15 @@ def test_independent_learners_have_no_channel():
 
 
 def test_messages_arrive_one_step_late_and_absent_senders_are_silent():
-    team = FDMARL("MlpCommPolicy", lambda: CountingEnv(max_steps=5, short_life=2), n_envs=1, comm_dim=2, seed=0,
-                  policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=10))
+    team = FDMARL(
+        "MlpCommPolicy",
+        lambda: CountingEnv(max_steps=5, short_life=2),
+        n_envs=1,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8]),
+        agent_kwargs=dict(n_steps=10),
+    )
     team.learn(10)
     sent_log = _record_posts(team)
     collect_rollout(team)
@@ -98,8 +105,15 @@ def _record_posts(team: FDMARL) -> list[dict[str, np.ndarray]]:
 
 
 def test_early_exit_truncation_bootstrap_and_episode_info():
-    team = FDMARL("MlpCommPolicy", lambda: CountingEnv(max_steps=5, short_life=2), n_envs=1, comm_dim=2, seed=0,
-                  policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=10, gamma=0.9))
+    team = FDMARL(
+        "MlpCommPolicy",
+        lambda: CountingEnv(max_steps=5, short_life=2),
+        n_envs=1,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8]),
+        agent_kwargs=dict(n_steps=10, gamma=0.9),
+    )
     team.learn(10)
     assert [episode["r"] for episode in team.agents["short"].ep_info_buffer] == [2.0, 2.0]
     assert [episode["l"] for episode in team.agents["long"].ep_info_buffer] == [5, 5]
@@ -114,7 +128,10 @@ def test_early_exit_truncation_bootstrap_and_episode_info():
     np.testing.assert_array_equal(long.episode_starts[:, 0], [1, 0, 0, 0, 0] * 2)
     np.testing.assert_array_equal(long.rewards[[0, 1, 2, 3], 0], 1.0)
     # Truncated at the 5th step: reward 1 + gamma * V(terminal obs, inbox of the messages sent at that step).
-    terminal_input = {"obs": np.array([[5.0, 0.0]], np.float32), "inbox": np.concatenate([sent_log[4]["short"], sent_log[4]["box"]])[None]}
+    terminal_input = {
+        "obs": np.array([[5.0, 0.0]], np.float32),
+        "inbox": np.concatenate([sent_log[4]["short"], sent_log[4]["box"]])[None],
+    }
     policy = team.agents["long"].policy
     with th.no_grad():
         value, comm_value = policy.predict_all_values(policy.obs_to_tensor(terminal_input)[0])
@@ -132,8 +149,15 @@ def test_env_receives_actions_in_its_own_spaces():
 
 
 def test_save_load_round_trip(tmp_path):
-    team = FDMARL("MlpCommPolicy", speaker_listener_env, n_envs=2, comm_dim=3, seed=0,
-                  policy_kwargs=dict(net_arch=[16], comm_net_arch=[12], moc_net_arch=[10]), agent_kwargs=dict(n_steps=5))
+    team = FDMARL(
+        "MlpCommPolicy",
+        speaker_listener_env,
+        n_envs=2,
+        comm_dim=3,
+        seed=0,
+        policy_kwargs=dict(net_arch=[16], comm_net_arch=[12], moc_net_arch=[10]),
+        agent_kwargs=dict(n_steps=5),
+    )
     team.learn(100)
     team.save(tmp_path / "team")
     assert sorted(p.name for p in (tmp_path / "team").iterdir()) == ["listener_0.zip", "manifest.json", "speaker_0.zip"]
@@ -141,7 +165,10 @@ def test_save_load_round_trip(tmp_path):
     assert loaded.num_timesteps == team.num_timesteps and loaded.comm_dim == 3
     rng = np.random.default_rng(0)
     for _ in range(5):
-        observations = {"speaker_0": rng.normal(size=3).astype(np.float32), "listener_0": rng.normal(size=11).astype(np.float32)}
+        observations = {
+            "speaker_0": rng.normal(size=3).astype(np.float32),
+            "listener_0": rng.normal(size=11).astype(np.float32),
+        }
         inbox = {"speaker_0": np.tanh(rng.normal(size=3)), "listener_0": np.tanh(rng.normal(size=3))}
         expected = team.predict(observations, inbox, deterministic=True)
         got = loaded.predict(observations, inbox, deterministic=True)
@@ -151,8 +178,9 @@ def test_save_load_round_trip(tmp_path):
     policy = loaded.agents["speaker_0"].policy
     assert (policy.comm_dim, policy.comm_net_arch, policy.moc_net_arch) == (3, [12], [10])
     for agent_id in team.possible_agents:
-        for p_saved, p_loaded in zip(team.agents[agent_id].policy.moc.parameters(), loaded.agents[agent_id].policy.moc.parameters(),
-                                     strict=True):
+        for p_saved, p_loaded in zip(
+            team.agents[agent_id].policy.moc.parameters(), loaded.agents[agent_id].policy.moc.parameters(), strict=True
+        ):
             assert th.equal(p_saved, p_loaded)
     # Each agent is an ordinary SB3 zip, loadable alone by its owner.
     alone = CommA2C.load(tmp_path / "team" / "listener_0.zip")

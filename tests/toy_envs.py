@@ -94,9 +94,7 @@ class CountingEnv(ParallelEnv):
         return self._action_spaces[agent]
 
     def _obs(self) -> dict[str, np.ndarray]:
-        return {
-            agent: np.array([self.steps, self.possible_agents.index(agent)], dtype=np.float32) for agent in self.agents
-        }
+        return {agent: np.array([self.steps, self.possible_agents.index(agent)], dtype=np.float32) for agent in self.agents}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.agents = list(self.possible_agents)

@@ -158,7 +158,7 @@ class GridMeetEnv(ParallelEnv):
             if not 0 <= action < len(MOVES):
                 raise ValueError(f"action of {agent!r} must be in 0..{len(MOVES) - 1}, got {action}")
             target = self.positions[index] + MOVES[action]
-            inside = (0 <= target).all() and (target < self.size).all()
+            inside = (target >= 0).all() and (target < self.size).all()
             if inside and self.free[tuple(target)]:
                 self.positions[index] = target
             elif action != 0:
