@@ -35,7 +35,7 @@ from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.envs import grid_meet_v0
 
 VARIANTS = {
-    "fdmarl": dict(comm_dim=8, influence_coef=0.1),
+    "fdmarl": dict(comm_dim=8, influence_coef=1.0),
     "fdmarl_noinf": dict(comm_dim=8, influence_coef=0.0),
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
@@ -181,7 +181,7 @@ def git_commit() -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--timesteps", type=int, default=800_000, help="env steps per training run")
+    parser.add_argument("--timesteps", type=int, default=400_000, help="env steps per training run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--size", type=int, default=8, choices=grid_meet_v0.ALLOWED_SIZES)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))

@@ -178,7 +178,7 @@ class FDMARL:
 
     # ----------------------------------------------------------- episode state
     def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
-        unknown = [agent_id for agent_id in agent_ids if agent_id not in self.router._slot]
+        unknown = [agent_id for agent_id in agent_ids if agent_id not in self.possible_agents]
         if unknown:
             raise ValueError(
                 f"the env returned agents {unknown} from {where}, which are not in possible_agents {self.possible_agents}; "
@@ -536,6 +536,8 @@ class FDMARL:
             router.post(sender, np.asarray(message).reshape(1, -1), np.array([True]))
         if episode_start or not hasattr(self, "_predict_windows"):
             self._predict_windows: dict[str, InputWindow] = {}
+        for absent in set(self._predict_windows) - set(observations):  # a returning agent starts a new life
+            del self._predict_windows[absent]
         actions: dict[str, Any] = {}
         messages: dict[str, np.ndarray] = {}
         for agent_id, observation in observations.items():
