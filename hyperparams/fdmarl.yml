@@ -1,0 +1,147 @@
+# FD-MARL: learned message channel trained with the causal influence reward (influence_coef > 0).
+# Keyed by env id; `default` is used for ids not listed (an entry replaces `default`, it is not merged).
+# Keys: see zoo/hyperparams.py (python -m zoo.train reports the allowed keys on a typo).
+# Status: every entry is an UNTUNED starting point (not measured here) unless its comment says otherwise.
+# grid_meet-8x8 follows the lead engineer's starting values; larger grids scale the budget only.
+# grid_meet uses distance_reward: true, the protocol of the paper's Table V numbers (both agents rewarded).
+
+default:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+
+grid_meet-8x8:
+  n_timesteps: !!float 2e5
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: true
+
+grid_meet-16x16:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: true
+
+grid_meet-32x32:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: true
+
+# Traffic Junction: fixed-length episodes (20 / 40 / 80 steps); one rollout covers a fifth of an episode.
+traffic_junction-easy:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+
+traffic_junction-medium:
+  n_timesteps: !!float 5e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [128, 128]
+
+traffic_junction-hard:
+  n_timesteps: !!float 1e7
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 16
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 18
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [128, 128]
+
+# Cleanup: 15x15x3 uint8 images; SmallCnnExtractor is the reference network scale (one 3x3 conv with 6 filters,
+# two 32-unit layers), so the policy adds no further layers (net_arch: []).
+cleanup:
+  n_timesteps: !!float 5e7
+  policy: MlpCommPolicy
+  n_envs: 8
+  n_steps: 20
+  learning_rate: !!float 1e-4
+  gamma: 0.99
+  ent_coef: 0.001
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    features_extractor_class: SmallCnnExtractor
+    net_arch: []
+
+# mpe2 (25-step episodes).
+simple_speaker_listener_v4:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: !!float 7e-4
+  gamma: 0.95
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+
+simple_reference_v3:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: !!float 7e-4
+  gamma: 0.95
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]

@@ -1,0 +1,277 @@
+"""zoo scripts run as subprocesses with tiny budgets (as rl-zoo's tests do), plus in-process checks of the YAML files."""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pandas as pd
+import pytest
+import yaml
+from PIL import Image
+
+from sb3_fdmarl.envs.registry import registered_ids
+from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments
+from zoo.utils import ZooError, parse_value
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+ENV_ID = "grid_meet-8x8"
+TINY = ["-params", "n_envs:2", "n_steps:8", "policy_kwargs:{net_arch: [16]}", "--log-interval", "1", "--seed", "0"]
+SUBPROCESS_ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def run_zoo(script: str, *args: str, timeout: float = 180) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", f"zoo.{script}", *args],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=SUBPROCESS_ENV,
+    )
+
+
+def check_ok(result: subprocess.CompletedProcess) -> None:
+    assert result.returncode == 0, f"exit code {result.returncode}\nstdout:\n{result.stdout}\nstderr:\n{result.stderr}"
+
+
+def progress_timesteps(path: Path) -> np.ndarray:
+    return pd.read_csv(path)["time/total_timesteps"].to_numpy()
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory) -> Path:
+    """One tiny fdmarl run with evaluations and checkpoints, shared by the train and enjoy tests."""
+    log_folder = tmp_path_factory.mktemp("logs")
+    result = run_zoo(
+        "train", "--algo", "fdmarl", "--env", ENV_ID, "-n", "512", "-f", str(log_folder), *TINY,
+        "--eval-freq", "128", "--eval-episodes", "3", "--save-freq", "256",
+    )  # fmt: skip
+    check_ok(result)
+    return log_folder / "fdmarl" / f"{ENV_ID}_1"
+
+
+def test_train_writes_the_zoo_layout(trained_run: Path):
+    params = trained_run / ENV_ID
+    config = yaml.safe_load((params / "config.yml").read_text())
+    assert config["n_envs"] == 2 and config["n_steps"] == 8 and config["n_timesteps"] == 512
+    assert config["policy_kwargs"] == {"net_arch": [16]} and config["env_kwargs"] == {"distance_reward": True}
+    args = yaml.safe_load((params / "args.yml").read_text())
+    assert args["algo"] == "fdmarl" and args["env"] == ENV_ID and args["seed"] == 0
+    assert (params / "command.txt").read_text().startswith("python -m zoo.train --algo fdmarl")
+
+    manifest = json.loads((trained_run / "team" / "manifest.json").read_text())
+    assert manifest["num_timesteps"] == 512 and manifest["comm_dim"] == 8 and manifest["possible_agents"] == ["alpha", "beta"]
+    assert (trained_run / "best_team" / "manifest.json").is_file()
+    checkpoints = sorted(path.name for path in (trained_run / "checkpoints").iterdir())
+    assert checkpoints == ["team_256_steps", "team_512_steps"]
+
+    with np.load(trained_run / "evaluations.npz") as data:
+        np.testing.assert_array_equal(data["timesteps"], [128, 256, 384, 512])
+        assert data["results"].shape == data["ep_lengths"].shape == data["successes"].shape == (4, 3)
+        assert data["agent_results"].shape == (4, 2, 3)
+        np.testing.assert_allclose(data["agent_results"].sum(axis=1), data["results"])
+        assert set(np.unique(data["successes"])) <= {0.0, 1.0}
+        assert ((data["ep_lengths"] >= 1) & (data["ep_lengths"] <= 32)).all()
+        eval_means = data["results"].mean(axis=1)
+    team_progress = pd.read_csv(trained_run / "progress.csv")
+    np.testing.assert_allclose(team_progress["eval/mean_reward"], eval_means)
+    np.testing.assert_array_equal(team_progress["time/total_timesteps"], [128, 256, 384, 512])
+
+    for agent_id in ("alpha", "beta"):
+        progress = pd.read_csv(trained_run / "agents" / agent_id / "progress.csv")
+        np.testing.assert_array_equal(progress["time/total_timesteps"], np.arange(16, 513, 16))
+        assert (progress["comm/influence_coef"] == 0.1).all()
+        assert (progress["comm/influence_mean"] >= 0).all()
+        assert progress["train/value_loss"].notna().sum() == len(progress) - 1  # train/* of a rollout shows in the next dump
+
+
+@pytest.mark.parametrize(("algo", "comm_dim", "influence_coef"), [("fdmarl_noinf", 8, 0.0), ("ia2c", 0, None)])
+def test_train_baselines(tmp_path: Path, algo: str, comm_dim: int, influence_coef: float | None):
+    for run in (1, 2):  # a second run gets the next run id
+        check_ok(run_zoo("train", "--algo", algo, "--env", ENV_ID, "-n", "64", "-f", str(tmp_path), *TINY, "--eval-freq", "0"))
+        run_folder = tmp_path / algo / f"{ENV_ID}_{run}"
+        assert json.loads((run_folder / "team" / "manifest.json").read_text())["comm_dim"] == comm_dim
+    assert not (run_folder / "evaluations.npz").exists()
+    progress = pd.read_csv(run_folder / "agents" / "alpha" / "progress.csv")
+    if influence_coef is None:
+        assert not [column for column in progress.columns if column.startswith("comm/")]
+    else:
+        assert (progress["comm/influence_coef"] == influence_coef).all()
+
+
+def test_enjoy_reproduces_the_training_evaluation(trained_run: Path, tmp_path: Path):
+    gif, summary = tmp_path / "episode.gif", tmp_path / "summary.json"
+    result = run_zoo(
+        "enjoy", "--algo", "fdmarl", "--env", ENV_ID, "-f", str(trained_run.parents[1]), "--load-checkpoint", "512",
+        "--n-episodes", "3", "--render-gif", str(gif), "--json", str(summary),
+    )  # fmt: skip
+    check_ok(result)
+    evaluation = json.loads(summary.read_text())
+    with np.load(trained_run / "evaluations.npz") as data:
+        # the checkpoint at 512 steps was saved right after the evaluation at 512 steps, on the same episode seeds
+        assert evaluation["episode_return"]["mean"] == pytest.approx(data["results"][-1].mean())
+        assert evaluation["metrics"]["success"]["mean"] == pytest.approx(data["successes"][-1].mean())
+        first_length = int(data["ep_lengths"][-1][0])
+    assert evaluation["num_timesteps"] == 512 and evaluation["n_episodes"] == 3
+    assert "team return:" in result.stdout
+    with Image.open(gif) as image:
+        assert image.n_frames == first_length + 1  # reset frame + one per step of the first evaluation episode
+        assert image.size == (64, 64)
+
+    missing = run_zoo("enjoy", "--algo", "fdmarl", "--env", ENV_ID, "-f", str(trained_run.parents[1]), "--exp-id", "9")
+    assert missing.returncode == 2 and "does not exist" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_resume_after_kill(tmp_path: Path):
+    run_folder = tmp_path / "fdmarl" / f"{ENV_ID}_1"
+    agent_progress = run_folder / "agents" / "alpha" / "progress.csv"
+    command = [
+        sys.executable, "-m", "zoo.train", "--algo", "fdmarl", "--env", ENV_ID, "-n", "3072", "-f", str(tmp_path), *TINY,
+        "--eval-freq", "256", "--eval-episodes", "2", "--save-freq", "1024", "--verbose", "0",
+    ]  # fmt: skip
+    process = subprocess.Popen(command, cwd=REPO_ROOT, env=SUBPROCESS_ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    # kill once the first checkpoint exists and the logs have gone past it, so the resumed run must drop those rows
+    while time.time() < deadline and process.poll() is None:
+        checkpointed = (run_folder / "checkpoints" / "team_1024_steps").is_dir() and agent_progress.is_file()
+        if checkpointed and progress_timesteps(agent_progress).max() >= 1200:
+            break
+        time.sleep(0.02)
+    assert process.poll() is None, f"the run ended before it could be killed: {process.stderr.read().decode()}"
+    process.kill()
+    process.wait()
+    assert not (run_folder / "team").exists()
+    checkpoints = sorted(int(path.name.split("_")[1]) for path in (run_folder / "checkpoints").iterdir())
+    assert progress_timesteps(agent_progress).max() > checkpoints[-1]
+
+    check_ok(run_zoo("train", "--resume", str(run_folder)))
+    assert json.loads((run_folder / "team" / "manifest.json").read_text())["num_timesteps"] == 3072
+    for progress in (agent_progress, run_folder / "progress.csv"):
+        timesteps = progress_timesteps(progress)
+        assert (np.diff(timesteps) > 0).all(), f"{progress} has repeated or unordered rows: {timesteps}"
+    np.testing.assert_array_equal(progress_timesteps(agent_progress), np.arange(16, 3073, 16))
+    with np.load(run_folder / "evaluations.npz") as data:
+        np.testing.assert_array_equal(data["timesteps"], np.arange(256, 3073, 256))
+    assert {path.name for path in (run_folder / "checkpoints").iterdir()} == {f"team_{n}_steps" for n in (1024, 2048, 3072)}
+    commands = (run_folder / ENV_ID / "command.txt").read_text().splitlines()
+    assert len(commands) == 2 and commands[1] == f"python -m zoo.train --resume {run_folder}"
+
+    again = run_zoo("train", "--resume", str(run_folder))
+    assert again.returncode == 2 and "already finished" in again.stderr
+
+
+def test_optimize_continues_the_study(tmp_path: Path):
+    command = [
+        "--algo", "fdmarl", "--env", ENV_ID, "-n", "128", "-f", str(tmp_path), *TINY, "--optimize", "--n-trials", "2",
+        "--n-evaluations", "2", "--eval-episodes", "2", "--sampler", "random", "--pruner", "none",
+    ]  # fmt: skip
+    for n_trials in (2, 4):
+        check_ok(run_zoo("train", *command))
+        report = pd.read_csv(tmp_path / "fdmarl" / f"report_fdmarl_{ENV_ID}.csv")
+        assert len(report) == n_trials and (report["state"] == "COMPLETE").all()
+    assert report["number"].tolist() == [0, 1, 2, 3]
+    assert report["value"].notna().all() and (report["value"] > -32 * 2 * 11).all()  # above the worst possible team return
+    assert set(report["params_comm_dim"]) <= {2, 4, 8, 16, 18}
+    assert ((report["params_influence_coef"] >= 1e-3) & (report["params_influence_coef"] <= 1.0)).all()
+    assert report["params_learning_rate"].nunique() == 4  # the continued study did not repeat the first samples
+
+    study = optuna.load_study(study_name=f"fdmarl_{ENV_ID}", storage=f"sqlite:///{tmp_path / 'fdmarl' / 'optuna.db'}")
+    assert len(study.trials) == 4
+    best_file = tmp_path / "fdmarl" / f"best_fdmarl_{ENV_ID}.yml"
+    best = load_hyperparams("fdmarl", ENV_ID, conf_file=str(best_file))  # ready to paste: it validates as an entry
+    assert best["comm_dim"] == study.best_params["comm_dim"]
+    assert best["influence_coef"] == pytest.approx(study.best_params["influence_coef"])
+    assert best["n_envs"] == 2 and best["policy_kwargs"] == {"net_arch": [16]}
+
+
+def test_optimize_journal_storage(tmp_path: Path):
+    journal = tmp_path / "study.log"
+    command = [
+        "--algo", "ia2c", "--env", ENV_ID, "-n", "64", "-f", str(tmp_path), *TINY, "--optimize", "--n-trials", "1",
+        "--n-evaluations", "1", "--eval-episodes", "1", "--storage", str(journal), "--study-name", "shared",
+    ]  # fmt: skip
+    check_ok(run_zoo("train", *command))
+    check_ok(run_zoo("train", *command))
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
+    study = optuna.load_study(study_name="shared", storage=storage)
+    assert len(study.trials) == 2 and "comm_dim" not in study.trials[0].params
+    assert len(pd.read_csv(tmp_path / "ia2c" / "report_shared.csv")) == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--env", "grid_meet_8x8"], "Did you mean 'grid_meet-8x8'"),
+        (["--env", ENV_ID, "-params", "n_steps:-3"], "n_steps must be an integer >= 1, got -3"),
+        (["--env", ENV_ID, "-params", "learning_rate:fast"], "learning_rate must be a number > 0.0 or a schedule"),
+        (["--env", ENV_ID, "-params", "n_stepz:8"], "unknown key 'n_stepz' for fdmarl (did you mean 'n_steps'?)"),
+        (["--env", ENV_ID, "-params", "n_steps"], "expects key:value pairs"),
+        (["--env", ENV_ID, "--env-kwargs", "sizee:8"], "unexpected keyword argument 'sizee'"),
+    ],
+)
+def test_user_errors_are_one_line(tmp_path: Path, args: list[str], expected: str):
+    result = run_zoo("train", "--algo", "fdmarl", "-n", "64", "-f", str(tmp_path), *args)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert expected in result.stderr
+    assert not (tmp_path / "fdmarl").exists()
+
+
+def test_bad_yaml_key_names_the_allowed_keys(tmp_path: Path):
+    conf = tmp_path / "bad.yml"
+    conf.write_text(f"{ENV_ID}:\n  n_timesteps: 64\n  comm_dim: 4\n  influence_coeff: 0.1\n")
+    result = run_zoo("train", "--algo", "fdmarl", "--env", ENV_ID, "-conf", str(conf), "-f", str(tmp_path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert "unknown key 'influence_coeff'" in line and "did you mean 'influence_coef'" in line
+    assert "allowed: " in line and "comm_dim" in line and "n_steps" in line
+    ia2c = run_zoo("train", "--algo", "ia2c", "--env", ENV_ID, "-params", "comm_dim:4", "-f", str(tmp_path))
+    assert ia2c.returncode == 2 and "unknown key 'comm_dim' for ia2c" in ia2c.stderr
+
+
+def test_tensorboard_option(tmp_path: Path):
+    tensorboard = tmp_path / "tb"
+    result = run_zoo(
+        "train", "--algo", "ia2c", "--env", ENV_ID, "-n", "32", "-f", str(tmp_path), *TINY, "-tb", str(tensorboard)
+    )
+    if importlib.util.find_spec("tensorboard") is None:
+        assert result.returncode == 2 and "needs the tensorboard package" in result.stderr and "Traceback" not in result.stderr
+        return
+    check_ok(result)
+    for name in ("team", "alpha", "beta"):
+        assert list((tensorboard / ENV_ID / "ia2c_1" / name).glob("events.out.tfevents.*"))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_yaml_covers_every_env(algo: str):
+    content = yaml.safe_load(Path(hyperparams_file(algo)).read_text())
+    assert set(registered_ids()) | {"default"} <= set(content)
+    for env_id in content:
+        arguments = team_arguments(load_hyperparams(algo, env_id), algo)
+        assert arguments.n_timesteps >= 100_000
+        assert arguments.team_kwargs["comm_dim"] == (0 if algo == "ia2c" else content[env_id]["comm_dim"])
+        assert arguments.team_kwargs["influence_coef"] == (0.1 if algo == "fdmarl" else 0.0)
+    grid = load_hyperparams(algo, ENV_ID)
+    assert (grid["n_envs"], grid["n_steps"], grid["learning_rate"], grid["ent_coef"]) == (16, 8, 7e-4, 0.01)
+
+
+def test_values_and_schedules(tmp_path: Path):
+    assert parse_value("1e-3") == 0.001 and parse_value("[64, 64]") == [64, 64] and parse_value("true") is True
+    hyperparams = load_hyperparams("fdmarl", "traffic_junction-easy", overrides={"influence_coef": "lin_0.5"})
+    kwargs = team_arguments(hyperparams, "fdmarl").team_kwargs
+    assert kwargs["agent_kwargs"]["learning_rate"](1.0) == pytest.approx(7e-4)
+    assert kwargs["agent_kwargs"]["learning_rate"](0.5) == pytest.approx(3.5e-4)
+    assert kwargs["influence_coef"](0.25) == pytest.approx(0.125)
+    with pytest.raises(ZooError, match="influence_coef must be a number > 0.0"):
+        load_hyperparams("fdmarl", ENV_ID, overrides={"influence_coef": 0})
+    conf = tmp_path / "no_default.yml"
+    conf.write_text(f"{ENV_ID}:\n  n_timesteps: 64\n")
+    with pytest.raises(ZooError, match="no entry for 'x' and no 'default' entry"):
+        load_hyperparams("fdmarl", "x", conf_file=str(conf))

@@ -1,0 +1,156 @@
+"""
+Load a team trained by ``zoo.train``, evaluate it and optionally record an episode as a GIF.
+
+Example::
+
+    python -m zoo.enjoy --algo fdmarl --env grid_meet-8x8 -f logs --exp-id 0 --n-episodes 20 --render-gif meet.gif
+"""
+
+import json
+import os
+import sys
+
+import numpy as np
+import torch as th
+import yaml
+from PIL import Image
+
+from sb3_fdmarl import FDMARL, evaluate_team
+from zoo.callbacks import latest_checkpoint
+from zoo.envs import make_env_fn
+from zoo.exp_manager import BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, EVAL_SEED_OFFSET, TEAM_FOLDER
+from zoo.hyperparams import ALGOS
+from zoo.utils import ArgumentParser, StoreDict, ZooError, get_latest_run_id
+
+
+def parse_args(argv: list[str] | None = None):
+    """Command-line arguments of ``python -m zoo.enjoy``."""
+    parser = ArgumentParser(prog="python -m zoo.enjoy", description=__doc__.splitlines()[1])
+    parser.add_argument("--algo", choices=ALGOS, required=True)
+    parser.add_argument("--env", required=True, help="environment id of sb3_fdmarl.envs.registry")
+    parser.add_argument("-f", "--log-folder", default="logs", help="log folder given to zoo.train")
+    parser.add_argument("--exp-id", type=int, default=0, help="run N of logs/<algo>/<env>_<N> (0: the latest)")
+    parser.add_argument("--n-episodes", type=int, default=10, help="evaluation episodes")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the first episode (default: the run's eval seed)")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions and messages instead of using the modes")
+    parser.add_argument("--load-best", action="store_true", help="load best_team/ instead of team/")
+    parser.add_argument("--load-checkpoint", type=int, metavar="STEPS", help="load checkpoints/team_<STEPS>_steps/")
+    parser.add_argument("--load-last-checkpoint", action="store_true", help="load the newest checkpoint")
+    parser.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, help="override the run's env kwargs: k:v ...")
+    parser.add_argument("--render-gif", default=None, metavar="PATH", help="record one episode (rgb_array) as a GIF")
+    parser.add_argument("--fps", type=int, default=5, help="frames per second of the GIF")
+    parser.add_argument("--json", default=None, metavar="PATH", help="write the evaluation summary as JSON")
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args(argv)
+    if args.n_episodes < 1:
+        parser.error("--n-episodes must be >= 1")
+    if sum([args.load_best, args.load_checkpoint is not None, args.load_last_checkpoint]) > 1:
+        parser.error("use at most one of --load-best, --load-checkpoint, --load-last-checkpoint")
+    return args
+
+
+def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int) -> str:
+    """``<log_folder>/<algo>/<env>_<exp_id>`` (the latest run when ``exp_id`` is 0)."""
+    log_path = os.path.join(log_folder, algo)
+    if exp_id == 0:
+        exp_id = get_latest_run_id(log_path, env_id)
+        if exp_id == 0:
+            raise ZooError(f"no run of {algo} on {env_id} in {log_path}")
+    run_folder = os.path.join(log_path, f"{env_id}_{exp_id}")
+    if not os.path.isdir(run_folder):
+        raise ZooError(f"{run_folder} does not exist")
+    return run_folder
+
+
+def read_yaml(path: str) -> dict:
+    """A saved ``config.yml`` / ``args.yml``."""
+    try:
+        with open(path) as file:
+            return yaml.safe_load(file)
+    except OSError as error:
+        raise ZooError(f"cannot read {path}: {error.strerror}") from None
+
+
+def team_folder(run_folder: str, args) -> str:
+    """The team folder of the run that the ``--load-*`` options select."""
+    if args.load_best:
+        folder = os.path.join(run_folder, BEST_TEAM_FOLDER)
+    elif args.load_checkpoint is not None:
+        folder = os.path.join(run_folder, CHECKPOINT_FOLDER, f"team_{args.load_checkpoint}_steps")
+    elif args.load_last_checkpoint:
+        checkpoint = latest_checkpoint(os.path.join(run_folder, CHECKPOINT_FOLDER))
+        if checkpoint is None:
+            raise ZooError(f"{run_folder} has no checkpoint")
+        folder = checkpoint[1]
+    else:
+        folder = os.path.join(run_folder, TEAM_FOLDER)
+    if not os.path.isfile(os.path.join(folder, "manifest.json")):
+        raise ZooError(f"no saved team in {folder}")
+    return folder
+
+
+def record_episode(team: FDMARL, env, seed: int, deterministic: bool) -> list[np.ndarray]:
+    """Frames (``env.render()`` in ``rgb_array`` mode) of one episode, the reset frame first."""
+    observations, infos = env.reset(seed=seed)
+    frames = [env.render()]
+    inbox = None
+    episode_start = True
+    while env.agents:
+        acting = {a: observations[a] for a in env.agents if a in observations and infos.get(a, {}).get("alive", True)}
+        actions, inbox = team.predict(acting, inbox, deterministic=deterministic, episode_start=episode_start)
+        for agent_id in env.agents:
+            actions.setdefault(agent_id, env.action_space(agent_id).sample())
+        observations, _, _, _, infos = env.step(actions)
+        frames.append(env.render())
+        episode_start = False
+    env.close()
+    return frames
+
+
+def save_gif(frames: list[np.ndarray], path: str, fps: int) -> None:
+    """Write ``frames`` (H x W x 3 uint8 arrays) as a looping GIF with Pillow."""
+    images = [Image.fromarray(np.asarray(frame, dtype=np.uint8)) for frame in frames]
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=max(1000 // fps, 1), loop=0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m zoo.enjoy``; user errors are printed on one line and give exit code 2."""
+    args = parse_args(argv)
+    th.set_num_threads(1)
+    try:
+        run_folder = find_run_folder(args.log_folder, args.algo, args.env, args.exp_id)
+        hyperparams = read_yaml(os.path.join(run_folder, args.env, "config.yml"))
+        train_seed = read_yaml(os.path.join(run_folder, args.env, "args.yml"))["seed"]
+        env_kwargs = {**hyperparams.get("env_kwargs", {}), **args.env_kwargs}
+        env_fn = make_env_fn(args.env, env_kwargs)
+        folder = team_folder(run_folder, args)
+        try:
+            team = FDMARL.load(folder, env_fn, n_envs=1, device=args.device)
+        except ValueError as error:
+            raise ZooError(f"cannot load {folder}: {error}") from None
+        seed = train_seed + EVAL_SEED_OFFSET if args.seed is None else args.seed
+        results = evaluate_team(team, env_fn, n_episodes=args.n_episodes, deterministic=not args.stochastic, seed=seed)
+        if args.render_gif is not None:
+            render_env = make_env_fn(args.env, env_kwargs, render_mode="rgb_array")()
+            save_gif(record_episode(team, render_env, seed, not args.stochastic), args.render_gif, args.fps)
+    except ZooError as error:
+        print(f"python -m zoo.enjoy: error: {error}", file=sys.stderr)
+        return 2
+    returns = results["episode_return"]
+    print(f"Team {folder} ({team.num_timesteps} steps) on {args.env}, {results['n_episodes']} episodes")
+    print(f"team return: {returns['mean']:.2f} +/- {returns['std']:.2f}")
+    for agent_id, agent_returns in results["agent_returns"].items():
+        print(f"  {agent_id} return: {agent_returns['mean']:.2f} +/- {agent_returns['std']:.2f}")
+    for name, summary in results["metrics"].items():
+        print(f"{name}: {summary['mean']:.4f} +/- {summary['std']:.4f} ({summary['n']} episodes)")
+    if args.json is not None:
+        with open(args.json, "w") as file:
+            json.dump({"team": folder, "num_timesteps": team.num_timesteps, "seed": seed, **results}, file, indent=2)
+    if args.render_gif is not None:
+        print(f"GIF written to {args.render_gif}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

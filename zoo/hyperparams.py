@@ -1,0 +1,287 @@
+"""
+Hyperparameters: load ``hyperparams/<algo>.yml``, validate every key and value, and turn an entry into FDMARL arguments.
+
+A YAML file is keyed by env id, with a ``default`` entry used for ids it does not list (rl-zoo semantics: the
+env's entry replaces ``default``, it is not merged). Values are kept raw (``"lin_7e-4"``, ``!!float 1e6``) until
+:func:`team_arguments` converts them, so that configs can be written back as YAML.
+"""
+
+import difflib
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+from stable_baselines3.common.torch_layers import CombinedExtractor
+from torch import nn
+
+from sb3_fdmarl.torch_layers import SmallCnnExtractor
+from sb3_fdmarl.window_lstm import WindowedLstmExtractor
+from zoo.utils import ZooError, linear_schedule
+
+ALGOS = ("fdmarl", "fdmarl_noinf", "ia2c")
+HYPERPARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "hyperparams")
+DEFAULT_ENTRY = "default"
+POLICIES = ("MlpCommPolicy", "LstmCommPolicy")
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
+FEATURES_EXTRACTORS: dict[str, type[nn.Module]] = {
+    "CombinedExtractor": CombinedExtractor,
+    "SmallCnnExtractor": SmallCnnExtractor,
+    "WindowedLstmExtractor": WindowedLstmExtractor,
+}
+
+Check = Callable[[Any], str | None]  # returns what the value must be, or None when it is valid
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _integer(minimum: int) -> Check:
+    def check(value: Any) -> str | None:
+        valid = isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+        return None if valid else f"an integer >= {minimum}"
+
+    return check
+
+
+def _bounds(low: float | None, high: float | None, low_open: bool) -> str:
+    parts = ([f"{'>' if low_open else '>='} {low}"] if low is not None else []) + ([f"<= {high}"] if high is not None else [])
+    return " ".join(["a number", " and ".join(parts)]).strip()
+
+
+def _in_bounds(value: Any, low: float | None, high: float | None, low_open: bool) -> bool:
+    if not _number(value):
+        return False
+    above = low is None or value > low or (value == low and not low_open)
+    return above and (high is None or value <= high)
+
+
+def _float(low: float | None = None, high: float | None = None, low_open: bool = False) -> Check:
+    def check(value: Any) -> str | None:
+        return None if _in_bounds(value, low, high, low_open) else _bounds(low, high, low_open)
+
+    return check
+
+
+def _float_or_schedule(low: float, low_open: bool) -> Check:
+    expected = f"{_bounds(low, None, low_open)} or a schedule 'lin_<number>'"
+
+    def check(value: Any) -> str | None:
+        if isinstance(value, str) and value.startswith("lin_"):
+            try:
+                value = float(value[len("lin_") :])
+            except ValueError:
+                return expected
+        return None if _in_bounds(value, low, None, low_open) else expected
+
+    return check
+
+
+def _choice(choices: tuple[str, ...]) -> Check:
+    return lambda value: None if value in choices else f"one of {', '.join(choices)}"
+
+
+def _boolean(value: Any) -> str | None:
+    return None if isinstance(value, bool) else "true or false"
+
+
+def _mapping(value: Any) -> str | None:
+    return None if isinstance(value, dict) and all(isinstance(key, str) for key in value) else "a mapping of names to values"
+
+
+def _timesteps(value: Any) -> str | None:
+    return None if _number(value) and value >= 1 and float(value).is_integer() else "a whole number >= 1 (e.g. !!float 1e6)"
+
+
+TEAM_KEYS: dict[str, Check] = {
+    "n_timesteps": _timesteps,
+    "policy": _choice(POLICIES),
+    "n_envs": _integer(1),
+    "policy_kwargs": _mapping,
+    "env_kwargs": _mapping,
+}
+CHANNEL_KEYS: dict[str, Check] = {"comm_dim": _integer(1)}
+INFLUENCE_KEYS: dict[str, Check] = {"influence_coef": _float_or_schedule(0.0, low_open=True)}
+AGENT_KEYS: dict[str, Check] = {
+    "n_steps": _integer(1),
+    "learning_rate": _float_or_schedule(0.0, low_open=True),
+    "gamma": _float(0.0, 1.0),
+    "gae_lambda": _float(0.0, 1.0),
+    "ent_coef": _float(0.0),
+    "vf_coef": _float(0.0),
+    "max_grad_norm": _float(0.0, low_open=True),
+    "use_rms_prop": _boolean,
+    "rms_prop_eps": _float(0.0, low_open=True),
+    "normalize_advantage": _boolean,
+}
+COMM_AGENT_KEYS: dict[str, Check] = {
+    "r_env_weight": _float(),
+    "comm_coef": _float(0.0),
+    "comm_ent_coef": _float(0.0),
+    "comm_vf_coef": _float(0.0),
+    "n_counterfactuals": _integer(1),
+    "n_kl_samples": _integer(1),
+    "influence_clip": _float(0.0, low_open=True),
+    "kl_estimator": _choice(("mc", "moment")),
+    "moc_gradient_steps": _integer(1),
+}
+
+
+def allowed_keys(algo: str) -> dict[str, Check]:
+    """
+    Keys a hyperparameter entry of ``algo`` may hold, with their checks.
+
+    ``ia2c`` has no channel (no ``comm_dim`` and no comm keys); ``fdmarl_noinf`` has a channel but no
+    ``influence_coef`` (it is 0 by definition).
+    """
+    if algo not in ALGOS:
+        raise ZooError(f"unknown algo {algo!r}; allowed: {', '.join(ALGOS)}")
+    keys = {**TEAM_KEYS, **AGENT_KEYS}
+    if algo != "ia2c":
+        keys.update({**CHANNEL_KEYS, **COMM_AGENT_KEYS})
+    if algo == "fdmarl":
+        keys.update(INFLUENCE_KEYS)
+    return keys
+
+
+def validate(hyperparams: dict[str, Any], algo: str, source: str) -> None:
+    """
+    Check every key and value of one entry.
+
+    Parameters
+    ----------
+    hyperparams
+        The entry (raw YAML values).
+    algo
+        One of :data:`ALGOS`.
+    source
+        Where the entry comes from, for the error message (``"hyperparams/fdmarl.yml [grid_meet-8x8]"``).
+
+    Raises
+    ------
+    ZooError
+        On an unknown key (naming the allowed ones) or a bad value.
+    """
+    allowed = allowed_keys(algo)
+    for key, value in hyperparams.items():
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ZooError(f"{source}: unknown key {key!r} for {algo}{hint}; allowed: {', '.join(sorted(allowed))}")
+        expected = allowed[key](value)
+        if expected is not None:
+            raise ZooError(f"{source}: {key} must be {expected}, got {value!r}")
+
+
+def hyperparams_file(algo: str) -> str:
+    """Path of the default YAML file of ``algo``."""
+    return os.path.join(HYPERPARAMS_DIR, f"{algo}.yml")
+
+
+def load_hyperparams(
+    algo: str, env_id: str, conf_file: str | None = None, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """
+    The validated hyperparameters of ``algo`` on ``env_id``: the env's YAML entry (or ``default``) plus ``overrides``.
+
+    Parameters
+    ----------
+    algo
+        One of :data:`ALGOS`.
+    env_id
+        Env id, the key looked up in the YAML file.
+    conf_file
+        YAML file to read instead of ``hyperparams/<algo>.yml``.
+    overrides
+        ``-params`` values; they replace the entry's (a ``policy_kwargs`` or ``env_kwargs`` override is merged key by key).
+
+    Returns
+    -------
+    dict
+        Raw values, sorted by key.
+    """
+    path = conf_file or hyperparams_file(algo)
+    try:
+        with open(path) as file:
+            content = yaml.safe_load(file)
+    except OSError as error:
+        raise ZooError(f"cannot read hyperparameters file {path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise ZooError(f"{path} is not valid YAML: {str(error).splitlines()[0]}") from None
+    if not isinstance(content, dict):
+        raise ZooError(f"{path} must map env ids to hyperparameter entries")
+    key = env_id if env_id in content else DEFAULT_ENTRY
+    if key not in content:
+        raise ZooError(f"{path} has no entry for {env_id!r} and no {DEFAULT_ENTRY!r} entry")
+    entry = content[key] or {}
+    if not isinstance(entry, dict):
+        raise ZooError(f"{path} [{key}] must be a mapping of hyperparameters, got {entry!r}")
+    validate(entry, algo, f"{os.path.relpath(path)} [{key}]")
+    hyperparams = dict(entry)
+    if overrides:
+        validate(overrides, algo, "-params")
+        for name, value in overrides.items():
+            if name in ("policy_kwargs", "env_kwargs"):
+                hyperparams[name] = {**hyperparams.get(name, {}), **value}
+            else:
+                hyperparams[name] = value
+    return dict(sorted(hyperparams.items()))
+
+
+def to_value(value: Any) -> Any:
+    """A raw number or ``lin_<x>`` string as a float or an SB3 schedule."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        return linear_schedule(float(value[len("lin_") :]))
+    return float(value)
+
+
+def policy_kwargs_value(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    ``policy_kwargs`` with ``activation_fn`` (``tanh``, ``relu``, ``elu``, ``leaky_relu``) and
+    ``features_extractor_class`` (``CombinedExtractor``, ``SmallCnnExtractor``, ``WindowedLstmExtractor``) given by name.
+    """
+    converted = dict(policy_kwargs)
+    for key, choices in (("activation_fn", ACTIVATIONS), ("features_extractor_class", FEATURES_EXTRACTORS)):
+        if isinstance(converted.get(key), str):
+            name = converted[key]
+            if name not in choices:
+                raise ZooError(f"policy_kwargs: {key} must be one of {', '.join(choices)}, got {name!r}")
+            converted[key] = choices[name]
+    return converted
+
+
+@dataclass
+class TeamArguments:
+    """An entry turned into what building and training a team needs."""
+
+    n_timesteps: int
+    env_kwargs: dict[str, Any]
+    team_kwargs: dict[str, Any]
+
+
+def team_arguments(hyperparams: dict[str, Any], algo: str) -> TeamArguments:
+    """
+    Convert a validated entry into ``FDMARL`` keyword arguments (``agent_kwargs`` gathered), the budget and the env kwargs.
+
+    ``fdmarl_noinf`` gets ``influence_coef=0`` and ``ia2c`` gets ``comm_dim=0``.
+    """
+    if "n_timesteps" not in hyperparams:
+        raise ZooError(f"no n_timesteps for {algo}: set it in the YAML entry or pass -n")
+    agent_kwargs = {}
+    for key in (*AGENT_KEYS, *COMM_AGENT_KEYS):
+        if key in hyperparams:
+            value = hyperparams[key]
+            agent_kwargs[key] = to_value(value) if key == "learning_rate" else value
+    comm_dim = hyperparams.get("comm_dim", 8) if algo != "ia2c" else 0
+    influence_coef = to_value(hyperparams.get("influence_coef", 0.1)) if algo == "fdmarl" else 0.0
+    team_kwargs = {
+        "policy": hyperparams.get("policy", POLICIES[0]),
+        "n_envs": hyperparams.get("n_envs", 1),
+        "comm_dim": comm_dim,
+        "influence_coef": influence_coef,
+        "policy_kwargs": policy_kwargs_value(hyperparams.get("policy_kwargs", {})),
+        "agent_kwargs": agent_kwargs,
+    }
+    return TeamArguments(int(hyperparams["n_timesteps"]), dict(hyperparams.get("env_kwargs", {})), team_kwargs)
