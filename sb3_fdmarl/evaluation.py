@@ -39,7 +39,8 @@ def evaluate_team(
     :param seed: seed of the first reset (episode ``i`` is reset with ``seed + i``)
     :param metric_keys: info keys reported as episode metrics
     :return: ``{"episode_return": {"mean", "std", "n"}, "agent_returns": {agent: {...}},
-        "episode_length": {...}, "metrics": {key: {...}}, "n_episodes": n}``
+        "episode_length": {...}, "metrics": {key: {...}}, "n_episodes": n, "episodes": [per episode:
+        {"return", "length", "agent_returns", "metrics"}]}``
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
@@ -48,6 +49,7 @@ def evaluate_team(
     team_returns: list[float] = []
     lengths: list[int] = []
     metrics: dict[str, list[float]] = {}
+    episodes: list[dict[str, Any]] = []
     for episode in range(n_episodes):
         observations, infos = env.reset(seed=None if seed is None else seed + episode)
         returns = dict.fromkeys(team.possible_agents, 0.0)
@@ -70,11 +72,16 @@ def evaluate_team(
             agent_returns[agent_id].append(value)
         team_returns.append(sum(returns.values()))
         lengths.append(length)
+        episode_metrics = {}
         for key in metric_keys:
             reported = [info[key] for info in last_infos.values() if key in info]
             if reported:
-                name = "success" if key == "is_success" else key
-                metrics.setdefault(name, []).append(float(reported[0]))
+                episode_metrics.setdefault("success" if key == "is_success" else key, float(reported[0]))
+        for name, value in episode_metrics.items():
+            metrics.setdefault(name, []).append(value)
+        episodes.append(
+            {"return": team_returns[-1], "length": length, "agent_returns": dict(returns), "metrics": episode_metrics}
+        )
     env.close()
     return {
         "n_episodes": n_episodes,
@@ -82,4 +89,5 @@ def evaluate_team(
         "agent_returns": {agent_id: _summary(values) for agent_id, values in agent_returns.items()},
         "episode_length": _summary(lengths),
         "metrics": {key: _summary(values) for key, values in metrics.items()},
+        "episodes": episodes,
     }

@@ -17,14 +17,15 @@ class InputWindow:
     """
     The last ``window`` inputs of one agent in each env copy; a new life of the agent empties its window.
 
-    :param shapes: per input key, the shape of one input
-    :param dtypes: per input key, its dtype
+    :param input_space: ``Dict`` space of one input
     :param window: number of inputs kept
     :param n_envs: number of env copies
     """
 
-    def __init__(self, shapes: dict[str, tuple[int, ...]], dtypes: dict[str, np.dtype], window: int, n_envs: int):
-        self.history = {key: np.zeros((n_envs, window, *shape), dtype=dtypes[key]) for key, shape in shapes.items()}
+    def __init__(self, input_space: spaces.Dict, window: int, n_envs: int):
+        self.history = {
+            key: np.zeros((n_envs, window, *space.shape), dtype=space.dtype) for key, space in input_space.spaces.items()
+        }
 
     def push(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
         """Append the newest inputs (after emptying the windows where ``new_life``) and return the windows."""

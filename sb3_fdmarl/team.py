@@ -13,8 +13,10 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.logger import Logger, configure
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
 from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
 from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.vec_env import VecTransposeImage
 
 import sb3_fdmarl
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
@@ -46,10 +48,21 @@ class AgentInputs(NamedTuple):
     inbox_present: np.ndarray | None
 
 
+def channels_last_image(space: spaces.Space) -> bool:
+    """Whether SB3 would transpose this observation space to channels-first (``VecTransposeImage``)."""
+    return is_image_space(space) and not is_image_space_channels_first(space)
+
+
 def agent_input_space(env_space: spaces.Space, n_other_agents: int, comm_dim: int, window: int) -> spaces.Dict:
-    """What one agent sees: its own observation and, with a channel, its inbox (optionally windowed)."""
+    """
+    What one agent sees: its own observation and, with a channel, its inbox (optionally windowed).
+
+    Channels-last images are transposed to channels-first, as SB3's ``VecTransposeImage`` does.
+    """
     if isinstance(env_space, spaces.Dict):
         raise ValueError(f"Dict env observations are not supported yet (got {env_space}); flatten them with a wrapper")
+    if channels_last_image(env_space):
+        env_space = VecTransposeImage.transpose_space(env_space)
     inputs: dict[str, spaces.Space] = {OBS_KEY: env_space}
     if comm_dim > 0:
         inputs[INBOX_KEY] = spaces.Box(-1.0, 1.0, (n_other_agents * comm_dim,), dtype=np.float32)
@@ -129,6 +142,7 @@ class FDMARL:
         if self.comm_dim > 0 and len(self.possible_agents) < 2:
             raise ValueError(f"a message channel needs at least 2 agents, the env has {self.possible_agents}; use comm_dim=0")
         self.router = MessageRouter(self.possible_agents, self.comm_dim, n_envs)
+        self._transpose_image = {a: channels_last_image(self.envs[0].observation_space(a)) for a in self.possible_agents}
         self.num_timesteps = 0
         self.logger: Logger = configure(None, [])
         self.ep_info_buffer: deque[dict[str, float]] = deque(maxlen=100)
@@ -147,13 +161,17 @@ class FDMARL:
             raise ValueError(f"possible_agents must be a non-empty list of unique ids, got {possible_agents}")
         return possible_agents
 
-    def agent_spaces(self, agent_id: str) -> tuple[spaces.Dict, spaces.Space]:
-        """Input space and action space of one agent."""
+    def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
+        """Input space (of ``window`` stacked inputs, default the policy's) and action space of one agent."""
         env = self.envs[0]
-        n_others = len(self.possible_agents) - 1
-        return agent_input_space(env.observation_space(agent_id), n_others, self.comm_dim, self.window), env.action_space(
-            agent_id
-        )
+        window = self.window if window is None else window
+        input_space = agent_input_space(env.observation_space(agent_id), len(self.possible_agents) - 1, self.comm_dim, window)
+        return input_space, env.action_space(agent_id)
+
+    def _agent_observation(self, agent_id: str, observation: Any) -> np.ndarray:
+        """An env observation in the agent's layout (channels-first for images)."""
+        observation = np.asarray(observation)
+        return VecTransposeImage.transpose_image(observation) if self._transpose_image[agent_id] else observation
 
     def _make_agent(self, agent_id: str, index: int) -> CommA2C:
         observation_space, action_space = self.agent_spaces(agent_id)
@@ -196,7 +214,7 @@ class FDMARL:
         self.router.clear(env_index)
         for agent_id in self.possible_agents:
             present = self._is_present(env, agent_id, observations, infos)
-            self._obs[agent_id][env_index] = observations[agent_id] if present else 0
+            self._obs[agent_id][env_index] = self._agent_observation(agent_id, observations[agent_id]) if present else 0
             self._active[agent_id][env_index] = present
             self._episode_starts[agent_id][env_index] = 1.0
             self._episode_return[agent_id][env_index] = 0.0
@@ -206,16 +224,10 @@ class FDMARL:
         self._obs: dict[str, np.ndarray] = {}
         self._windows: dict[str, InputWindow] = {}
         for agent_id in self.possible_agents:
-            obs_space = self.envs[0].observation_space(agent_id)
-            self._obs[agent_id] = np.zeros((self.n_envs, *obs_space.shape), dtype=obs_space.dtype)
+            step_space = self.agent_spaces(agent_id, window=1)[0]
+            self._obs[agent_id] = np.zeros((self.n_envs, *step_space[OBS_KEY].shape), dtype=step_space[OBS_KEY].dtype)
             if self.window > 1:
-                input_space = self.agent_spaces(agent_id)[0]
-                self._windows[agent_id] = InputWindow(
-                    {key: space.shape[1:] for key, space in input_space.spaces.items()},
-                    {key: space.dtype for key, space in input_space.spaces.items()},
-                    self.window,
-                    self.n_envs,
-                )
+                self._windows[agent_id] = InputWindow(step_space, self.window, self.n_envs)
         self._active = {agent_id: np.zeros(self.n_envs, dtype=bool) for agent_id in self.possible_agents}
         self._episode_starts = {agent_id: np.ones(self.n_envs, dtype=np.float32) for agent_id in self.possible_agents}
         self._episode_return = {agent_id: np.zeros(self.n_envs) for agent_id in self.possible_agents}
@@ -287,7 +299,7 @@ class FDMARL:
                 terminated = bool(terminations.get(agent_id, False))
                 truncated = bool(truncations.get(agent_id, False))
                 if agent_id in observations:
-                    agent_out["next_obs"][env_index] = observations[agent_id]
+                    agent_out["next_obs"][env_index] = self._agent_observation(agent_id, observations[agent_id])
                 if was_active:
                     agent_out["rewards"][env_index] = rewards.get(agent_id, 0.0)
                     agent_out["ended"][env_index] = terminated or truncated or not present
@@ -542,18 +554,12 @@ class FDMARL:
         messages: dict[str, np.ndarray] = {}
         for agent_id, observation in observations.items():
             agent = self.agents[agent_id]
-            inputs: dict[str, np.ndarray] = {OBS_KEY: np.asarray(observation)[None]}
+            inputs: dict[str, np.ndarray] = {OBS_KEY: self._agent_observation(agent_id, observation)[None]}
             if self.comm_dim > 0:
                 inputs[INBOX_KEY] = router.inbox(agent_id)
             if self.window > 1:
                 if agent_id not in self._predict_windows:
-                    space = agent.observation_space
-                    self._predict_windows[agent_id] = InputWindow(
-                        {k: s.shape[1:] for k, s in space.spaces.items()},
-                        {k: s.dtype for k, s in space.spaces.items()},
-                        self.window,
-                        1,
-                    )
+                    self._predict_windows[agent_id] = InputWindow(self.agent_spaces(agent_id, window=1)[0], self.window, 1)
                 inputs = self._predict_windows[agent_id].push(inputs, np.zeros(1))
             action, message = agent.policy.predict_with_message(inputs, deterministic=deterministic)
             actions[agent_id] = self._env_action(agent.action_space, action[0])

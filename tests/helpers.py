@@ -1,8 +1,22 @@
 """Helpers shared by the tests."""
 
 from stable_baselines3.common.callbacks import CallbackList
+from toy_envs import CountingEnv
 
 from sb3_fdmarl import FDMARL
+
+
+def counting_team(n_envs: int = 1, **agent_kwargs) -> FDMARL:
+    """A tiny team on CountingEnv: ``short`` terminates after 2 steps, the others are truncated at 5."""
+    return FDMARL(
+        "MlpCommPolicy",
+        lambda: CountingEnv(max_steps=5, short_life=2),
+        n_envs=n_envs,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8]),
+        agent_kwargs=dict(n_steps=10, **agent_kwargs),
+    )
 
 
 def collect_rollout(team: FDMARL) -> None:

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from helpers import collect_rollout
+from helpers import collect_rollout, counting_team
 from stable_baselines3.common.buffers import RolloutBuffer
-from toy_envs import CountingEnv
 
 from sb3_fdmarl import FDMARL, InfluenceRewardCallback
 from sb3_fdmarl.buffers import CommRolloutBuffer, compute_gae
@@ -107,15 +106,7 @@ def test_influence_schedule_follows_progress():
 
 
 def test_absent_steps_get_no_gradient():
-    team = FDMARL(
-        "MlpCommPolicy",
-        lambda: CountingEnv(max_steps=5, short_life=2),
-        n_envs=2,
-        comm_dim=2,
-        seed=0,
-        policy_kwargs=dict(net_arch=[8]),
-        agent_kwargs=dict(n_steps=10),
-    )
+    team = counting_team(n_envs=2)
     collect_rollout(team)
     agent = team.agents["short"]
     buffer = agent.rollout_buffer

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from helpers import collect_rollout
+from helpers import collect_rollout, counting_team
 from mpe2 import simple_reference_v3, simple_speaker_listener_v4
 from toy_envs import CountingEnv, ReferentialGame
 
@@ -59,15 +59,7 @@ def test_independent_learners_have_no_channel():
 
 
 def test_messages_arrive_one_step_late_and_absent_senders_are_silent():
-    team = FDMARL(
-        "MlpCommPolicy",
-        lambda: CountingEnv(max_steps=5, short_life=2),
-        n_envs=1,
-        comm_dim=2,
-        seed=0,
-        policy_kwargs=dict(net_arch=[8]),
-        agent_kwargs=dict(n_steps=10),
-    )
+    team = counting_team()
     team.learn(10)
     sent_log = _record_posts(team)
     collect_rollout(team)
@@ -105,15 +97,7 @@ def _record_posts(team: FDMARL) -> list[dict[str, np.ndarray]]:
 
 
 def test_early_exit_truncation_bootstrap_and_episode_info():
-    team = FDMARL(
-        "MlpCommPolicy",
-        lambda: CountingEnv(max_steps=5, short_life=2),
-        n_envs=1,
-        comm_dim=2,
-        seed=0,
-        policy_kwargs=dict(net_arch=[8]),
-        agent_kwargs=dict(n_steps=10, gamma=0.9),
-    )
+    team = counting_team(gamma=0.9)
     team.learn(10)
     assert [episode["r"] for episode in team.agents["short"].ep_info_buffer] == [2.0, 2.0]
     assert [episode["l"] for episode in team.agents["long"].ep_info_buffer] == [5, 5]
