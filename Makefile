@@ -24,7 +24,7 @@ lint: $(STAMP)
 	$(PY) -m ruff format --check sb3_fdmarl zoo tests benchmarks
 
 demo: $(STAMP)
-	$(PY) benchmarks/demo.py
+	$(PY) -m zoo.demo
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/grid_meet.py

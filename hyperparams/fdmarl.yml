@@ -27,7 +27,7 @@ grid_meet-8x8:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  influence_coef: 0.1
+  influence_coef: 1.0  # the value benchmarks/grid_meet.py uses
   policy_kwargs:
     net_arch: [64, 64]
   env_kwargs:

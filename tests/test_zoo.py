@@ -86,7 +86,7 @@ def test_train_writes_the_zoo_layout(trained_run: Path):
     for agent_id in ("alpha", "beta"):
         progress = pd.read_csv(trained_run / "agents" / agent_id / "progress.csv")
         np.testing.assert_array_equal(progress["time/total_timesteps"], np.arange(16, 513, 16))
-        assert (progress["comm/influence_coef"] == 0.1).all()
+        assert (progress["comm/influence_coef"] == 1.0).all()  # hyperparams/fdmarl.yml, grid_meet-8x8
         assert (progress["comm/influence_mean"] >= 0).all()
         assert progress["train/value_loss"].notna().sum() == len(progress) - 1  # train/* of a rollout shows in the next dump
 
