@@ -241,9 +241,7 @@ def test_tensorboard_option(tmp_path: Path):
     result = run_zoo(
         "train", "--algo", "ia2c", "--env", ENV_ID, "-n", "32", "-f", str(tmp_path), *TINY, "-tb", str(tensorboard)
     )
-    if importlib.util.find_spec("tensorboard") is None:
-        assert result.returncode == 2 and "needs the tensorboard package" in result.stderr and "Traceback" not in result.stderr
-        return
+    assert importlib.util.find_spec("tensorboard") is not None, "tensorboard is part of the test extras"
     check_ok(result)
     for name in ("team", "alpha", "beta"):
         assert list((tensorboard / ENV_ID / "ia2c_1" / name).glob("events.out.tfevents.*"))
