@@ -648,5 +648,6 @@ class FDMARL:
             except ValueError as error:
                 raise ValueError(f"cannot load agent {agent_id!r} onto this env: {error}") from error
         team._check_agents()
+        team.influence_coef = team.agents[team.possible_agents[0]].influence_coef  # each agent keeps its own settings
         team.num_timesteps = manifest["num_timesteps"]
         return team

@@ -10,6 +10,8 @@ from toy_envs import CountingEnv, ReferentialGame
 
 from sb3_fdmarl import FDMARL, CommA2C, evaluate_team
 from sb3_fdmarl.envs import grid_meet_v0
+from sb3_fdmarl.envs.registry import make
+from sb3_fdmarl.torch_layers import SmallCnnExtractor
 
 TINY = dict(policy_kwargs=dict(net_arch=[16]), agent_kwargs=dict(n_steps=5))
 
@@ -147,6 +149,7 @@ def test_save_load_round_trip(tmp_path):
     assert sorted(p.name for p in (tmp_path / "team").iterdir()) == ["listener_0.zip", "manifest.json", "speaker_0.zip"]
     loaded = FDMARL.load(tmp_path / "team", speaker_listener_env)
     assert loaded.num_timesteps == team.num_timesteps and loaded.comm_dim == 3
+    assert loaded.influence_coef == team.influence_coef == 0.1
     rng = np.random.default_rng(0)
     for _ in range(5):
         observations = {
@@ -239,3 +242,22 @@ def test_a_channel_needs_partners():
 
     with pytest.raises(ValueError, match="needs at least 2 agents"):
         FDMARL("MlpCommPolicy", Solo, comm_dim=2)
+
+
+def test_image_observations_reach_the_agents_channels_first():
+    env_fn = lambda: make("cleanup", n_agents=2, max_cycles=10)  # noqa: E731
+    team = FDMARL(
+        "MlpCommPolicy",
+        env_fn,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(features_extractor_class=SmallCnnExtractor, net_arch=[]),
+        agent_kwargs=dict(n_steps=4),
+    )
+    agent_id = team.possible_agents[0]
+    assert team.agents[agent_id].observation_space["obs"].shape == (3, 15, 15)
+    team.learn(4)
+    env = env_fn()
+    observations, _ = env.reset(seed=0)  # the team's first env copy was reset with the same seed
+    first_input = team.agents[agent_id].rollout_buffer.observations["obs"][0]
+    np.testing.assert_array_equal(first_input, np.transpose(observations[agent_id], (2, 0, 1)))
