@@ -25,6 +25,14 @@ class CommRolloutBufferSamples(NamedTuple):
     active: th.Tensor
 
 
+class StepsWithFinal(NamedTuple):
+    """Stored per-step arrays followed by the entry of the step after the rollout: ``(n_steps + 1, n_envs, ...)``."""
+
+    observations: dict[str, np.ndarray]
+    episode_starts: np.ndarray
+    inbox_present: np.ndarray
+
+
 def compute_gae(
     rewards: np.ndarray,
     values: np.ndarray,
@@ -148,6 +156,17 @@ class CommRolloutBuffer(DictRolloutBuffer):
         self.final_observations = {key: np.array(value) for key, value in obs.items()}
         if inbox_present is not None:
             self.final_inbox_present = np.array(inbox_present, dtype=np.float32)
+
+    def with_final(self) -> StepsWithFinal:
+        """Inputs, episode starts and inbox flags including those that follow the last stored step."""
+        assert self.final_observations is not None, "set_final_observation() must be called first"
+        return StepsWithFinal(
+            observations={
+                key: np.concatenate([obs, self.final_observations[key][None]]) for key, obs in self.observations.items()
+            },
+            episode_starts=np.concatenate([self.episode_starts, self.last_dones[None]]),
+            inbox_present=np.concatenate([self.inbox_present, self.final_inbox_present[None]]),
+        )
 
     def compute_returns_and_advantage(  # type: ignore[override]
         self, last_values: th.Tensor, dones: np.ndarray, last_comm_values: th.Tensor | None = None

@@ -84,9 +84,17 @@ class CommA2C(A2C):
             raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
         if kl_estimator not in KL_ESTIMATORS:
             raise ValueError(f"unknown kl_estimator {kl_estimator!r}; allowed: {KL_ESTIMATORS}")
-        for name, value in (("n_counterfactuals", n_counterfactuals), ("n_kl_samples", n_kl_samples)):
-            if value < 1:
-                raise ValueError(f"{name} must be >= 1, got {value}")
+        for name, value, minimum in (
+            ("n_counterfactuals", n_counterfactuals, 1),
+            ("n_kl_samples", n_kl_samples, 1),
+            ("moc_gradient_steps", moc_gradient_steps, 0),
+        ):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        if not influence_clip > 0:
+            raise ValueError(f"influence_clip must be > 0, got {influence_clip!r}")
+        if kwargs.get("use_sde"):
+            raise ValueError("use_sde=True is not supported by CommA2C (the team trainer does not resample gSDE noise)")
         self.comm_dim = int(comm_dim)
         self.influence_coef = influence_coef
         self.r_env_weight = r_env_weight
@@ -133,16 +141,6 @@ class CommA2C(A2C):
     def _buffer_tensor(self, array: np.ndarray) -> th.Tensor:
         return th.as_tensor(_flatten_steps(array), device=self.device)
 
-    def _observations_with_final(self) -> dict[str, np.ndarray]:
-        """Stored inputs followed by the inputs after the last step: ``(n_steps + 1, n_envs, ...)``."""
-        buffer = self.rollout_buffer
-        assert buffer.final_observations is not None, "set_final_observation() must be called before influence/MOC use"
-        return {key: np.concatenate([obs, buffer.final_observations[key][None]]) for key, obs in buffer.observations.items()}
-
-    def _episode_starts_with_final(self) -> np.ndarray:
-        buffer = self.rollout_buffer
-        return np.concatenate([buffer.episode_starts, buffer.last_dones[None]])
-
     def _moc_features(self, observations: dict[str, np.ndarray]) -> th.Tensor:
         obs_tensor = obs_as_tensor({key: _flatten_steps(value) for key, value in observations.items()}, self.device)
         return self.policy.moc_features(obs_tensor)
@@ -151,16 +149,17 @@ class CommA2C(A2C):
         """
         Influence reward of every stored step, ``(n_steps, n_envs)``, from this agent's MOC (no gradient).
 
-        Step ``t`` gets 0 where the agent was absent or the episode ended at ``t`` (nobody can answer).
+        Step ``t`` gets 0 where the agent was absent or its life ended at ``t`` (it cannot hear the answers).
+        The partners counted are those that answer at ``t+1`` (their message is in the inbox at ``t+2``); for the
+        last step of the rollout, whose ``t+2`` is not known yet, those that were present at ``t``.
         """
         buffer = self.rollout_buffer
         if self.policy.moc is None:
             return np.zeros_like(buffer.rewards)
         n_steps, n_envs = buffer.rewards.shape
-        observations = self._observations_with_final()
-        episode_starts = self._episode_starts_with_final()
-        present = np.concatenate([buffer.inbox_present, buffer.final_inbox_present[None]])
+        observations, episode_starts, present = buffer.with_final()
         valid = buffer.active * (1.0 - episode_starts[1:])
+        receivers = np.concatenate([present[2:], present[-1:]])
         with th.no_grad():
             next_features = self._moc_features({key: value[1:] for key, value in observations.items()})
             current_obs = obs_as_tensor({key: _flatten_steps(value[:-1]) for key, value in observations.items()}, self.device)
@@ -174,7 +173,7 @@ class CommA2C(A2C):
                 next_features,
                 th.tanh(self._buffer_tensor(buffer.messages)),
                 counterfactuals,
-                self._buffer_tensor(present[1:]),
+                self._buffer_tensor(receivers),
                 estimator=self.kl_estimator,
                 n_kl_samples=self.n_kl_samples,
                 clip=self.influence_clip,
@@ -188,12 +187,10 @@ class CommA2C(A2C):
         :return: the last MOC loss, or ``None`` when no transition of this rollout is usable
         """
         buffer = self.rollout_buffer
-        if self.policy.moc is None or buffer.buffer_size < 2:
+        if self.policy.moc is None or buffer.buffer_size < 2 or self.moc_gradient_steps == 0:
             return None
         assert self.policy.moc_optimizer is not None
-        observations = self._observations_with_final()
-        episode_starts = self._episode_starts_with_final()
-        present = np.concatenate([buffer.inbox_present, buffer.final_inbox_present[None]])
+        observations, episode_starts, present = buffer.with_final()
         continues = (1.0 - episode_starts[1:-1]) * (1.0 - episode_starts[2:])
         pair_mask = present[2:] * (buffer.active[:-1] * continues)[..., None]
         if pair_mask.sum() == 0:
@@ -212,6 +209,12 @@ class CommA2C(A2C):
             self.policy.moc_optimizer.step()
         return loss.item()
 
+    def collect_rollouts(self, *args: Any, **kwargs: Any) -> bool:
+        raise RuntimeError(
+            "a CommA2C agent does not collect its own rollouts: train it inside a team, "
+            "FDMARL(policy, env_fn, ...).learn(...), which steps the shared PettingZoo env"
+        )
+
     def compute_loss(self, data: CommRolloutBufferSamples) -> tuple[th.Tensor, dict[str, float]]:
         """
         Masked A2C loss of both heads on one batch; steps with ``active == 0`` contribute nothing.
@@ -227,7 +230,7 @@ class CommA2C(A2C):
         )
         mask = data.active
         advantages = data.advantages
-        if self.normalize_advantage:
+        if self.normalize_advantage and mask.sum() > 1:
             advantages = (advantages - _masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
         policy_loss = -_masked_mean(advantages * log_prob, mask)
         value_loss = _masked_mean((data.returns - values.flatten()) ** 2, mask)
@@ -259,8 +262,9 @@ class CommA2C(A2C):
         self._update_learning_rate(self.policy.optimizer)
         moc_loss = self._train_moc()
         buffer = self.rollout_buffer
-        explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
-        comm_explained_var = explained_variance(buffer.comm_values.flatten(), buffer.comm_returns.flatten())
+        active = buffer.active > 0
+        explained_var = explained_variance(buffer.values[active], buffer.returns[active])
+        comm_explained_var = explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
         for data in buffer.get(batch_size=None):
             loss, terms = self.compute_loss(data)
             if data.active.sum() > 0:
@@ -274,6 +278,8 @@ class CommA2C(A2C):
         self.logger.record("train/explained_variance", explained_var)
         for name, value in terms.items():
             self.logger.record(f"train/{name}", value)
+        if hasattr(self.policy, "log_std"):
+            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         if self.comm_dim > 0:
             self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())

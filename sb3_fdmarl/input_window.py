@@ -35,6 +35,11 @@ class InputWindow:
             history[:, -1] = inputs[key]
         return {key: history.copy() for key, history in self.history.items()}
 
-    def peek(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The windows that ``push(inputs)`` would give, without changing the state."""
-        return {key: np.concatenate([history[:, 1:], inputs[key][:, None]], axis=1) for key, history in self.history.items()}
+    def peek(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
+        """The windows that ``push(inputs, new_life)`` would give, without changing the state."""
+        peeked = {}
+        for key, history in self.history.items():
+            older = history[:, 1:].copy()
+            older[new_life.astype(bool)] = 0
+            peeked[key] = np.concatenate([older, inputs[key][:, None]], axis=1)
+        return peeked

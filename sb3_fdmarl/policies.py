@@ -263,6 +263,9 @@ class LstmCommPolicy(CommActorCriticPolicy):
     def __init__(
         self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = WindowedLstmExtractor, **kwargs: Any
     ):
+        window = kwargs.get("window")
+        if window is not None and window < 2:
+            raise ValueError(f"LstmCommPolicy needs a window of at least 2 inputs, got window={window}; use MlpCommPolicy")
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 

@@ -211,6 +211,7 @@ class FDMARL:
         env = self.envs[env_index]
         observations, infos = env.reset(seed=seed)
         self._check_agent_ids(observations, "reset()")
+        self._check_agent_ids(env.agents, "env.agents")
         self.router.clear(env_index)
         for agent_id in self.possible_agents:
             present = self._is_present(env, agent_id, observations, infos)
@@ -232,6 +233,8 @@ class FDMARL:
         self._episode_starts = {agent_id: np.ones(self.n_envs, dtype=np.float32) for agent_id in self.possible_agents}
         self._episode_return = {agent_id: np.zeros(self.n_envs) for agent_id in self.possible_agents}
         self._episode_length = {agent_id: np.zeros(self.n_envs, dtype=np.int64) for agent_id in self.possible_agents}
+        self._team_return = np.zeros(self.n_envs)
+        self._team_length = np.zeros(self.n_envs, dtype=np.int64)
         for env_index in range(self.n_envs):
             self._reset_env(env_index, seed=None if self.seed is None else self.seed + env_index)
         self._state_ready = True
@@ -247,8 +250,12 @@ class FDMARL:
         inputs = self._latest_inputs(agent_id, self._obs[agent_id])
         if self.window > 1:
             inputs = self._windows[agent_id].push(inputs, self._episode_starts[agent_id])
-        present = self.router.inbox_present(agent_id) if self.comm_dim > 0 else None
-        return AgentInputs(inputs, self._active[agent_id].copy(), self._episode_starts[agent_id].copy(), present)
+        return AgentInputs(
+            inputs, self._active[agent_id].copy(), self._episode_starts[agent_id].copy(), self._inbox_present(agent_id)
+        )
+
+    def _inbox_present(self, agent_id: str) -> np.ndarray | None:
+        return self.router.inbox_present(agent_id) if self.comm_dim > 0 else None
 
     # ----------------------------------------------------------------- rollout
     def _decide(self, agent_id: str, inputs: AgentInputs) -> AgentDecision:
@@ -285,11 +292,11 @@ class FDMARL:
             for agent_id in self.possible_agents
         }
         for env_index, env in enumerate(self.envs):
+            self._check_agent_ids(env.agents, "env.agents")
             actions = {
                 agent_id: self._env_action(env.action_space(agent_id), decisions[agent_id].actions[env_index])
                 for agent_id in env.agents
             }
-            self._check_agent_ids(actions, "env.agents")
             observations, rewards, terminations, truncations, infos = env.step(actions)
             self._check_agent_ids(observations, "step()")
             for agent_id in self.possible_agents:
@@ -300,11 +307,15 @@ class FDMARL:
                 truncated = bool(truncations.get(agent_id, False))
                 if agent_id in observations:
                     agent_out["next_obs"][env_index] = self._agent_observation(agent_id, observations[agent_id])
+                info = infos.get(agent_id, {})
                 if was_active:
+                    # A new life in the same slot (info["new_life"]) ends the previous one without a bootstrap.
+                    new_life = bool(info.get("new_life", False))
                     agent_out["rewards"][env_index] = rewards.get(agent_id, 0.0)
-                    agent_out["ended"][env_index] = terminated or truncated or not present
-                    agent_out["bootstrap"][env_index] = truncated and not terminated and agent_id in observations
-                    info = infos.get(agent_id, {})
+                    agent_out["ended"][env_index] = terminated or truncated or not present or new_life
+                    # Truncated agents leave env.agents; bootstrap them unless their last observation is a dead slot's.
+                    observed_alive = agent_id in observations and bool(info.get("alive", True))
+                    agent_out["bootstrap"][env_index] = truncated and not terminated and observed_alive and not new_life
                     success = info.get("is_success", info.get("success"))
                     if success is not None:
                         agent_out["success"][env_index] = float(success)
@@ -320,7 +331,7 @@ class FDMARL:
         if step["bootstrap"].any():
             terminal = self._latest_inputs(agent_id, step["next_obs"])
             if self.window > 1:
-                terminal = self._windows[agent_id].peek(terminal)
+                terminal = self._windows[agent_id].peek(terminal, new_life=np.zeros(self.n_envs))
             with th.no_grad():
                 values, comm_values = agent.policy.predict_all_values(obs_as_tensor(terminal, agent.device))
             mask = step["bootstrap"]
@@ -375,12 +386,11 @@ class FDMARL:
         self._episode_starts[agent_id] = (step["ended"] | ~inputs.active).astype(np.float32)
         self._active[agent_id] = step["next_present"]
 
-    def _reset_finished_envs(self) -> np.ndarray:
-        finished = np.array([not env.agents for env in self.envs])
-        for env_index in np.flatnonzero(finished):
-            self._record_team_episode(env_index)
-            self._reset_env(env_index)
-        return finished
+    def _reset_finished_envs(self) -> None:
+        for env_index, env in enumerate(self.envs):
+            if not env.agents:
+                self._record_team_episode(env_index)
+                self._reset_env(env_index)
 
     def _record_team_episode(self, env_index: int) -> None:
         self.ep_info_buffer.append({"r": float(self._team_return[env_index]), "l": int(self._team_length[env_index])})
@@ -410,22 +420,21 @@ class FDMARL:
                 self._store_step(agent_id, inputs[agent_id], decisions[agent_id], steps[agent_id])
                 self._team_return += steps[agent_id]["rewards"]
             self._team_length += 1
-            self.num_timesteps += self.n_envs
-            for agent_id, agent in self.agents.items():
-                agent.num_timesteps += self.n_envs
-                if not agent_callbacks[agent_id].on_step():
-                    return False
-            callback.update_locals({"steps": steps, "decisions": decisions})
-            if not callback.on_step():
-                return False
             self._reset_finished_envs()
+            self.num_timesteps += self.n_envs
+            for agent in self.agents.values():
+                agent.num_timesteps += self.n_envs
+            callback.update_locals({"steps": steps, "decisions": decisions})
+            keep_going = [agent_callbacks[agent_id].on_step() for agent_id in self.possible_agents] + [callback.on_step()]
+            if not all(keep_going):
+                return False
 
         for agent_id, agent in self.agents.items():
             final = self._agent_inputs_peek(agent_id)
             with th.no_grad():
                 values, comm_values = agent.policy.predict_all_values(obs_as_tensor(final, agent.device))
             buffer = agent.rollout_buffer
-            buffer.set_final_observation(final, self.router.inbox_present(agent_id) if self.comm_dim > 0 else None)
+            buffer.set_final_observation(final, self._inbox_present(agent_id))
             buffer.compute_returns_and_advantage(values, self._episode_starts[agent_id], comm_values)
             agent_callbacks[agent_id].on_rollout_end()
         callback.on_rollout_end()
@@ -436,12 +445,7 @@ class FDMARL:
         inputs = self._latest_inputs(agent_id, self._obs[agent_id])
         if self.window == 1:
             return inputs
-        window = self._windows[agent_id]
-        peeked = window.peek(inputs)
-        new_life = self._episode_starts[agent_id].astype(bool)
-        for _key, value in peeked.items():
-            value[new_life, :-1] = 0
-        return peeked
+        return self._windows[agent_id].peek(inputs, new_life=self._episode_starts[agent_id])
 
     # ------------------------------------------------------------------- learn
     def _init_callback(self, callback: MaybeCallback) -> BaseCallback:
@@ -490,8 +494,6 @@ class FDMARL:
         team_callback = self._init_callback(callback)
         if reset_num_timesteps or not self._state_ready:
             self._reset_state()
-            self._team_return = np.zeros(self.n_envs)
-            self._team_length = np.zeros(self.n_envs, dtype=np.int64)
         for agent_callback in agent_callbacks.values():
             agent_callback.on_training_start(locals(), globals())
         team_callback.on_training_start(locals(), globals())

@@ -87,7 +87,15 @@ def test_comm_a2c_rejects_bad_settings():
         CommA2C("CnnPolicy", env, comm_dim=3)
     with pytest.raises(ValueError, match="unknown kl_estimator 'exact'"):
         CommA2C("MlpCommPolicy", env, comm_dim=3, kl_estimator="exact")
-    with pytest.raises(ValueError, match="n_counterfactuals must be >= 1"):
+    with pytest.raises(ValueError, match="n_counterfactuals must be an integer >= 1, got 0"):
         CommA2C("MlpCommPolicy", env, comm_dim=3, n_counterfactuals=0)
+    with pytest.raises(ValueError, match="moc_gradient_steps must be an integer >= 0, got -1"):
+        CommA2C("MlpCommPolicy", env, comm_dim=3, moc_gradient_steps=-1)
+    with pytest.raises(ValueError, match="influence_clip must be > 0"):
+        CommA2C("MlpCommPolicy", env, comm_dim=3, influence_clip=0.0)
+    with pytest.raises(ValueError, match="use_sde=True is not supported"):
+        CommA2C("MlpCommPolicy", env, comm_dim=3, use_sde=True)
     with pytest.raises(RuntimeError, match="does not step its own env"):
         env.step(np.zeros(1))
+    with pytest.raises(RuntimeError, match="train it inside a team"):
+        CommA2C("MlpCommPolicy", env, comm_dim=3).learn(10)

@@ -6,7 +6,8 @@ import torch as th
 from gymnasium import spaces
 from helpers import collect_rollout, counting_team
 from mpe2 import simple_reference_v3, simple_speaker_listener_v4
-from toy_envs import CountingEnv, ReferentialGame
+from stable_baselines3.common.callbacks import BaseCallback
+from toy_envs import CountingEnv, ReferentialGame, RelayEnv
 
 from sb3_fdmarl import FDMARL, CommA2C, evaluate_team
 from sb3_fdmarl.envs import grid_meet_v0
@@ -261,3 +262,74 @@ def test_image_observations_reach_the_agents_channels_first():
     observations, _ = env.reset(seed=0)  # the team's first env copy was reset with the same seed
     first_input = team.agents[agent_id].rollout_buffer.observations["obs"][0]
     np.testing.assert_array_equal(first_input, np.transpose(observations[agent_id], (2, 0, 1)))
+
+
+def test_a_slot_revived_in_the_same_step_starts_a_new_life():
+    team = FDMARL(
+        "MlpCommPolicy",
+        RelayEnv,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8]),
+        agent_kwargs=dict(n_steps=6, gamma=0.9),
+    )
+    team.learn(6)
+    assert [episode["l"] for episode in team.agents["runner"].ep_info_buffer] == [2, 2, 2]
+    assert [episode["l"] for episode in team.agents["watcher"].ep_info_buffer] == [6]
+    collect_rollout(team)
+    runner = team.agents["runner"].rollout_buffer
+    np.testing.assert_array_equal(runner.episode_starts[:, 0], [1, 0, 1, 0, 1, 0])
+    np.testing.assert_array_equal(runner.active[:, 0], 1)
+    np.testing.assert_array_equal(runner.rewards[[0, 1, 2, 3, 4], 0], 1.0)  # lives that end by a new life: no bootstrap
+    assert runner.rewards[5, 0] != 1.0  # the last life is truncated with the episode: bootstrapped
+
+
+def test_lstm_policy_windows_restart_with_each_life():
+    team = FDMARL(
+        "LstmCommPolicy", RelayEnv, comm_dim=2, seed=0, policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=6)
+    )
+    team.learn(6)
+    collect_rollout(team)
+    windows = team.agents["runner"].rollout_buffer.observations["obs"][:, 0, :, 0]  # (steps, window)
+    # obs is step % 2; each life has 2 steps, so a window never holds more than the current life's 2 inputs.
+    np.testing.assert_array_equal(windows[1], [0, 0, 0, 1])
+    np.testing.assert_array_equal(windows[2], [0, 0, 0, 0])
+    np.testing.assert_array_equal(windows[3], [0, 0, 0, 1])
+    with pytest.raises(ValueError, match="LstmCommPolicy needs a window of at least 2 inputs, got window=1"):
+        FDMARL("LstmCommPolicy", RelayEnv, comm_dim=2, policy_kwargs=dict(window=1))
+
+
+def test_normalized_advantages_with_a_single_active_step_stay_finite():
+    team = FDMARL(
+        "MlpCommPolicy",
+        lambda: CountingEnv(max_steps=5, short_life=1),
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8]),
+        agent_kwargs=dict(n_steps=3, normalize_advantage=True),
+    )
+    team.learn(6)
+    for agent in team.agents.values():
+        assert all(th.isfinite(p).all() for p in agent.policy.parameters())
+
+
+class StopAfter(BaseCallback):
+    def __init__(self, n_calls: int):
+        super().__init__()
+        self.stop_at = n_calls
+
+    def _on_step(self) -> bool:
+        return self.n_calls < self.stop_at
+
+
+def test_stopping_early_leaves_a_consistent_team():
+    env = CountingEnv(max_steps=5, short_life=2)
+    team = FDMARL(
+        "MlpCommPolicy", lambda: env, comm_dim=2, seed=0, policy_kwargs=dict(net_arch=[8]), agent_kwargs=dict(n_steps=10)
+    )
+    team.learn(100, callback=StopAfter(5))  # stops right after the 5th step, which ends the episode
+    assert team.num_timesteps == 5
+    assert all(agent.num_timesteps == 5 for agent in team.agents.values())
+    team.learn(10, reset_num_timesteps=False)
+    assert all(actions for actions in env.received_actions)  # a finished env was never stepped with no actions
+    assert [episode["l"] for episode in team.ep_info_buffer] == [5, 5, 5]

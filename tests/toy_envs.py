@@ -113,3 +113,47 @@ class CountingEnv(ParallelEnv):
         infos: dict[str, dict] = {agent: {} for agent in self.agents}
         self.agents = [agent for agent in self.agents if not (terminations[agent] or truncations[agent])]
         return observations, rewards, terminations, truncations, infos
+
+
+class RelayEnv(ParallelEnv):
+    """
+    Slot ``runner`` hosts a new life every 2 steps, revived in the very step the previous one left
+    (``info["new_life"]``, as Traffic Junction does); ``watcher`` lives the whole 6-step episode.
+    Rewards: 1 per step to both.
+    """
+
+    metadata = {"name": "relay_v0"}
+
+    def __init__(self):
+        self.possible_agents = ["runner", "watcher"]
+        self.agents: list[str] = []
+        self._obs_space = spaces.Box(-10.0, 10.0, (1,), dtype=np.float32)
+        self._action_space = spaces.Discrete(2)
+        self.steps = 0
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_space
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self.agents = list(self.possible_agents)
+        self.steps = 0
+        observations = {agent: np.zeros(1, dtype=np.float32) for agent in self.agents}
+        return observations, {agent: {"alive": True, "new_life": True} for agent in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        self.steps += 1
+        observations = {agent: np.array([self.steps % 2], dtype=np.float32) for agent in self.agents}
+        rewards = dict.fromkeys(self.agents, 1.0)
+        done = self.steps >= 6
+        infos = {
+            "runner": {"alive": True, "new_life": self.steps % 2 == 0 and not done},
+            "watcher": {"alive": True, "new_life": False},
+        }
+        terminations = dict.fromkeys(self.agents, False)
+        truncations = dict.fromkeys(self.agents, done)
+        if done:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos

@@ -30,7 +30,8 @@ an alive car occupies (as in the IC3Net reference); then observations and reward
 
 Agents ``car_0 .. car_{N-1}`` stay in ``env.agents`` for the whole episode. A free (dead) slot observes
 zeros, gets reward 0 and its action is ignored; an alive car without an action brakes. Every step's infos
-give ``alive``, ``route_id`` (-1 when dead) and ``collision`` per car; the last step's infos also give
+give ``alive``, ``new_life`` (True on a car's first step: a slot freed by a car that left may be revived for a new
+car in the same step), ``route_id`` (-1 when dead) and ``collision`` per car; the last step's infos also give
 ``success`` (1.0 / 0.0 for the episode) and ``is_success`` to every car.
 
 Observation per car (flat float32): ``[last_action, route_id / (n_routes - 1)]`` followed, for each cell of
@@ -314,6 +315,7 @@ class TrafficJunctionEnv(ParallelEnv):
         self.steps_on_road = np.zeros(self.n_cars, dtype=np.int64)
         self.last_action = np.zeros(self.n_cars, dtype=np.int64)
         self.collided = np.zeros(self.n_cars, dtype=bool)
+        self.arrived = np.zeros(self.n_cars, dtype=bool)
         self.had_collision = False
         self.t = 0
 
@@ -392,6 +394,7 @@ class TrafficJunctionEnv(ParallelEnv):
 
     def _arrive(self) -> None:
         """Revive at most one free slot per entry, with probability ``arrival_rate`` each."""
+        self.arrived = np.zeros(self.n_cars, dtype=bool)
         draws = self._rng.random(len(self._entry_routes))
         picks = self._rng.integers(self._entry_n_routes)
         occupied = np.isin(self._entry_cells, self._car_cells()[self.alive])
@@ -400,6 +403,7 @@ class TrafficJunctionEnv(ParallelEnv):
             if not free:
                 return
             slot = free.pop(0)
+            self.arrived[slot] = True
             self.alive[slot], self.route_id[slot] = True, self._entry_routes[entry][picks[entry]]
             self.route_pos[slot] = self.steps_on_road[slot] = self.last_action[slot] = 0
 
@@ -428,7 +432,12 @@ class TrafficJunctionEnv(ParallelEnv):
 
     def _infos(self) -> dict[str, dict[str, Any]]:
         return {
-            agent: {"alive": bool(self.alive[i]), "route_id": int(self.route_id[i]), "collision": bool(self.collided[i])}
+            agent: {
+                "alive": bool(self.alive[i]),
+                "new_life": bool(self.arrived[i]),
+                "route_id": int(self.route_id[i]),
+                "collision": bool(self.collided[i]),
+            }
             for i, agent in enumerate(self.possible_agents)
         }
 
