@@ -45,8 +45,15 @@ def mixture_kl_monte_carlo(
     samples = mean + std * noise  # (S, ..., d)
     log_p = _diag_gaussian_log_prob(samples, mean, std)  # (S, ...)
     n_components = mixture_means.shape[0]
-    log_q_components = _diag_gaussian_log_prob(samples.unsqueeze(1), mixture_means.unsqueeze(0), mixture_stds.unsqueeze(0))
-    log_mixture = th.logsumexp(log_q_components, dim=1) - math.log(n_components)  # (S, ...)
+    # log q_m(x) = -0.5 * sum_d (x^2 - 2 x mu + mu^2) / sigma^2 - sum_d log sigma - const, as batched products over d
+    # instead of an (S, M, ..., d) tensor of differences.
+    inv_var = mixture_stds.pow(-2)
+    flat = samples.reshape(n_samples, -1, samples.shape[-1])  # (S, B, d)
+    quadratic = th.einsum("sbd,mbd->smb", flat.pow(2), inv_var.reshape(n_components, -1, samples.shape[-1]))
+    cross = th.einsum("sbd,mbd->smb", flat, (mixture_means * inv_var).reshape(n_components, -1, samples.shape[-1]))
+    constant = (mixture_means.pow(2) * inv_var).sum(-1) / 2 + th.log(mixture_stds).sum(-1)  # (M, ...)
+    log_q = -0.5 * quadratic + cross - constant.reshape(1, n_components, -1) - 0.5 * samples.shape[-1] * math.log(2 * math.pi)
+    log_mixture = (th.logsumexp(log_q, dim=1) - math.log(n_components)).reshape(log_p.shape)  # (S, ...)
     return (log_p - log_mixture).mean(0)
 
 
