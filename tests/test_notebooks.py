@@ -37,12 +37,18 @@ def inputs(tmp_path_factory) -> dict[str, str]:
     )  # fmt: skip
     results = root / "results"
     results.mkdir()
-    result = {
-        "algo": "fdmarl", "env_id": ENV_ID, "seeds": [0, 1, 2], "n_episodes": 100,
-        "episode_return": {"mean": 80.0, "std": 5.0},
-        "metrics": {"success": {"mean": 0.9, "std": 0.02}, "trajectory_difference": {"mean": 1.25, "std": 0.5}},
+    # Files in the format benchmarks/grid_meet.py and benchmarks/traffic_junction.py write (only the keys the tables read).
+    grid_row = {
+        "variant": "fdmarl", "distance_reward": False, "n_seeds": 3, "success_rate": {"mean": 0.9, "std": 0.02},
+        "trajectory_difference": {"mean": 1.25, "std": 0.5}, "mean_episode_reward": {"mean": 40.0, "std": 2.5},
     }  # fmt: skip
-    (results / f"fdmarl_{ENV_ID}.json").write_text(json.dumps(result))
+    grid = {"settings": {"size": 8}, "summary": {"deterministic": [grid_row], "stochastic": []}}
+    (results / "grid_meet.json").write_text(json.dumps(grid))
+    traffic = {
+        "settings": {"env_id": "traffic_junction-easy", "seeds": [0, 1, 2]},
+        "summary": {"fdmarl": {"success": {"mean": 0.75, "std": 0.1}}, "always_gas": {"success": {"mean": 0.52, "std": 0.01}}},
+    }  # fmt: skip
+    (results / "traffic_junction.json").write_text(json.dumps(traffic))
     return {
         "ZOO_LOG_FOLDERS": str(logs),
         "ZOO_RUN_FOLDER": str(logs / "fdmarl" / f"{ENV_ID}_1"),
@@ -66,12 +72,15 @@ assert ("grid_meet-8x8", "fdmarl", "success") in team_curves
 assert {key[2] for key in agent_curves} == {"alpha", "beta"}
 """,
     "results_tables": """
-assert table_2.loc["FD-MARL", "easy (ours)"] == "missing" and table_2.loc["FD-MARL", "hard (paper)"] == "73.70"
-row = table_5.loc[("8x8", "FD-MARL")]
-assert row["success % (ours)"] == "90.0 ± 2.0 (3 seeds)" and row["success % (paper)"] == "94.87"
-assert row["trajectory difference (ours)"] == "1.2 ± 0.5 (3 seeds)" and row["team reward (ours)"] == "80.0 ± 5.0 (3 seeds)"
-assert table_5.loc[("32x32", "independent A2C"), "success % (paper)"] == "42.16"
-assert table_5.loc[("16x16", "FD-MARL"), "success % (ours)"] == "missing"
+assert table_2.loc["FD-MARL", "easy (ours)"] == "75.0 ± 10.0 (3 seeds)" and table_2.loc["FD-MARL", "hard (paper)"] == "73.70"
+assert table_2.loc["always gas (scripted)", "easy (ours)"] == "52.0 ± 1.0 (3 seeds)"
+assert table_2.loc["independent A2C", "easy (ours)"] == "missing" and table_2.loc["FD-MARL", "medium (ours)"] == "missing"
+row = table_5.loc[("8x8", False, "FD-MARL")]
+assert row["success % (ours)"] == "90.0 ± 2.0 (3 seeds)" and row["success % (paper)"] == "92.31"
+assert row["trajectory difference (ours)"] == "1.2 ± 0.5 (3 seeds)"
+assert row["reward per agent (ours)"] == "40.0 ± 2.5 (3 seeds)"
+assert table_5.loc[("32x32", True, "independent A2C"), "success % (paper)"] == "42.16"
+assert table_5.loc[("16x16", True, "FD-MARL"), "success % (ours)"] == "missing"
 """,
     "optuna_study": """
 assert len(trials) == 2 and len(completed) == 2
