@@ -7,7 +7,7 @@ import numpy as np
 
 from sb3_fdmarl.team import FDMARL, EnvFn
 
-DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_reward")
+DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_return")
 
 
 def _summary(values: Sequence[float]) -> dict[str, float]:

@@ -333,3 +333,26 @@ def test_stopping_early_leaves_a_consistent_team():
     team.learn(10, reset_num_timesteps=False)
     assert all(actions for actions in env.received_actions)  # a finished env was never stepped with no actions
     assert [episode["l"] for episode in team.ep_info_buffer] == [5, 5, 5]
+
+
+def test_evaluate_team_reports_episode_metrics_from_final_infos():
+    env_fn = lambda: make("cleanup", n_agents=2, max_cycles=10)  # noqa: E731
+    team = FDMARL(
+        "MlpCommPolicy",
+        env_fn,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(features_extractor_class=SmallCnnExtractor, net_arch=[]),
+        agent_kwargs=dict(n_steps=4),
+    )
+    result = evaluate_team(team, env_fn, n_episodes=3, deterministic=False, seed=0)
+    assert result["metrics"]["collective_return"]["n"] == 3
+    np.testing.assert_allclose(
+        [episode["metrics"]["collective_return"] for episode in result["episodes"]],
+        [episode["return"] for episode in result["episodes"]],
+    )
+    assert [episode["length"] for episode in result["episodes"]] == [10, 10, 10]
+    grid = evaluate_team(FDMARL("MlpCommPolicy", grid_env, comm_dim=2, **TINY), grid_env, n_episodes=4, seed=0)
+    assert grid["metrics"]["success"]["n"] == 4
+    successes = [episode["metrics"]["success"] for episode in grid["episodes"]]
+    assert grid["metrics"].get("trajectory_difference", {"n": 0})["n"] == sum(successes)
