@@ -9,6 +9,7 @@ side in this run, and reports the median ratio.
 
     python benchmarks/grid_meet.py                       # the full benchmark (long)
     python benchmarks/grid_meet.py --timesteps 50000 --seeds 0 --workers 2   # a quick look
+    python benchmarks/grid_meet.py --throughput-only     # only the speed ratio, into grid_meet_throughput.json
 """
 
 import argparse
@@ -110,8 +111,7 @@ def measure_throughput(timesteps: int, repeats: int) -> dict[str, Any]:
             seed=repeat,
             policy_kwargs=POLICY_KWARGS,
             agent_kwargs=AGENT_KWARGS,
-            comm_dim=8,
-            influence_coef=0.1,
+            **VARIANTS["fdmarl"],
         )
         start = time.perf_counter()
         team.learn(timesteps)
@@ -190,23 +190,31 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="training processes at once (one core each)")
     parser.add_argument("--throughput-timesteps", type=int, default=40_000)
     parser.add_argument("--throughput-repeats", type=int, default=3)
-    parser.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "grid_meet.json"))
+    parser.add_argument("--throughput-only", action="store_true", help="skip the learning runs")
+    parser.add_argument("--out", default=None, help="JSON file (default: results/grid_meet.json or grid_meet_throughput.json)")
     args = parser.parse_args()
+    results_dir = os.path.join(os.path.dirname(__file__), "results")
+    if args.out is None:
+        args.out = os.path.join(results_dir, "grid_meet_throughput.json" if args.throughput_only else "grid_meet.json")
 
     distance_rewards = {"no": [False], "yes": [True], "both": [False, True]}[args.distance_reward]
-    jobs = [
-        dict(
-            variant=variant,
-            distance_reward=distance_reward,
-            seed=seed,
-            size=args.size,
-            timesteps=args.timesteps,
-            eval_episodes=args.eval_episodes,
-        )
-        for distance_reward in distance_rewards
-        for variant in args.variants
-        for seed in args.seeds
-    ]
+    jobs = (
+        []
+        if args.throughput_only
+        else [
+            dict(
+                variant=variant,
+                distance_reward=distance_reward,
+                seed=seed,
+                size=args.size,
+                timesteps=args.timesteps,
+                eval_episodes=args.eval_episodes,
+            )
+            for distance_reward in distance_rewards
+            for variant in args.variants
+            for seed in args.seeds
+        ]
+    )
     start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         runs = []
@@ -220,9 +228,10 @@ def main() -> None:
             )
             runs.append(run)
     summaries = {mode: summarize(runs, mode) for mode in ("deterministic", "stochastic")}
-    for mode, rows in summaries.items():
-        print_table(rows, f"grid_meet {args.size}x{args.size}, {mode} evaluation, {args.eval_episodes} episodes per seed")
-    print(f"\npaper (Table V, 8x8, success %): {PAPER}")
+    if runs:
+        for mode, rows in summaries.items():
+            print_table(rows, f"grid_meet {args.size}x{args.size}, {mode} evaluation, {args.eval_episodes} episodes per seed")
+        print(f"\npaper (Table V, 8x8, success %): {PAPER}")
 
     throughput = measure_throughput(args.throughput_timesteps, args.throughput_repeats)
     print(
