@@ -7,7 +7,8 @@ Usage::
 
 Protocol (DESIGN.md section 4):
 
-- methods: ``fdmarl`` (``comm_dim=8``, ``influence_coef=0.1``) and ``ia2c`` (``comm_dim=0``: independent A2C
+- methods: ``fdmarl`` (``comm_dim=8``, ``influence_coef=0.1``), optionally ``fdmarl_noinf`` (``influence_coef=0``),
+  and ``ia2c`` (``comm_dim=0``: independent A2C
   learners, no channel), with the same A2C settings (``AGENT_KWARGS``, ``POLICY_KWARGS``);
 - training on the level's arrival curriculum (start -> end rate), driven by
   :class:`~sb3_fdmarl.curriculum.ArrivalCurriculumCallback` over ``CURRICULUM_FRACTION`` of training (IC3Net
@@ -50,6 +51,7 @@ from sb3_fdmarl.envs.traffic_junction_v0 import BRAKE, GAS, LAYOUTS
 
 METHODS: dict[str, dict[str, Any]] = {
     "fdmarl": dict(comm_dim=8, influence_coef=0.1),
+    "fdmarl_noinf": dict(comm_dim=8, influence_coef=0.0),
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
 N_ENVS = 16
@@ -176,7 +178,7 @@ def settings(args: argparse.Namespace) -> dict[str, Any]:
         "eval_p_arrive": [end, end],
         "train_p_arrive": [start, end],
         "curriculum_fraction": list(CURRICULUM_FRACTION),
-        "methods": METHODS,
+        "methods": {name: METHODS[name] for name in args.methods},
         "policy": "MlpCommPolicy",
         "n_envs": N_ENVS,
         "agent_kwargs": AGENT_KWARGS,
@@ -215,7 +217,7 @@ def main() -> None:
     parser.add_argument("--timesteps", type=int, default=300_000, help="training env steps per run (over all env copies)")
     parser.add_argument("--difficulty", choices=["easy", "medium"], default="easy", help="Traffic Junction level")
     parser.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes per run and mode")
-    parser.add_argument("--methods", nargs="+", choices=sorted(METHODS), default=list(METHODS), help="learners to train")
+    parser.add_argument("--methods", nargs="+", choices=sorted(METHODS), default=["fdmarl", "ia2c"], help="learners to train")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT, help="JSON file to write")
     args = parser.parse_args()
     th.set_num_threads(1)
