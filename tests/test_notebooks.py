@@ -49,6 +49,11 @@ def inputs(tmp_path_factory) -> dict[str, str]:
         "summary": {"fdmarl": {"success": {"mean": 0.75, "std": 0.1}}, "always_gas": {"success": {"mean": 0.52, "std": 0.01}}},
     }  # fmt: skip
     (results / "traffic_junction.json").write_text(json.dumps(traffic))
+    ablation = {
+        "settings": {"env_id": "traffic_junction-easy", "seeds": [0, 1]},
+        "summary": {"fdmarl_noinf": {"success": {"mean": 0.6, "std": 0.05}}},
+    }
+    (results / "traffic_junction_noinf.json").write_text(json.dumps(ablation))
     return {
         "ZOO_LOG_FOLDERS": str(logs),
         "ZOO_RUN_FOLDER": str(logs / "fdmarl" / f"{ENV_ID}_1"),
@@ -74,6 +79,7 @@ assert {key[2] for key in agent_curves} == {"alpha", "beta"}
     "results_tables": """
 assert table_2.loc["FD-MARL", "easy (ours)"] == "75.0 ± 10.0 (3 seeds)" and table_2.loc["FD-MARL", "hard (paper)"] == "73.70"
 assert table_2.loc["always gas (scripted)", "easy (ours)"] == "52.0 ± 1.0 (3 seeds)"
+assert table_2.loc["FD-MARL, no influence", "easy (ours)"] == "60.0 ± 5.0 (2 seeds)"
 assert table_2.loc["independent A2C", "easy (ours)"] == "missing" and table_2.loc["FD-MARL", "medium (ours)"] == "missing"
 row = table_5.loc[("8x8", False, "FD-MARL")]
 assert row["success % (ours)"] == "90.0 ± 2.0 (3 seeds)" and row["success % (paper)"] == "92.31"
