@@ -10,7 +10,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
-from sb3_fdmarl.envs.registry import make, registered_ids
+from sb3_fdmarl.envs.registry import SHIPPED_IDS, make, registered_ids
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 
 TINY_AGENT = dict(n_steps=5)
@@ -66,7 +66,7 @@ def test_every_registered_id_is_covered():
     assert expected <= set(registered_ids())
 
 
-@pytest.mark.parametrize("env_id", registered_ids())
+@pytest.mark.parametrize("env_id", SHIPPED_IDS)
 def test_training_smoke(env_id):
     make_env = env_fn(env_id)
     team = tiny_team(make_env, policy_kwargs=POLICY_KWARGS.get(env_id))

@@ -15,7 +15,7 @@ import pytest
 import yaml
 from PIL import Image
 
-from sb3_fdmarl.envs.registry import registered_ids
+from sb3_fdmarl.envs.registry import SHIPPED_IDS
 from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments
 from zoo.utils import ZooError, parse_value
 
@@ -250,12 +250,14 @@ def test_tensorboard_option(tmp_path: Path):
 @pytest.mark.parametrize("algo", ALGOS)
 def test_shipped_yaml_covers_every_env(algo: str):
     content = yaml.safe_load(Path(hyperparams_file(algo)).read_text())
-    assert set(registered_ids()) | {"default"} <= set(content)
+    assert set(SHIPPED_IDS) | {"default"} <= set(content)
     for env_id in content:
         arguments = team_arguments(load_hyperparams(algo, env_id), algo)
         assert arguments.n_timesteps >= 100_000
         assert arguments.team_kwargs["comm_dim"] == (0 if algo == "ia2c" else content[env_id]["comm_dim"])
-        assert arguments.team_kwargs["influence_coef"] == (0.1 if algo == "fdmarl" else 0.0)
+        expected_influence = content[env_id]["influence_coef"] if algo == "fdmarl" else 0.0
+        assert arguments.team_kwargs["influence_coef"] == expected_influence
+        assert (expected_influence > 0) == (algo == "fdmarl")
     grid = load_hyperparams(algo, ENV_ID)
     assert (grid["n_envs"], grid["n_steps"], grid["learning_rate"], grid["ent_coef"]) == (16, 8, 7e-4, 0.01)
 

@@ -97,3 +97,6 @@ for _size in (8, 16, 32):
     register(f"grid_meet-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v0:parallel_env", size=_size)
 register("simple_speaker_listener_v4", "mpe2.simple_speaker_listener_v4:parallel_env", continuous_actions=False)
 register("simple_reference_v3", "mpe2.simple_reference_v3:parallel_env", continuous_actions=False)
+
+SHIPPED_IDS: tuple[str, ...] = tuple(registered_ids())
+"""The ids this package registers itself (``register`` may add more at run time)."""
