@@ -215,6 +215,7 @@ def main() -> None:
             for seed in args.seeds
         ]
     )
+    commit = git_commit()  # the code that runs: read before training, not after
     start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         runs = []
@@ -242,7 +243,7 @@ def main() -> None:
     result = {
         "benchmark": "grid_meet",
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "commit": git_commit(),
+        "commit": commit,
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
