@@ -245,16 +245,24 @@ def test_a_channel_needs_partners():
         FDMARL("MlpCommPolicy", Solo, comm_dim=2)
 
 
-def test_image_observations_reach_the_agents_channels_first():
-    env_fn = lambda: make("cleanup", n_agents=2, max_cycles=10)  # noqa: E731
-    team = FDMARL(
+def cleanup_duo_env():
+    return make("cleanup", n_agents=2, max_cycles=10)
+
+
+def cleanup_duo_team() -> FDMARL:
+    return FDMARL(
         "MlpCommPolicy",
-        env_fn,
+        cleanup_duo_env,
         comm_dim=2,
         seed=0,
         policy_kwargs=dict(features_extractor_class=SmallCnnExtractor, net_arch=[]),
         agent_kwargs=dict(n_steps=4),
     )
+
+
+def test_image_observations_reach_the_agents_channels_first():
+    env_fn = cleanup_duo_env
+    team = cleanup_duo_team()
     agent_id = team.possible_agents[0]
     assert team.agents[agent_id].observation_space["obs"].shape == (3, 15, 15)
     team.learn(4)
@@ -336,15 +344,8 @@ def test_stopping_early_leaves_a_consistent_team():
 
 
 def test_evaluate_team_reports_episode_metrics_from_final_infos():
-    env_fn = lambda: make("cleanup", n_agents=2, max_cycles=10)  # noqa: E731
-    team = FDMARL(
-        "MlpCommPolicy",
-        env_fn,
-        comm_dim=2,
-        seed=0,
-        policy_kwargs=dict(features_extractor_class=SmallCnnExtractor, net_arch=[]),
-        agent_kwargs=dict(n_steps=4),
-    )
+    env_fn = cleanup_duo_env
+    team = cleanup_duo_team()
     result = evaluate_team(team, env_fn, n_episodes=3, deterministic=False, seed=0)
     assert result["metrics"]["collective_return"]["n"] == 3
     np.testing.assert_allclose(
