@@ -16,8 +16,8 @@ from sb3_fdmarl.torch_layers import SmallCnnExtractor
 TINY_AGENT = dict(n_steps=5)
 ENV_KWARGS = {"cleanup": dict(max_cycles=50)}
 POLICY_KWARGS = {"cleanup": dict(features_extractor_class=SmallCnnExtractor, net_arch=[])}
-TIMESTEPS = {"cleanup": 100, "traffic_junction-hard": 200}  # per-agent cost grows with the number of agents
-DEFAULT_TIMESTEPS = 400
+TIMESTEPS = {"cleanup": 400, "traffic_junction-hard": 1000}  # per-agent cost grows with the number of agents
+DEFAULT_TIMESTEPS = 2000
 BUFFER_FIELDS = (
     "rewards",
     "values",
