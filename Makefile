@@ -22,6 +22,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m ruff check sb3_fdmarl zoo tests benchmarks
 	$(PY) -m ruff format --check sb3_fdmarl zoo tests benchmarks
+	$(PY) -m mypy sb3_fdmarl
 
 demo: $(STAMP)
 	$(PY) -m zoo.demo

@@ -13,7 +13,7 @@ def zeros_like_space(space: spaces.Space, batch: int) -> Any:
     """A batch of zero observations of ``space`` (a dict of arrays for Dict spaces)."""
     if isinstance(space, spaces.Dict):
         return {key: zeros_like_space(subspace, batch) for key, subspace in space.spaces.items()}
-    return np.zeros((batch, *space.shape), dtype=space.dtype)
+    return np.zeros((batch, *space.shape), dtype=space.dtype)  # type: ignore[misc]
 
 
 class AgentSpaceVecEnv(VecEnv):

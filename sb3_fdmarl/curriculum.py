@@ -15,9 +15,12 @@ the team's training steps into that fraction::
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.team import FDMARL
 
 
 class ArrivalCurriculumCallback(BaseCallback):
@@ -53,6 +56,8 @@ class ArrivalCurriculumCallback(BaseCallback):
     The callback records ``curriculum/progress`` in the team's logger. With ``learn(...,
     reset_num_timesteps=False)`` fractions refer to the grand total, as SB3's own progress does.
     """
+
+    model: FDMARL  # type: ignore[assignment]
 
     def __init__(
         self,

@@ -72,7 +72,7 @@ def evaluate_team(
             agent_returns[agent_id].append(value)
         team_returns.append(sum(returns.values()))
         lengths.append(length)
-        episode_metrics = {}
+        episode_metrics: dict[str, float] = {}
         for key in metric_keys:
             reported = [info[key] for info in last_infos.values() if key in info]
             if reported:

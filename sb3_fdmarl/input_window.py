@@ -24,7 +24,8 @@ class InputWindow:
 
     def __init__(self, input_space: spaces.Dict, window: int, n_envs: int):
         self.history = {
-            key: np.zeros((n_envs, window, *space.shape), dtype=space.dtype) for key, space in input_space.spaces.items()
+            key: np.zeros((n_envs, window, *space.shape), dtype=space.dtype)  # type: ignore[misc]
+            for key, space in input_space.spaces.items()
         }
 
     def push(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:

@@ -164,7 +164,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
 
     def _message_distribution_from_latent(self, latent_pi: th.Tensor, actions: th.Tensor) -> DiagGaussianDistribution:
         assert self.comm_dist is not None
-        encoded_actions = preprocess_obs(actions, self.action_space).float().reshape(len(latent_pi), -1)
+        encoded_actions = preprocess_obs(actions, self.action_space)
+        assert isinstance(encoded_actions, th.Tensor)
+        encoded_actions = encoded_actions.float().reshape(len(latent_pi), -1)
         comm_latent = self.comm_latent_net(th.cat([latent_pi, encoded_actions], dim=1))
         return self.comm_dist.proba_distribution(self.comm_net(comm_latent), self.comm_log_std)
 
@@ -241,7 +243,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         obs_tensor, vectorized = self.obs_to_tensor(observation)
         with th.no_grad():
             actions, _, _, messages, _, _ = self.forward_with_messages(obs_tensor, deterministic=deterministic)
-        actions_np = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        actions_np = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[arg-type, misc]
         if isinstance(self.action_space, spaces.Box):
             actions_np = np.clip(actions_np, self.action_space.low, self.action_space.high)
         messages_np = None if messages is None else th.tanh(messages).cpu().numpy()
@@ -266,7 +268,7 @@ class LstmCommPolicy(CommActorCriticPolicy):
         window = kwargs.get("window")
         if window is not None and window < 2:
             raise ValueError(f"LstmCommPolicy needs a window of at least 2 inputs, got window={window}; use MlpCommPolicy")
-        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)  # type: ignore[misc]
 
 
 MlpCommPolicy = CommActorCriticPolicy

@@ -50,7 +50,7 @@ class AgentInputs(NamedTuple):
 
 def channels_last_image(space: spaces.Space) -> bool:
     """Whether SB3 would transpose this observation space to channels-first (``VecTransposeImage``)."""
-    return is_image_space(space) and not is_image_space_channels_first(space)
+    return isinstance(space, spaces.Box) and is_image_space(space) and not is_image_space_channels_first(space)
 
 
 def agent_input_space(env_space: spaces.Space, n_other_agents: int, comm_dim: int, window: int) -> spaces.Dict:
@@ -61,7 +61,7 @@ def agent_input_space(env_space: spaces.Space, n_other_agents: int, comm_dim: in
     """
     if isinstance(env_space, spaces.Dict):
         raise ValueError(f"Dict env observations are not supported yet (got {env_space}); flatten them with a wrapper")
-    if channels_last_image(env_space):
+    if isinstance(env_space, spaces.Box) and channels_last_image(env_space):
         env_space = VecTransposeImage.transpose_space(env_space)
     inputs: dict[str, spaces.Space] = {OBS_KEY: env_space}
     if comm_dim > 0:
@@ -226,7 +226,8 @@ class FDMARL:
         self._windows: dict[str, InputWindow] = {}
         for agent_id in self.possible_agents:
             step_space = self.agent_spaces(agent_id, window=1)[0]
-            self._obs[agent_id] = np.zeros((self.n_envs, *step_space[OBS_KEY].shape), dtype=step_space[OBS_KEY].dtype)
+            obs_space = step_space[OBS_KEY]
+            self._obs[agent_id] = np.zeros((self.n_envs, *obs_space.shape), dtype=obs_space.dtype)  # type: ignore[misc]
             if self.window > 1:
                 self._windows[agent_id] = InputWindow(step_space, self.window, self.n_envs)
         self._active = {agent_id: np.zeros(self.n_envs, dtype=bool) for agent_id in self.possible_agents}
@@ -546,8 +547,8 @@ class FDMARL:
         self._check_agent_ids(observations, "predict() observations")
         self._check_agent_ids(inbox or {}, "predict() inbox")
         router = MessageRouter(self.possible_agents, self.comm_dim, 1)
-        for sender, message in (inbox or {}).items():
-            router.post(sender, np.asarray(message).reshape(1, -1), np.array([True]))
+        for sender, received in (inbox or {}).items():
+            router.post(sender, np.asarray(received).reshape(1, -1), np.array([True]))
         if episode_start or not hasattr(self, "_predict_windows"):
             self._predict_windows: dict[str, InputWindow] = {}
         for absent in set(self._predict_windows) - set(observations):  # a returning agent starts a new life

@@ -28,7 +28,7 @@ class WindowedLstmExtractor(BaseFeaturesExtractor):
         self.window = next(iter(windows.values()))
         # uint8 inputs (windowed images are no longer SB3 image spaces, so SB3 does not scale them) are scaled here.
         self.scales = {key: 1.0 / 255.0 if space.dtype == np.uint8 else 1.0 for key, space in observation_space.spaces.items()}
-        input_size = sum(int(th.tensor(space.shape[1:]).prod()) for space in observation_space.spaces.values())
+        input_size = sum(int(np.prod(space.shape[1:])) for space in observation_space.spaces.values())  # type: ignore[index, misc]
         self.lstm = nn.LSTM(input_size, hidden_size, batch_first=True)
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:

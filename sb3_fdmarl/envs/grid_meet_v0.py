@@ -72,7 +72,12 @@ def shortest_meeting_time(free: np.ndarray, alpha: tuple[int, int], beta: tuple[
 class GridMeetEnv(ParallelEnv):
     """PettingZoo parallel env of the federated grid-world meeting task; see the module docstring."""
 
-    metadata = {"name": "grid_meet_v0", "render_modes": ["rgb_array", "ansi"], "is_parallelizable": True, "render_fps": 5}
+    metadata: dict[str, Any] = {
+        "name": "grid_meet_v0",
+        "render_modes": ["rgb_array", "ansi"],
+        "is_parallelizable": True,
+        "render_fps": 5,
+    }
 
     def __init__(
         self,
@@ -88,7 +93,7 @@ class GridMeetEnv(ParallelEnv):
             raise ValueError(f"rewarded_agents must be one of {REWARDED_AGENTS}, got {rewarded_agents!r}")
         if not 0.0 <= wall_prob < 0.5:
             raise ValueError(f"wall_prob must be in [0, 0.5), got {wall_prob!r}")
-        if render_mode not in (None, *self.metadata["render_modes"]):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.size = size
         self.distance_reward = distance_reward
