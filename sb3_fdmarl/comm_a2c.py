@@ -12,7 +12,13 @@ from stable_baselines3.common.utils import FloatSchedule, explained_variance, ob
 
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.influence import KL_ESTIMATORS, KLEstimator, influence_reward, unsquash_messages
-from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy, LstmCommPolicy, check_agent_observation_space
+from sb3_fdmarl.policies import (
+    INBOX_KEY,
+    CommActorCriticPolicy,
+    LstmCommPolicy,
+    check_agent_observation_space,
+    check_comm_dim,
+)
 
 SelfCommA2C = TypeVar("SelfCommA2C", bound="CommA2C")
 
@@ -80,8 +86,6 @@ class CommA2C(A2C):
             raise ValueError(
                 f"unknown policy {policy!r}; allowed: {sorted(self.policy_aliases)} or a CommActorCriticPolicy class"
             )
-        if isinstance(comm_dim, bool) or not isinstance(comm_dim, (int, np.integer)) or comm_dim < 0:
-            raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
         if kl_estimator not in KL_ESTIMATORS:
             raise ValueError(f"unknown kl_estimator {kl_estimator!r}; allowed: {KL_ESTIMATORS}")
         for name, value, minimum in (
@@ -95,7 +99,7 @@ class CommA2C(A2C):
             raise ValueError(f"influence_clip must be > 0, got {influence_clip!r}")
         if kwargs.get("use_sde"):
             raise ValueError("use_sde=True is not supported by CommA2C (the team trainer does not resample gSDE noise)")
-        self.comm_dim = int(comm_dim)
+        self.comm_dim = check_comm_dim(comm_dim)
         self.influence_coef = influence_coef
         self.r_env_weight = r_env_weight
         self.comm_coef = comm_coef

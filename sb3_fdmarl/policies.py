@@ -19,6 +19,13 @@ OBS_KEY = "obs"
 INBOX_KEY = "inbox"
 
 
+def check_comm_dim(comm_dim: object) -> int:
+    """``comm_dim`` as an int, or a ``ValueError`` unless it is an integer >= 0 (0 means no channel)."""
+    if isinstance(comm_dim, bool) or not isinstance(comm_dim, (int, np.integer)) or comm_dim < 0:
+        raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
+    return int(comm_dim)
+
+
 def check_agent_observation_space(observation_space: spaces.Space, comm_dim: int) -> int:
     """
     Check that ``observation_space`` is an agent input space and return the number of other agents.
@@ -32,8 +39,7 @@ def check_agent_observation_space(observation_space: spaces.Space, comm_dim: int
             f"Comm policies need a Dict observation space with key {OBS_KEY!r} (and {INBOX_KEY!r} when comm_dim > 0), "
             f"got {observation_space}"
         )
-    if comm_dim < 0:
-        raise ValueError(f"comm_dim must be >= 0 (0 means no channel), got {comm_dim}")
+    comm_dim = check_comm_dim(comm_dim)
     inbox_space = observation_space.spaces.get(INBOX_KEY)
     if comm_dim == 0:
         return 0

@@ -23,7 +23,7 @@ from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.input_window import InputWindow, windowed_space
-from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY, CommActorCriticPolicy
+from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY, CommActorCriticPolicy, check_comm_dim
 from sb3_fdmarl.router import MessageRouter
 
 MANIFEST_FILE = "manifest.json"
@@ -120,15 +120,14 @@ class FDMARL:
         agent_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
     ):
-        if isinstance(comm_dim, bool) or not isinstance(comm_dim, (int, np.integer)) or comm_dim < 0:
-            raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
+        comm_dim = check_comm_dim(comm_dim)
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
         self.policy = policy
         self.policy_class = resolve_policy_class(policy)
         self.env_fn = env_fn
         self.n_envs = n_envs
-        self.comm_dim = int(comm_dim)
+        self.comm_dim = comm_dim
         self.influence_coef = influence_coef
         self.seed = seed
         self.verbose = verbose
