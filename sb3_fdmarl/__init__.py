@@ -3,7 +3,7 @@
 from sb3_fdmarl.buffers import CommRolloutBuffer
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.evaluation import evaluate_team
+from sb3_fdmarl.evaluation import channel_values, evaluate_team
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.policies import CommActorCriticPolicy, LstmCommPolicy, MlpCommPolicy
 from sb3_fdmarl.router import MessageRouter
@@ -21,5 +21,6 @@ __all__ = [
     "MessageRouter",
     "MlpCommPolicy",
     "ModelOfOtherCommunication",
+    "channel_values",
     "evaluate_team",
 ]
