@@ -53,14 +53,18 @@ To evaluate at the final rate, build the env with ``p_arrive=(end, end)``.
 from __future__ import annotations
 
 import colorsys
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.envs.batched import BatchedParallelEnv
 
 GAS, BRAKE = 0, 1
 TIME_PENALTY = -0.01
@@ -345,14 +349,25 @@ class TrafficJunctionEnv(ParallelEnv):
         """
         self.arrival_rate = self.p_start + (self.p_end - self.p_start) * float(np.clip(fraction, 0.0, 1.0))
 
+    def _update_curriculum(self) -> None:
+        """With ``curriculum_steps``, set the rate from the number of steps this copy has made (called at reset)."""
+        if self.curriculum_steps is not None:
+            s0, s1 = self.curriculum_steps
+            self.set_training_progress(1.0 if s1 == s0 else (self.total_steps - s0) / (s1 - s0))
+
+    @classmethod
+    def batched(cls, copies: Sequence[TrafficJunctionEnv]) -> BatchedParallelEnv:
+        """All ``copies`` stepped in one NumPy call (:class:`.traffic_junction_batched.BatchedTrafficJunction`)."""
+        from sb3_fdmarl.envs.traffic_junction_batched import BatchedTrafficJunction
+
+        return BatchedTrafficJunction(copies)
+
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        if self.curriculum_steps is not None:
-            s0, s1 = self.curriculum_steps
-            self.set_training_progress(1.0 if s1 == s0 else (self.total_steps - s0) / (s1 - s0))
+        self._update_curriculum()
         self._reset_state()
         self.agents = self.possible_agents[:]
         return self._observations(), self._infos()

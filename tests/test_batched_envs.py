@@ -1,0 +1,158 @@
+"""Native batched envs against the reference loop (:class:`ParallelEnvCopies`), and the loop against the copies."""
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+from toy_envs import CountingEnv
+
+from sb3_fdmarl.envs import traffic_junction_v0
+from sb3_fdmarl.envs.batched import BatchedParallelEnv, ParallelEnvCopies, batched_env
+from sb3_fdmarl.envs.traffic_junction_batched import BatchedTrafficJunction
+
+N_ENVS = 4
+STEP_FIELDS = (
+    "present",
+    "rewards",
+    "terminated",
+    "truncated",
+    "step_present",
+    "observed_alive",
+    "new_life",
+    "success",
+    "episode_ended",
+)
+
+
+def random_actions(env: BatchedParallelEnv, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    return {agent: rng.integers(env.action_space(agent).n, size=env.n_envs) for agent in env.possible_agents}
+
+
+def assert_same_step(native, reference) -> None:
+    for field in STEP_FIELDS:
+        np.testing.assert_array_equal(getattr(native, field), getattr(reference, field), err_msg=field)
+        assert getattr(native, field).dtype == getattr(reference, field).dtype, field
+    for field in ("observations", "terminal_observations"):
+        for agent, expected in getattr(reference, field).items():
+            actual = getattr(native, field)[agent]
+            np.testing.assert_array_equal(actual, expected, err_msg=f"{field}[{agent}]")
+            assert actual.dtype == expected.dtype and actual.shape == expected.shape
+
+
+def compare(
+    make_env: Callable[[], object],
+    n_steps: int,
+    native_class: type,
+    seed: int = 0,
+    between_steps: Callable[[int, list], None] | None = None,
+) -> tuple[list, int]:
+    """Step a native batched env and :class:`ParallelEnvCopies` on twin copies with the same random actions.
+
+    :param between_steps: ``(step, copies)`` called on both sets of copies before every step
+    :return: the native env's copies and the number of episodes that ended
+    """
+    native_copies = [make_env() for _ in range(N_ENVS)]
+    reference_copies = [make_env() for _ in range(N_ENVS)]
+    native, reference = batched_env(native_copies), ParallelEnvCopies(reference_copies)
+    assert type(native) is native_class
+    first, expected = native.reset(seed=seed), reference.reset(seed=seed)
+    np.testing.assert_array_equal(first.present, expected.present)
+    for agent in native.possible_agents:
+        np.testing.assert_array_equal(first.observations[agent], expected.observations[agent])
+    rng, ended = np.random.default_rng(seed), 0
+    for step in range(n_steps):
+        if between_steps is not None:
+            between_steps(step, native_copies)
+            between_steps(step, reference_copies)
+        actions = random_actions(native, rng)
+        result, expected = native.step(actions), reference.step(actions)
+        assert_same_step(result, expected)
+        ended += int(expected.episode_ended.sum())
+    return native_copies, ended
+
+
+def test_parallel_env_copies_matches_direct_stepping():
+    make = lambda: traffic_junction_v0.parallel_env(difficulty="easy", vision=1, p_arrive=(0.5, 0.5))  # noqa: E731
+    batched, direct = ParallelEnvCopies([make() for _ in range(2)]), [make() for _ in range(2)]
+    result = batched.reset(seed=7)
+    for index, env in enumerate(direct):
+        obs, _ = env.reset(seed=7 + index)
+        for agent in env.possible_agents:
+            np.testing.assert_array_equal(result.observations[agent][index], obs[agent])
+    rng, resets = np.random.default_rng(0), 0
+    for _ in range(50):
+        actions = random_actions(batched, rng)
+        result = batched.step(actions)
+        for index, env in enumerate(direct):
+            obs, rewards, _, truncations, infos = env.step({agent: int(actions[agent][index]) for agent in env.agents})
+            for slot, agent in enumerate(env.possible_agents):
+                assert result.rewards[slot, index] == np.float32(rewards[agent])
+                assert result.truncated[slot, index] == truncations[agent]
+                assert result.observed_alive[slot, index] == infos[agent]["alive"]
+                np.testing.assert_array_equal(result.terminal_observations[agent][index], obs[agent])
+            if not env.agents:
+                resets += 1
+                obs, infos = env.reset()
+                assert result.episode_ended[index]
+            for slot, agent in enumerate(env.possible_agents):
+                np.testing.assert_array_equal(result.observations[agent][index], obs[agent] * infos[agent]["alive"])
+                assert result.present[slot, index] == infos[agent]["alive"]
+    assert resets == 2 * (50 // 20)
+
+
+@pytest.mark.parametrize("difficulty, vision", [("easy", 1), ("medium", 0), ("medium", 1), ("hard", 1)])
+def test_traffic_junction_matches_loop(difficulty, vision):
+    make = lambda: traffic_junction_v0.parallel_env(difficulty=difficulty, vision=vision, p_arrive=(0.6, 0.6))  # noqa: E731
+    _, ended = compare(make, 1000, BatchedTrafficJunction)
+    assert ended >= N_ENVS * (1000 // traffic_junction_v0.LAYOUTS[difficulty].max_steps)
+
+
+def test_traffic_junction_settings_changed_on_the_copies():
+    def change(step: int, copies: list) -> None:
+        if step == 150:
+            for index, env in enumerate(copies):
+                env.set_training_progress(0.25 * index)
+        if step == 400:
+            copies[1].set_arrival_rate(1.0)
+            copies[2].set_arrival_rate(0.0)
+
+    make = lambda: traffic_junction_v0.parallel_env(difficulty="medium", vision=1, p_arrive=(0.05, 0.9))  # noqa: E731
+    copies, _ = compare(make, 1000, BatchedTrafficJunction, seed=3, between_steps=change)
+    assert [env.arrival_rate for env in copies] == [0.05, 1.0, 0.0, 0.05 + 0.85 * 0.75]
+    assert all(env.total_steps == 1000 and env.t == 1000 % 40 for env in copies)
+
+
+def test_traffic_junction_curriculum_steps():
+    make = lambda: traffic_junction_v0.parallel_env(difficulty="easy", p_arrive=(0.1, 0.9), curriculum_steps=(100, 600))  # noqa: E731
+    copies, _ = compare(make, 1000, BatchedTrafficJunction, seed=5)
+    assert all(env.arrival_rate == 0.9 and env.total_steps == 1000 for env in copies)
+
+
+def test_traffic_junction_copies_see_the_batched_state():
+    copies = [traffic_junction_v0.parallel_env(difficulty="easy", p_arrive=(1.0, 1.0), render_mode="ansi") for _ in range(2)]
+    native = batched_env(copies)
+    native.reset(seed=0)
+    for _ in range(3):
+        native.step({agent: np.zeros(2, dtype=np.int64) for agent in native.possible_agents})
+    twin = traffic_junction_v0.parallel_env(difficulty="easy", p_arrive=(1.0, 1.0), render_mode="ansi")
+    twin.reset(seed=1)
+    for _ in range(3):
+        twin.step(dict.fromkeys(twin.agents, 0))
+    assert copies[1].render() == twin.render()
+    assert copies[1].alive.tolist() == twin.alive.tolist() and copies[1].t == twin.t == 3
+
+
+def test_traffic_junction_copies_must_share_the_layout():
+    copies = [traffic_junction_v0.parallel_env(difficulty="easy"), traffic_junction_v0.parallel_env(difficulty="medium")]
+    with pytest.raises(ValueError, match="difficulty and vision"):
+        batched_env(copies)
+
+
+def test_batched_env_falls_back_to_the_loop():
+    wrapped = [BaseParallelWrapper(traffic_junction_v0.parallel_env()) for _ in range(2)]
+    assert type(batched_env(wrapped)) is ParallelEnvCopies
+    assert type(batched_env([CountingEnv() for _ in range(2)])) is ParallelEnvCopies
+    assert type(batched_env([traffic_junction_v0.parallel_env()], native=False)) is ParallelEnvCopies
+    with pytest.raises(ValueError, match="at least one"):
+        batched_env([])
