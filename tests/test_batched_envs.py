@@ -7,8 +7,9 @@ import pytest
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from toy_envs import CountingEnv
 
-from sb3_fdmarl.envs import traffic_junction_v0
+from sb3_fdmarl.envs import grid_meet_v0, traffic_junction_v0
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, ParallelEnvCopies, batched_env
+from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
 from sb3_fdmarl.envs.traffic_junction_batched import BatchedTrafficJunction
 
 N_ENVS = 4
@@ -46,11 +47,13 @@ def compare(
     native_class: type,
     seed: int = 0,
     between_steps: Callable[[int, list], None] | None = None,
-) -> tuple[list, int]:
+) -> tuple[list, list, int]:
     """Step a native batched env and :class:`ParallelEnvCopies` on twin copies with the same random actions.
 
+    Copies built with a ``render_mode`` are also compared through ``render()`` every 100 steps (their state).
+
     :param between_steps: ``(step, copies)`` called on both sets of copies before every step
-    :return: the native env's copies and the number of episodes that ended
+    :return: the native env's copies, the reference's copies and the number of episodes that ended
     """
     native_copies = [make_env() for _ in range(N_ENVS)]
     reference_copies = [make_env() for _ in range(N_ENVS)]
@@ -69,7 +72,10 @@ def compare(
         result, expected = native.step(actions), reference.step(actions)
         assert_same_step(result, expected)
         ended += int(expected.episode_ended.sum())
-    return native_copies, ended
+        if step % 100 == 99 and native_copies[0].render_mode is not None:
+            for env, twin in zip(native_copies, reference_copies, strict=True):
+                np.testing.assert_array_equal(env.render(), twin.render())
+    return native_copies, reference_copies, ended
 
 
 def test_parallel_env_copies_matches_direct_stepping():
@@ -104,7 +110,7 @@ def test_parallel_env_copies_matches_direct_stepping():
 @pytest.mark.parametrize("difficulty, vision", [("easy", 1), ("medium", 0), ("medium", 1), ("hard", 1)])
 def test_traffic_junction_matches_loop(difficulty, vision):
     make = lambda: traffic_junction_v0.parallel_env(difficulty=difficulty, vision=vision, p_arrive=(0.6, 0.6))  # noqa: E731
-    _, ended = compare(make, 1000, BatchedTrafficJunction)
+    _, _, ended = compare(make, 1000, BatchedTrafficJunction)
     assert ended >= N_ENVS * (1000 // traffic_junction_v0.LAYOUTS[difficulty].max_steps)
 
 
@@ -117,16 +123,21 @@ def test_traffic_junction_settings_changed_on_the_copies():
             copies[1].set_arrival_rate(1.0)
             copies[2].set_arrival_rate(0.0)
 
-    make = lambda: traffic_junction_v0.parallel_env(difficulty="medium", vision=1, p_arrive=(0.05, 0.9))  # noqa: E731
-    copies, _ = compare(make, 1000, BatchedTrafficJunction, seed=3, between_steps=change)
+    make = lambda: traffic_junction_v0.parallel_env(  # noqa: E731
+        difficulty="medium", vision=1, p_arrive=(0.05, 0.9), render_mode="ansi"
+    )
+    copies, twins, _ = compare(make, 1001, BatchedTrafficJunction, seed=3, between_steps=change)
     assert [env.arrival_rate for env in copies] == [0.05, 1.0, 0.0, 0.05 + 0.85 * 0.75]
-    assert all(env.total_steps == 1000 and env.t == 1000 % 40 for env in copies)
+    assert all(env.total_steps == 1001 and env.t == 1 for env in copies)
+    for env, twin in zip(copies, twins, strict=True):
+        assert (env.total_steps, env.t, env.had_collision) == (twin.total_steps, twin.t, twin.had_collision)
 
 
 def test_traffic_junction_curriculum_steps():
     make = lambda: traffic_junction_v0.parallel_env(difficulty="easy", p_arrive=(0.1, 0.9), curriculum_steps=(100, 600))  # noqa: E731
-    copies, _ = compare(make, 1000, BatchedTrafficJunction, seed=5)
-    assert all(env.arrival_rate == 0.9 and env.total_steps == 1000 for env in copies)
+    copies, twins, _ = compare(make, 1000, BatchedTrafficJunction, seed=5)
+    assert [env.arrival_rate for env in copies] == [twin.arrival_rate for twin in twins] == [0.9] * N_ENVS
+    assert all(env.total_steps == 1000 for env in copies)
 
 
 def test_traffic_junction_copies_see_the_batched_state():
@@ -156,3 +167,26 @@ def test_batched_env_falls_back_to_the_loop():
     assert type(batched_env([traffic_junction_v0.parallel_env()], native=False)) is ParallelEnvCopies
     with pytest.raises(ValueError, match="at least one"):
         batched_env([])
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"distance_reward": True, "rewarded_agents": "alpha", "wall_prob": 0.3}])
+def test_grid_meet_matches_loop(kwargs):
+    _, _, ended = compare(lambda: grid_meet_v0.parallel_env(size=8, **kwargs), 1000, BatchedGridMeet)
+    assert ended >= N_ENVS * 1000 // 32
+
+
+def test_grid_meet_settings_changed_on_the_copies():
+    def change(step: int, copies: list) -> None:
+        if step == 300:
+            copies[0].distance_reward, copies[1].rewarded_agents, copies[2].max_steps = True, "alpha", 5
+
+    make = lambda: grid_meet_v0.parallel_env(size=16, render_mode="ansi")  # noqa: E731
+    copies, twins, _ = compare(make, 1000, BatchedGridMeet, seed=2, between_steps=change)
+    assert [env.steps for env in copies] == [twin.steps for twin in twins]
+
+
+def test_grid_meet_invalid_action():
+    native = batched_env([grid_meet_v0.parallel_env() for _ in range(2)])
+    native.reset(seed=0)
+    with pytest.raises(ValueError, match="must be in 0..4"):
+        native.step({"alpha": np.array([0, 5]), "beta": np.array([0, 0])})

@@ -15,12 +15,16 @@ Infos of the last step (for both agents): ``success`` (1.0 / 0.0), ``optimal_ste
 time on this layout, by BFS) and, on success, ``trajectory_difference`` = steps taken - ``optimal_steps``.
 """
 
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.envs.batched import BatchedParallelEnv
 
 AGENTS = ("alpha", "beta")
 MOVES = np.array([[0, 0], [-1, 0], [0, 1], [1, 0], [0, -1]], dtype=np.int64)
@@ -32,19 +36,28 @@ MAX_LAYOUT_TRIES = 1000
 
 def bfs_distances(free: np.ndarray, start: tuple[int, int]) -> np.ndarray:
     """Shortest path length from ``start`` to every free cell (-1 where unreachable)."""
-    distances = np.full(free.shape, -1, dtype=np.int64)
-    distances[start] = 0
-    frontier = [start]
+    rows, cols = free.shape
+    is_free = free.ravel().tolist()  # plain Python lists: this runs at every reset
+    distances = [-1] * (rows * cols)
+    first = int(start[0]) * cols + int(start[1])
+    distances[first] = 0
+    frontier, distance = [first], 0
     while frontier:
+        distance += 1
         next_frontier = []
-        for row, col in frontier:
-            for d_row, d_col in MOVES[1:]:
-                r, c = row + d_row, col + d_col
-                if 0 <= r < free.shape[0] and 0 <= c < free.shape[1] and free[r, c] and distances[r, c] < 0:
-                    distances[r, c] = distances[row, col] + 1
-                    next_frontier.append((r, c))
+        for cell in frontier:
+            row, col = divmod(cell, cols)
+            for neighbour, inside in (
+                (cell - cols, row > 0),
+                (cell + 1, col < cols - 1),
+                (cell + cols, row < rows - 1),
+                (cell - 1, col > 0),
+            ):
+                if inside and is_free[neighbour] and distances[neighbour] < 0:
+                    distances[neighbour] = distance
+                    next_frontier.append(neighbour)
         frontier = next_frontier
-    return distances
+    return np.array(distances, dtype=np.int64).reshape(rows, cols)
 
 
 def shortest_meeting_time(free: np.ndarray, alpha: tuple[int, int], beta: tuple[int, int]) -> int:
@@ -110,6 +123,13 @@ class GridMeetEnv(ParallelEnv):
         self.positions = np.zeros((2, 2), dtype=np.int64)
         self.optimal_steps = 0
         self.steps = 0
+
+    @classmethod
+    def batched(cls, copies: Sequence["GridMeetEnv"]) -> "BatchedParallelEnv":
+        """All ``copies`` stepped in one NumPy call (:class:`.grid_meet_batched.BatchedGridMeet`)."""
+        from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
+
+        return BatchedGridMeet(copies)
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self._observation_space
