@@ -68,6 +68,10 @@ def compute_gae(
     return advantages, (advantages + values).astype(np.float32)
 
 
+def _as_array(values: th.Tensor | np.ndarray) -> np.ndarray:
+    return values.cpu().numpy() if isinstance(values, th.Tensor) else np.asarray(values)
+
+
 class CommRolloutBuffer(DictRolloutBuffer):
     """
     ``DictRolloutBuffer`` that also stores, per step, the pre-squash message, its log-prob, the comm value,
@@ -126,9 +130,9 @@ class CommRolloutBuffer(DictRolloutBuffer):
         *,
         active: np.ndarray,
         comm_reward: np.ndarray | None = None,
-        message: th.Tensor | None = None,
-        comm_value: th.Tensor | None = None,
-        comm_log_prob: th.Tensor | None = None,
+        message: th.Tensor | np.ndarray | None = None,
+        comm_value: th.Tensor | np.ndarray | None = None,
+        comm_log_prob: th.Tensor | np.ndarray | None = None,
         inbox_present: np.ndarray | None = None,
     ) -> None:
         """
@@ -143,9 +147,9 @@ class CommRolloutBuffer(DictRolloutBuffer):
         self.active[pos] = active
         if self.comm_dim > 0:
             assert message is not None and comm_value is not None and comm_log_prob is not None and comm_reward is not None
-            self.messages[pos] = message.cpu().numpy().reshape(self.n_envs, self.comm_dim)
-            self.comm_values[pos] = comm_value.cpu().numpy().flatten()
-            self.comm_log_probs[pos] = comm_log_prob.cpu().numpy().flatten()
+            self.messages[pos] = _as_array(message).reshape(self.n_envs, self.comm_dim)
+            self.comm_values[pos] = _as_array(comm_value).flatten()
+            self.comm_log_probs[pos] = _as_array(comm_log_prob).flatten()
             self.comm_rewards[pos] = comm_reward
         if self.n_other_agents > 0 and inbox_present is not None:
             self.inbox_present[pos] = inbox_present

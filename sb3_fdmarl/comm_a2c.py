@@ -1,13 +1,13 @@
 """CommA2C: SB3's A2C with a message head trained on its own communication reward."""
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import A2C
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, PyTorchObs, Schedule
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
 
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
@@ -29,6 +29,26 @@ def _masked_mean(values: th.Tensor, mask: th.Tensor) -> th.Tensor:
 
 def _flatten_steps(array: np.ndarray) -> np.ndarray:
     return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
+
+
+class InfluenceBatch(NamedTuple):
+    """One rollout's inputs of the influence estimate, steps flattened (``B = n_steps * n_envs``)."""
+
+    current_obs: PyTorchObs
+    next_features: th.Tensor  # (B, features_dim), own features at t+1
+    actions: th.Tensor  # (B,) or (B, action_dim), the stored actions
+    sent_messages: th.Tensor  # (B, comm_dim), squashed
+    receivers: th.Tensor  # (B, n_other_agents), partners that can answer
+    valid: np.ndarray  # (n_steps, n_envs), 0 where the step earns no influence
+
+
+class MocBatch(NamedTuple):
+    """One rollout's MOC training data (``B = (n_steps - 1) * n_envs``)."""
+
+    features: th.Tensor  # (B, features_dim), own features at t+1
+    own_messages: th.Tensor  # (B, comm_dim), squashed, sent at t
+    targets: th.Tensor  # (B, n_other_agents, comm_dim), pre-squash messages received at t+2
+    target_mask: th.Tensor  # (B, n_other_agents)
 
 
 class CommA2C(A2C):
@@ -149,6 +169,30 @@ class CommA2C(A2C):
         obs_tensor = obs_as_tensor({key: _flatten_steps(value) for key, value in observations.items()}, self.device)
         return self.policy.moc_features(obs_tensor)
 
+    def influence_batch(self) -> InfluenceBatch | None:
+        """
+        The rollout's data the influence estimate needs (``None`` without a MOC); see
+        :meth:`compute_influence_rewards`.
+        """
+        buffer = self.rollout_buffer
+        if self.policy.moc is None:
+            return None
+        observations, episode_starts, present = buffer.with_final()
+        receivers = np.concatenate([present[2:], present[-1:]])
+        actions = self._buffer_tensor(buffer.actions)
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions.long().flatten()
+        with th.no_grad():
+            next_features = self._moc_features({key: value[1:] for key, value in observations.items()})
+        return InfluenceBatch(
+            current_obs=obs_as_tensor({key: _flatten_steps(value[:-1]) for key, value in observations.items()}, self.device),
+            next_features=next_features,
+            actions=actions,
+            sent_messages=th.tanh(self._buffer_tensor(buffer.messages)),
+            receivers=self._buffer_tensor(receivers),
+            valid=buffer.active * (1.0 - episode_starts[1:]),
+        )
+
     def compute_influence_rewards(self) -> np.ndarray:
         """
         Influence reward of every stored step, ``(n_steps, n_envs)``, from this agent's MOC (no gradient).
@@ -157,43 +201,49 @@ class CommA2C(A2C):
         The partners counted are those that answer at ``t+1`` (their message is in the inbox at ``t+2``); for the
         last step of the rollout, whose ``t+2`` is not known yet, those that were present at ``t``.
         """
-        buffer = self.rollout_buffer
-        if self.policy.moc is None:
-            return np.zeros_like(buffer.rewards)
-        n_steps, n_envs = buffer.rewards.shape
-        observations, episode_starts, present = buffer.with_final()
-        valid = buffer.active * (1.0 - episode_starts[1:])
-        receivers = np.concatenate([present[2:], present[-1:]])
+        batch = self.influence_batch()
+        if batch is None:
+            return np.zeros_like(self.rollout_buffer.rewards)
+        assert self.policy.moc is not None
         with th.no_grad():
-            next_features = self._moc_features({key: value[1:] for key, value in observations.items()})
-            current_obs = obs_as_tensor({key: _flatten_steps(value[:-1]) for key, value in observations.items()}, self.device)
-            actions = self._buffer_tensor(buffer.actions)
-            if isinstance(self.action_space, spaces.Discrete):
-                actions = actions.long().flatten()
-            message_distribution = self.policy.message_distribution(current_obs, actions)
+            message_distribution = self.policy.message_distribution(batch.current_obs, batch.actions)
             counterfactuals = th.tanh(message_distribution.distribution.sample((self.n_counterfactuals,)))
             influence = influence_reward(
                 self.policy.moc,
-                next_features,
-                th.tanh(self._buffer_tensor(buffer.messages)),
+                batch.next_features,
+                batch.sent_messages,
                 counterfactuals,
-                self._buffer_tensor(receivers),
+                batch.receivers,
                 estimator=self.kl_estimator,
                 n_kl_samples=self.n_kl_samples,
                 clip=self.influence_clip,
             )
-        return influence.cpu().numpy().reshape(n_steps, n_envs) * valid
+        return influence.cpu().numpy().reshape(batch.valid.shape) * batch.valid
 
-    def _train_moc(self) -> float | None:
+    def apply_influence_rewards(self, influence: np.ndarray) -> None:
         """
-        Gaussian NLL of the messages received at ``t+2`` given own features at ``t+1`` and own message at ``t``.
+        Add ``influence_coef * influence`` to the comm rewards, recompute the comm head's returns and advantages
+        (only those) and log ``comm/influence_mean`` and ``comm/influence_coef``.
 
-        :return: the last MOC loss, or ``None`` when no transition of this rollout is usable
+        :param influence: ``(n_steps, n_envs)`` from :meth:`compute_influence_rewards`
+        """
+        buffer = self.rollout_buffer
+        coef = self.current_influence_coef()
+        buffer.influence_rewards = influence.astype(buffer.comm_rewards.dtype)
+        buffer.comm_rewards = buffer.comm_rewards + coef * buffer.influence_rewards
+        buffer.compute_comm_returns_and_advantage()
+        active = buffer.active > 0
+        self.logger.record("comm/influence_mean", float(influence[active].mean()) if active.any() else 0.0)
+        self.logger.record("comm/influence_coef", coef)
+
+    def moc_batch(self) -> MocBatch | None:
+        """
+        The MOC's training data of this rollout: own features at ``t+1``, own message at ``t``, the messages
+        received at ``t+2`` (pre-squash) and their mask; ``None`` when no transition is usable.
         """
         buffer = self.rollout_buffer
         if self.policy.moc is None or buffer.buffer_size < 2 or self.moc_gradient_steps == 0:
             return None
-        assert self.policy.moc_optimizer is not None
         observations, episode_starts, present = buffer.with_final()
         continues = (1.0 - episode_starts[1:-1]) * (1.0 - episode_starts[2:])
         pair_mask = present[2:] * (buffer.active[:-1] * continues)[..., None]
@@ -201,13 +251,27 @@ class CommA2C(A2C):
             return None
         n_others = self.policy.n_other_agents
         inbox_targets = observations[INBOX_KEY][2:].reshape(*pair_mask.shape[:2], -1)[..., -n_others * self.comm_dim :]
-        targets = unsquash_messages(self._buffer_tensor(inbox_targets.reshape(*pair_mask.shape, self.comm_dim)))
         with th.no_grad():
             features = self._moc_features({key: value[1:-1] for key, value in observations.items()})
-        own_messages = th.tanh(self._buffer_tensor(buffer.messages[:-1]))
-        target_mask = self._buffer_tensor(pair_mask)
+        return MocBatch(
+            features=features,
+            own_messages=th.tanh(self._buffer_tensor(buffer.messages[:-1])),
+            targets=unsquash_messages(self._buffer_tensor(inbox_targets.reshape(*pair_mask.shape, self.comm_dim))),
+            target_mask=self._buffer_tensor(pair_mask),
+        )
+
+    def _train_moc(self) -> float | None:
+        """
+        Gaussian NLL of the messages received at ``t+2`` given own features at ``t+1`` and own message at ``t``.
+
+        :return: the last MOC loss, or ``None`` when no transition of this rollout is usable
+        """
+        batch = self.moc_batch()
+        if batch is None:
+            return None
+        assert self.policy.moc is not None and self.policy.moc_optimizer is not None
         for _ in range(self.moc_gradient_steps):
-            loss = self.policy.moc.nll(features, own_messages, targets, target_mask)
+            loss = self.policy.moc.nll(batch.features, batch.own_messages, batch.targets, batch.target_mask)
             self.policy.moc_optimizer.zero_grad()
             loss.backward()
             self.policy.moc_optimizer.step()
@@ -265,26 +329,28 @@ class CommA2C(A2C):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         moc_loss = self._train_moc()
-        buffer = self.rollout_buffer
-        active = buffer.active > 0
-        explained_var = explained_variance(buffer.values[active], buffer.returns[active])
-        comm_explained_var = explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
-        for data in buffer.get(batch_size=None):
+        for data in self.rollout_buffer.get(batch_size=None):
             loss, terms = self.compute_loss(data)
             if data.active.sum() > 0:
                 self.policy.optimizer.zero_grad()
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.policy_parameters(), self.max_grad_norm)
                 self.policy.optimizer.step()
+        self.record_update(terms, moc_loss)
 
+    def record_update(self, terms: dict[str, float], moc_loss: float | None) -> None:
+        """Count one update and log its loss terms, explained variances, stds and MOC loss."""
+        buffer = self.rollout_buffer
+        active = buffer.active > 0
         self._n_updates += 1
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/explained_variance", explained_var)
+        self.logger.record("train/explained_variance", explained_variance(buffer.values[active], buffer.returns[active]))
         for name, value in terms.items():
             self.logger.record(f"train/{name}", value)
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         if self.comm_dim > 0:
+            comm_explained_var = explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
             self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
         if moc_loss is not None:

@@ -17,7 +17,7 @@ def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor
     return th.atanh(th.clamp(messages, -1.0 + eps, 1.0 - eps))
 
 
-def _diag_gaussian_log_prob(x: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
+def diag_gaussian_log_prob(x: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
     """Log-density of a diagonal Gaussian, summed over the last axis."""
     return (-0.5 * ((x - mean) / std) ** 2 - th.log(std) - 0.5 * math.log(2 * math.pi)).sum(-1)
 
@@ -43,7 +43,7 @@ def mixture_kl_monte_carlo(
     """
     noise = th.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
     samples = mean + std * noise  # (S, ..., d)
-    log_p = _diag_gaussian_log_prob(samples, mean, std)  # (S, ...)
+    log_p = diag_gaussian_log_prob(samples, mean, std)  # (S, ...)
     n_components = mixture_means.shape[0]
     # log q_m(x) = -0.5 * sum_d (x^2 - 2 x mu + mu^2) / sigma^2 - sum_d log sigma - const, as batched products over d
     # instead of an (S, M, ..., d) tensor of differences.
@@ -101,12 +101,38 @@ def influence_reward(
     :param generator: optional torch generator for the Monte-Carlo samples
     :return: ``(B,)`` influence rewards
     """
-    if estimator not in KL_ESTIMATORS:
-        raise ValueError(f"unknown KL estimator {estimator!r}, allowed: {KL_ESTIMATORS}")
     n_counterfactuals = counterfactual_messages.shape[0]
     mean, std = moc(next_features, own_messages)
     repeated_features = next_features.unsqueeze(0).expand(n_counterfactuals, *next_features.shape)
     mixture_means, mixture_stds = moc(repeated_features, counterfactual_messages)
+    return influence_from_predictions(
+        mean, std, mixture_means, mixture_stds, receiver_mask, estimator, n_kl_samples, clip, generator
+    )
+
+
+def influence_from_predictions(
+    mean: th.Tensor,
+    std: th.Tensor,
+    mixture_means: th.Tensor,
+    mixture_stds: th.Tensor,
+    receiver_mask: th.Tensor,
+    estimator: KLEstimator = "mc",
+    n_kl_samples: int = 16,
+    clip: float = 10.0,
+    generator: th.Generator | None = None,
+) -> th.Tensor:
+    """
+    The influence of :func:`influence_reward` from the MOC's predictions, for any leading batch shape.
+
+    :param mean: ``(..., n_other_agents, d)`` predicted next-message mean given the sent message
+    :param std: its standard deviation
+    :param mixture_means: ``(M, ..., n_other_agents, d)`` predictions given each counterfactual message
+    :param mixture_stds: their standard deviations
+    :param receiver_mask: ``(..., n_other_agents)``, 1 for partners that can answer
+    :return: ``(...)`` influence rewards
+    """
+    if estimator not in KL_ESTIMATORS:
+        raise ValueError(f"unknown KL estimator {estimator!r}, allowed: {KL_ESTIMATORS}")
     if estimator == "mc":
         kl = mixture_kl_monte_carlo(mean, std, mixture_means, mixture_stds, n_samples=n_kl_samples, generator=generator)
     else:

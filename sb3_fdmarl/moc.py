@@ -41,10 +41,7 @@ class ModelOfOtherCommunication(nn.Module):
         :param own_message: ``(..., comm_dim)``, the squashed message the agent sent
         :return: mean and standard deviation, each ``(..., n_other_agents, comm_dim)``
         """
-        out = self.net(th.cat([features, own_message], dim=-1))
-        out = out.reshape(*out.shape[:-1], self.n_other_agents, 2, self.comm_dim)
-        mean, log_std = out[..., 0, :], out[..., 1, :]
-        return mean, th.clamp(log_std, LOG_STD_MIN, LOG_STD_MAX).exp()
+        return moc_gaussian(self.net(th.cat([features, own_message], dim=-1)), self.n_other_agents, self.comm_dim)
 
     def nll(self, features: th.Tensor, own_message: th.Tensor, targets: th.Tensor, target_mask: th.Tensor) -> th.Tensor:
         """
@@ -54,6 +51,24 @@ class ModelOfOtherCommunication(nn.Module):
         :param target_mask: ``(batch, n_other_agents)``, 1 where a message was actually received
         """
         mean, std = self(features, own_message)
-        log_prob = th.distributions.Normal(mean, std).log_prob(targets).sum(-1)
-        n_targets = target_mask.sum().clamp(min=1.0)
-        return -(log_prob * target_mask).sum() / n_targets
+        return masked_gaussian_nll(mean, std, targets, target_mask)
+
+
+def moc_gaussian(out: th.Tensor, n_other_agents: int, comm_dim: int) -> tuple[th.Tensor, th.Tensor]:
+    """The MOC network's raw output ``(..., 2 * n_other_agents * comm_dim)`` as mean and clamped std."""
+    out = out.reshape(*out.shape[:-1], n_other_agents, 2, comm_dim)
+    mean, log_std = out[..., 0, :], out[..., 1, :]
+    return mean, th.clamp(log_std, LOG_STD_MIN, LOG_STD_MAX).exp()
+
+
+def masked_gaussian_nll(
+    mean: th.Tensor, std: th.Tensor, targets: th.Tensor, target_mask: th.Tensor, batch_dims: int = 0
+) -> th.Tensor:
+    """
+    Gaussian NLL of ``targets`` averaged over the received messages (``target_mask == 1``).
+
+    :param batch_dims: leading dimensions kept apart (1 for a stack of agents: one loss per agent)
+    """
+    log_prob = th.distributions.Normal(mean, std).log_prob(targets).sum(-1)
+    reduce = tuple(range(batch_dims, log_prob.dim()))
+    return -(log_prob * target_mask).sum(reduce) / target_mask.sum(reduce).clamp(min=1.0)

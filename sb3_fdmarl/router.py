@@ -62,7 +62,7 @@ class MessageRouter:
         self.messages[:, slot] = np.where(sent[:, None], messages, 0.0)
         self.present[:, slot] = sent
 
-    def clear(self, env_index: int) -> None:
-        """Empty every inbox of one env copy (a new episode starts there)."""
+    def clear(self, env_index: int | slice) -> None:
+        """Empty every inbox of one env copy, or of a slice of them (a new episode starts there)."""
         self.messages[env_index] = 0.0
         self.present[env_index] = 0.0

@@ -216,7 +216,7 @@ def test_agents_renamed_mid_episode_are_rejected():
 
 
 def test_non_finite_messages_are_rejected():
-    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, **TINY)
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, engine="loop", **TINY)
     policy = team.agents["alpha"].policy
     honest_forward = policy.forward_with_messages
 
@@ -229,9 +229,17 @@ def test_non_finite_messages_are_rejected():
         team.learn(10)
     with pytest.raises(ValueError, match="agent 'beta' sent a non-finite message"):
         team.predict({"alpha": np.zeros(11, np.float32)}, inbox={"beta": np.array([np.nan, 0.0])})
+
+
+@pytest.mark.parametrize(
+    "engine, error",
+    [("loop", "the policy of agent 'beta' failed on its input"), ("stacked", "agent 'beta' sent a non-finite message")],
+)
+def test_a_broken_message_head_is_named(engine, error):
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, engine=engine, **TINY)
     with th.no_grad():
         team.agents["beta"].policy.comm_net.bias.fill_(float("nan"))
-    with pytest.raises(ValueError, match="the policy of agent 'beta' failed on its input"):
+    with pytest.raises(ValueError, match=error):
         team.learn(10)
 
 

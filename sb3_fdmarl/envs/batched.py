@@ -92,7 +92,8 @@ class BatchedParallelEnv(ABC):
         """
 
 
-def _env_action(action_space: spaces.Space, action: np.ndarray) -> Any:
+def env_action(action_space: spaces.Space, action: np.ndarray) -> Any:
+    """One agent's action as its PettingZoo env takes it (an int for Discrete, clipped for Box)."""
     if isinstance(action_space, spaces.Discrete):
         return int(action)
     if isinstance(action_space, spaces.Box):
@@ -148,7 +149,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
         episode_ended = np.zeros(self.n_envs, dtype=bool)
         for index, env in enumerate(self.copies):
             self._check_agent_ids(env.agents, "env.agents")
-            env_actions = {a: _env_action(env.action_space(a), actions[a][index]) for a in env.agents}
+            env_actions = {a: env_action(env.action_space(a), actions[a][index]) for a in env.agents}
             env_obs, env_rewards, terminations, truncations, infos = env.step(env_actions)
             self._check_agent_ids(env_obs, "step()")
             for slot, agent_id in enumerate(self.possible_agents):

@@ -1,0 +1,50 @@
+"""What one agent of a team sees and does: its input space and its policy class."""
+
+from collections.abc import Callable
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.vec_env import VecTransposeImage
+
+from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.input_window import windowed_space
+from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY, CommActorCriticPolicy
+
+EnvFn = Callable[[], ParallelEnv]
+
+
+def channels_last_image(space: spaces.Space) -> bool:
+    """Whether SB3 would transpose this observation space to channels-first (``VecTransposeImage``)."""
+    return isinstance(space, spaces.Box) and is_image_space(space) and not is_image_space_channels_first(space)
+
+
+def agent_input_space(env_space: spaces.Space, n_other_agents: int, comm_dim: int, window: int) -> spaces.Dict:
+    """
+    What one agent sees: its own observation and, with a channel, its inbox (optionally windowed).
+
+    Channels-last images are transposed to channels-first, as SB3's ``VecTransposeImage`` does.
+    """
+    if isinstance(env_space, spaces.Dict):
+        raise ValueError(f"Dict env observations are not supported yet (got {env_space}); flatten them with a wrapper")
+    if isinstance(env_space, spaces.Box) and channels_last_image(env_space):
+        env_space = VecTransposeImage.transpose_space(env_space)
+    inputs: dict[str, spaces.Space] = {OBS_KEY: env_space}
+    if comm_dim > 0:
+        inputs[INBOX_KEY] = spaces.Box(-1.0, 1.0, (n_other_agents * comm_dim,), dtype=np.float32)
+    if window > 1:
+        inputs = {key: windowed_space(space, window) for key, space in inputs.items()}
+    return spaces.Dict(inputs)
+
+
+def resolve_policy_class(policy: str | type[CommActorCriticPolicy]) -> type[CommActorCriticPolicy]:
+    if isinstance(policy, str):
+        if policy not in CommA2C.policy_aliases:
+            raise ValueError(f"unknown policy {policy!r}; allowed: {sorted(CommA2C.policy_aliases)}")
+        return CommA2C.policy_aliases[policy]  # type: ignore[return-value]
+    if not (isinstance(policy, type) and issubclass(policy, CommActorCriticPolicy)):
+        raise ValueError(
+            f"policy must be one of {sorted(CommA2C.policy_aliases)} or a CommActorCriticPolicy subclass, got {policy!r}"
+        )
+    return policy

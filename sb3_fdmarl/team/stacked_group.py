@@ -1,0 +1,354 @@
+"""A group of agents with one architecture, run as batched calls over their own parameters.
+
+Agents whose policies and training settings are the same (:func:`stack_key`) form a group. Each batched call
+stacks the agents' own weights along a leading agent axis (:class:`StackedSequential`), so one call does the
+rollout decision of every agent, one the values, one the counterfactual influence, one backward the A2C and
+message losses and one the MOC losses. What stays per agent: the parameters themselves (in the agent's own
+policy, so ``team.agents[id]`` always holds its current weights), its optimizers and their state, its
+gradient-norm clip (over its own parameters only), its learning-rate and influence-coefficient schedules,
+its buffer and its logger.
+"""
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import CombinedExtractor
+from torch import nn
+
+from sb3_fdmarl.comm_a2c import CommA2C, InfluenceBatch
+from sb3_fdmarl.influence import diag_gaussian_log_prob, influence_from_predictions
+from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
+from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
+
+GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
+TRAINING_SETTINGS = (
+    "gamma",
+    "gae_lambda",
+    "ent_coef",
+    "vf_coef",
+    "normalize_advantage",
+    "comm_dim",
+    "r_env_weight",
+    "comm_coef",
+    "comm_ent_coef",
+    "comm_vf_coef",
+    "n_counterfactuals",
+    "n_kl_samples",
+    "influence_clip",
+    "kl_estimator",
+    "moc_gradient_steps",
+    "n_steps",
+)
+"""Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
+
+
+class GroupDecision(NamedTuple):
+    """Rollout decision of a group, agents along the first axis: ``(n_agents, n_envs, ...)``."""
+
+    actions: th.Tensor
+    values: th.Tensor
+    log_probs: th.Tensor
+    messages: th.Tensor | None  # pre-squash
+    comm_values: th.Tensor | None
+    comm_log_probs: th.Tensor | None
+
+
+def _stackable_modules(policy: CommActorCriticPolicy) -> dict[str, nn.Module]:
+    modules: dict[str, nn.Module] = {
+        "pi": policy.mlp_extractor.policy_net,
+        "vf": policy.mlp_extractor.value_net,
+        "action": policy.action_net,
+        "value": policy.value_net,
+    }
+    if policy.has_channel:
+        modules.update(comm_latent=policy.comm_latent_net, comm=policy.comm_net, comm_value=policy.comm_value_net)
+    if policy.moc is not None:
+        modules["moc"] = policy.moc.net
+    return modules
+
+
+def _flattening_extractor(extractor: nn.Module) -> bool:
+    return isinstance(extractor, CombinedExtractor) and all(
+        isinstance(module, nn.Flatten) for module in extractor.extractors.values()
+    )
+
+
+def stack_key(agent: CommA2C) -> tuple | None:
+    """
+    What agents must share to be stacked, or ``None`` when this agent runs on the loop engine.
+
+    Stacked now: ``MlpCommPolicy`` (window 1) over flat ``Box`` inputs with a ``Discrete`` action space.
+    ``LstmCommPolicy``, CNN extractors and other action spaces use the loop engine.
+    """
+    policy = agent.policy
+    if type(policy) is not CommActorCriticPolicy or policy.window != 1 or not isinstance(agent.action_space, spaces.Discrete):
+        return None
+    extractors = [policy.pi_features_extractor, policy.vf_features_extractor]
+    if not all(_flattening_extractor(extractor) for extractor in extractors):
+        return None
+    modules = _stackable_modules(policy)
+    if not all(is_stackable(module) for module in modules.values()):
+        return None
+    return (
+        repr(agent.observation_space),
+        repr(agent.action_space),
+        tuple((name, linear_signature(module)) for name, module in modules.items()),
+        str(agent.device),
+        tuple(getattr(agent, name) for name in TRAINING_SETTINGS),
+    )
+
+
+def _masked_mean(values: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """Per-agent mean over the steps where ``mask`` is 1: ``(N, B) -> (N,)``."""
+    return (values * mask).sum(1) / mask.sum(1).clamp(min=1.0)
+
+
+def _flatten_steps(array: np.ndarray) -> np.ndarray:
+    return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
+
+
+def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
+    """Per-agent ``(n_steps, n_envs, ...)`` arrays as one ``(N, n_steps * n_envs, ...)`` tensor."""
+    stacked = np.stack(arrays)
+    return th.as_tensor(stacked.reshape(stacked.shape[0], stacked.shape[1] * stacked.shape[2], *stacked.shape[3:]))
+
+
+class StackedGroup:
+    """
+    Agents of one :func:`stack_key`, run as batched calls over their own parameters.
+
+    :param agents: the group's agents, in a fixed order (the agent axis)
+    """
+
+    def __init__(self, agents: list[CommA2C]):
+        keys = {stack_key(agent) for agent in agents}
+        if len(keys) != 1 or None in keys:
+            raise ValueError("a stacked group needs agents of one stackable architecture and equal training settings")
+        self.agents = agents
+        first = agents[0]
+        self.n_agents = len(agents)
+        assert isinstance(first.observation_space, spaces.Dict)
+        self.obs_keys = list(first.observation_space.spaces)  # the order CombinedExtractor concatenates them in
+        self.n_actions = int(first.action_space.n)  # type: ignore[attr-defined]
+        self.comm_dim = first.comm_dim
+        self.n_other_agents = first.policy.n_other_agents
+        self.has_moc = first.policy.moc is not None
+        policies = [agent.policy for agent in agents]
+        self.nets = {
+            name: StackedSequential([_stackable_modules(policy)[name] for policy in policies])
+            for name in _stackable_modules(first.policy)
+        }
+        self._rollout_weights: dict[str, StackedWeights] = {}
+        self._rollout_log_std: th.Tensor | None = None
+
+    # ------------------------------------------------------------------ weights
+    def _stack(self, names: list[str]) -> dict[str, StackedWeights]:
+        return {name: self.nets[name].stack() for name in names}
+
+    def _comm_log_std(self) -> th.Tensor:
+        return th.stack([agent.policy.comm_log_std for agent in self.agents]).unsqueeze(1)  # (N, 1, d)
+
+    def start_rollout(self) -> None:
+        """Stack the agents' current weights for this rollout's no-grad calls (the weights change only in ``train``)."""
+        with th.no_grad():
+            self._rollout_weights = self._stack(list(self.nets))
+            self._rollout_log_std = self._comm_log_std() if self.comm_dim > 0 else None
+
+    # ------------------------------------------------------------------ forward
+    def features(self, inputs: list[Any]) -> th.Tensor:
+        """``(N, batch, features_dim)``: each agent's flattened input keys, as its ``CombinedExtractor`` joins them."""
+        parts = []
+        for key in self.obs_keys:
+            values = [th.as_tensor(agent_inputs[key]) for agent_inputs in inputs]
+            parts.append(th.stack([value.reshape(len(value), -1) for value in values]).float())
+        return th.cat(parts, dim=-1)
+
+    def _latents(self, x: th.Tensor, weights: dict[str, StackedWeights]) -> tuple[th.Tensor, th.Tensor]:
+        return self.nets["pi"](x, weights["pi"]), self.nets["vf"](x, weights["vf"])
+
+    def _message_mean(self, latent_pi: th.Tensor, actions: th.Tensor, weights: dict[str, StackedWeights]) -> th.Tensor:
+        encoded = nn.functional.one_hot(actions, self.n_actions).float()
+        comm_latent = self.nets["comm_latent"](th.cat([latent_pi, encoded], dim=-1), weights["comm_latent"])
+        return self.nets["comm"](comm_latent, weights["comm"])
+
+    def decide(self, x: th.Tensor, deterministic: bool = False) -> GroupDecision:
+        """Actions, then messages given the actions, and both values of every agent (no gradient)."""
+        weights = self._rollout_weights
+        with th.inference_mode():
+            latent_pi, latent_vf = self._latents(x, weights)
+            log_p = self.nets["action"](latent_pi, weights["action"]).log_softmax(-1)
+            if deterministic:
+                actions = log_p.argmax(-1)
+            else:  # inverse-CDF sampling: cheaper than building a torch.distributions object
+                uniform = th.rand(*log_p.shape[:-1], 1)
+                actions = (uniform > log_p.exp().cumsum(-1)).sum(-1).clamp_(max=self.n_actions - 1)
+            log_probs = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+            values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
+            messages = comm_values = comm_log_probs = None
+            if self.comm_dim > 0:
+                assert self._rollout_log_std is not None
+                mean = self._message_mean(latent_pi, actions, weights)
+                std = self._rollout_log_std.exp().expand_as(mean)
+                messages = mean if deterministic else mean + std * th.randn_like(mean)
+                comm_log_probs = diag_gaussian_log_prob(messages, mean, std)
+                comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
+        return GroupDecision(actions, values, log_probs, messages, comm_values, comm_log_probs)
+
+    def values(self, x: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
+        """Env values and comm values, ``(N, batch)`` each (no gradient)."""
+        weights = self._rollout_weights
+        with th.inference_mode():
+            latent_vf = self.nets["vf"](x, weights["vf"])
+            values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
+            comm_values = None
+            if self.comm_dim > 0:
+                comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
+        return values, comm_values
+
+    def _moc(self, features: th.Tensor, own_messages: th.Tensor, weights: StackedWeights) -> tuple[th.Tensor, th.Tensor]:
+        """Stacked MOC: ``(N, batch, .)`` inputs to mean and std ``(N, batch, n_other_agents, comm_dim)``."""
+        out = self.nets["moc"](th.cat([features, own_messages], dim=-1), weights)
+        return moc_gaussian(out, self.n_other_agents, self.comm_dim)
+
+    # ---------------------------------------------------------------- influence
+    def influence(self) -> list[np.ndarray]:
+        """Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
+        :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls."""
+        first = self.agents[0]
+        if not self.has_moc:
+            return [np.zeros_like(agent.rollout_buffer.rewards) for agent in self.agents]
+        batches: list[InfluenceBatch] = [agent.influence_batch() for agent in self.agents]  # type: ignore[misc]
+        weights, log_std = self._rollout_weights, self._rollout_log_std
+        assert log_std is not None
+        with th.no_grad():
+            latent_pi = self.nets["pi"](self.features([batch.current_obs for batch in batches]), weights["pi"])
+            mean = self._message_mean(latent_pi, th.stack([batch.actions for batch in batches]), weights)
+            noise = th.randn(first.n_counterfactuals, *mean.shape)
+            counterfactuals = th.tanh(mean + log_std.exp() * noise)  # (M, N, B, d)
+            next_features = th.stack([batch.next_features for batch in batches])
+            own_mean, own_std = self._moc(next_features, th.stack([batch.sent_messages for batch in batches]), weights["moc"])
+            n_counterfactuals, n_agents, batch_size, _ = counterfactuals.shape
+            repeated = next_features.unsqueeze(1).expand(n_agents, n_counterfactuals, *next_features.shape[1:])
+            mix_mean, mix_std = self._moc(
+                repeated.reshape(n_agents, n_counterfactuals * batch_size, -1),
+                counterfactuals.transpose(0, 1).reshape(n_agents, n_counterfactuals * batch_size, -1),
+                weights["moc"],
+            )
+            unflatten = (n_agents, n_counterfactuals, batch_size, self.n_other_agents, self.comm_dim)
+            influence = influence_from_predictions(
+                own_mean,
+                own_std,
+                mix_mean.reshape(unflatten).transpose(0, 1),
+                mix_std.reshape(unflatten).transpose(0, 1),
+                th.stack([batch.receivers for batch in batches]),
+                estimator=first.kl_estimator,
+                n_kl_samples=first.n_kl_samples,
+                clip=first.influence_clip,
+            )
+        return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
+
+    # -------------------------------------------------------------------- train
+    def train(self) -> None:
+        """One update of every agent, as :meth:`CommA2C.train` does it agent by agent."""
+        for agent in self.agents:
+            agent.policy.set_training_mode(True)
+            agent._update_learning_rate(agent.policy.optimizer)
+        moc_losses = self._train_mocs()
+        terms = self._train_policies()
+        for agent, agent_terms, moc_loss in zip(self.agents, terms, moc_losses, strict=True):
+            agent.record_update(agent_terms, moc_loss)
+
+    def _train_mocs(self) -> list[float | None]:
+        first = self.agents[0]
+        batches = [agent.moc_batch() for agent in self.agents]
+        used = [index for index, batch in enumerate(batches) if batch is not None]
+        if not used:
+            return [None] * self.n_agents
+        template = batches[used[0]]
+        assert template is not None
+        # Agents without usable transitions get zero masks: zero loss, zero gradient, and no optimizer step.
+        filled = [batch or template._replace(target_mask=th.zeros_like(template.target_mask)) for batch in batches]
+        features, own_messages, targets, target_mask = (th.stack(field) for field in zip(*filled, strict=True))
+        for _ in range(first.moc_gradient_steps):
+            mean, std = self._moc(features, own_messages, self.nets["moc"].stack())
+            losses = masked_gaussian_nll(mean, std, targets, target_mask, batch_dims=1)
+            for parameter in self.nets["moc"].parameters():
+                parameter.grad = None
+            losses.sum().backward()
+            for index in used:
+                optimizer = self.agents[index].policy.moc_optimizer
+                assert optimizer is not None
+                optimizer.step()
+        values = losses.tolist()
+        return [values[index] if batches[index] is not None else None for index in range(self.n_agents)]
+
+    def _train_policies(self) -> list[dict[str, float]]:
+        losses, terms, active_steps = self.policy_losses()
+        for agent in self.agents:
+            agent.policy.optimizer.zero_grad()
+        losses.sum().backward()
+        for agent, n_active in zip(self.agents, active_steps.tolist(), strict=True):
+            if n_active > 0:
+                th.nn.utils.clip_grad_norm_(agent.policy.policy_parameters(), agent.max_grad_norm)
+                agent.policy.optimizer.step()
+        table = th.stack([term.detach() for term in terms.values()], dim=1).tolist()
+        return [dict(zip(terms, row, strict=True)) for row in table]
+
+    def policy_losses(self) -> tuple[th.Tensor, dict[str, th.Tensor], th.Tensor]:
+        """
+        Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`.
+
+        :return: the losses ``(N,)``, their terms (each ``(N,)``) and the number of active steps ``(N,)``
+        """
+        first = self.agents[0]
+        buffers = [agent.rollout_buffer for agent in self.agents]
+        x = self.features([{key: _flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers])
+        actions = _stack_array([buffer.actions for buffer in buffers]).long().squeeze(-1)
+        mask = _stack_array([buffer.active for buffer in buffers])
+        advantages = _stack_array([buffer.advantages for buffer in buffers])
+        returns = _stack_array([buffer.returns for buffer in buffers])
+
+        weights = self._stack(list(self.nets))
+        latent_pi, latent_vf = self._latents(x, weights)
+        log_p = self.nets["action"](latent_pi, weights["action"]).log_softmax(-1)
+        log_prob = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+        entropy = -(log_p.exp() * log_p).sum(-1)
+        values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
+        counts = mask.sum(1, keepdim=True)
+        if first.normalize_advantage:
+            mean = _masked_mean(advantages, mask).unsqueeze(1)
+            std = (((advantages - mean) ** 2 * mask).sum(1, keepdim=True) / (counts - 1).clamp(min=1.0)).sqrt()
+            advantages = th.where(counts > 1, (advantages - mean) / (std + 1e-8), advantages)
+        policy_loss = -_masked_mean(advantages * log_prob, mask)
+        value_loss = _masked_mean((returns - values) ** 2, mask)
+        entropy_loss = -_masked_mean(entropy, mask)
+        loss = policy_loss + first.ent_coef * entropy_loss + first.vf_coef * value_loss
+        terms = {
+            "policy_loss": policy_loss,
+            "value_loss": value_loss,
+            "entropy_loss": entropy_loss,
+            "active_fraction": mask.mean(1),
+        }
+        if self.comm_dim > 0:
+            log_std = self._comm_log_std()
+            messages = _stack_array([buffer.messages for buffer in buffers])
+            message_mean = self._message_mean(latent_pi, actions, weights)
+            comm_log_prob = diag_gaussian_log_prob(messages, message_mean, log_std.exp().expand_as(message_mean))
+            comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
+            comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
+            comm_advantages = _stack_array([buffer.comm_advantages for buffer in buffers])
+            comm_returns = _stack_array([buffer.comm_returns for buffer in buffers])
+            comm_policy_loss = -_masked_mean(comm_advantages * comm_log_prob, mask)
+            comm_value_loss = _masked_mean((comm_returns - comm_values) ** 2, mask)
+            comm_entropy_loss = -_masked_mean(comm_entropy, mask)
+            loss = loss + first.comm_coef * comm_policy_loss + first.comm_ent_coef * comm_entropy_loss
+            loss = loss + first.comm_vf_coef * comm_value_loss
+            terms.update(
+                comm_policy_loss=comm_policy_loss, comm_value_loss=comm_value_loss, comm_entropy_loss=comm_entropy_loss
+            )
+
+        return loss, terms, counts.flatten()

@@ -1,0 +1,95 @@
+"""Layers of several agents run as one batched call, from each agent's own modules.
+
+The weights of ``N`` structurally identical ``nn.Linear`` layers (one per agent) are stacked along a leading
+agent axis and applied with one ``torch.baddbmm`` (the ``VectorizedLinear`` idea of ensemble critics, e.g.
+tinkoff-ai/CORL ``algorithms/offline/edac.py``). The parameters stay in the agents' own modules: ``th.stack``
+is differentiable, so a backward pass through a stacked layer writes every agent's gradient into that agent's
+own ``.grad``, and agent ``j``'s loss has exactly zero gradient on agent ``k``'s weights.
+"""
+
+from collections.abc import Sequence
+
+import torch as th
+from torch import nn
+
+ACTIVATIONS = (nn.Tanh, nn.ReLU, nn.LeakyReLU, nn.ELU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Identity)
+"""Parameter-free elementwise modules a stacked MLP may contain."""
+
+StackedWeights = list[tuple[th.Tensor, th.Tensor]]
+
+
+def linear_signature(module: nn.Module) -> tuple:
+    """What must match for layers to stack: the sequence of linear shapes and activation types."""
+    modules = list(module) if isinstance(module, nn.Sequential) else [module]
+    signature: list[tuple] = []
+    for layer in modules:
+        if isinstance(layer, nn.Linear):
+            signature.append(("linear", layer.in_features, layer.out_features, layer.bias is not None))
+        elif isinstance(layer, ACTIVATIONS):
+            signature.append(("activation", type(layer).__name__, repr(layer)))
+        else:
+            return ("unsupported", type(layer).__name__)
+    return tuple(signature)
+
+
+def is_stackable(module: nn.Module) -> bool:
+    """Whether ``module`` is an ``nn.Linear`` or an ``nn.Sequential`` of linear layers (with bias) and activations."""
+    signature = linear_signature(module)
+    if signature and signature[0] == "unsupported":
+        return False
+    return all(entry[0] != "linear" or entry[3] for entry in signature)
+
+
+class StackedSequential:
+    """
+    ``N`` agents' copies of one linear / MLP architecture, evaluated as one batched call.
+
+    :param modules: one ``nn.Linear`` or ``nn.Sequential`` per agent, all with the same :func:`linear_signature`
+    """
+
+    def __init__(self, modules: Sequence[nn.Module]):
+        signatures = {linear_signature(module) for module in modules}
+        if len(signatures) != 1 or not all(is_stackable(module) for module in modules):
+            raise ValueError(f"cannot stack modules of different or unsupported architectures: {signatures}")
+        per_agent = [list(module) if isinstance(module, nn.Sequential) else [module] for module in modules]
+        # For each position: the agents' linear layers, or the (shared, parameter-free) activation.
+        self.layers: list[list[nn.Linear] | nn.Module] = []
+        for position, first in enumerate(per_agent[0]):
+            if isinstance(first, nn.Linear):
+                self.layers.append([layers[position] for layers in per_agent])  # type: ignore[misc]
+            else:
+                self.layers.append(first)
+        self.out_features = next(
+            (layers[-1].out_features for layers in reversed(self.layers) if isinstance(layers, list)), None
+        )
+
+    def parameters(self) -> list[th.Tensor]:
+        return [
+            p for layers in self.layers if isinstance(layers, list) for layer in layers for p in (layer.weight, layer.bias)
+        ]
+
+    def stack(self) -> StackedWeights:
+        """``[(weight (N, in, out), bias (N, 1, out)), ...]`` for every linear position (differentiable)."""
+        return [
+            (
+                th.stack([layer.weight for layer in layers]).transpose(1, 2),
+                th.stack([layer.bias for layer in layers]).unsqueeze(1),
+            )
+            for layers in self.layers
+            if isinstance(layers, list)
+        ]
+
+    def __call__(self, x: th.Tensor, weights: StackedWeights) -> th.Tensor:
+        """
+        :param x: ``(N, batch, in_features)``, agent ``k``'s inputs in row ``k``
+        :param weights: from :meth:`stack`
+        :return: ``(N, batch, out_features)``
+        """
+        linear = iter(weights)
+        for layers in self.layers:
+            if isinstance(layers, list):
+                weight, bias = next(linear)
+                x = th.baddbmm(bias, x, weight)
+            else:
+                x = layers(x)
+        return x

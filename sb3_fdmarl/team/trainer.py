@@ -1,0 +1,534 @@
+"""FDMARL: the team trainer, a thin round-robin orchestrator over one CommA2C per agent."""
+
+import functools
+import os
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+from stable_baselines3.common.logger import Logger, configure
+from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
+from stable_baselines3.common.vec_env import VecTransposeImage
+
+from sb3_fdmarl.agent_env import AgentSpaceVecEnv
+from sb3_fdmarl.callbacks import InfluenceRewardCallback
+from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.envs.batched import BatchedStep, batched_env, env_action
+from sb3_fdmarl.input_window import InputWindow
+from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY, CommActorCriticPolicy, check_comm_dim
+from sb3_fdmarl.router import MessageRouter
+from sb3_fdmarl.team import persistence
+from sb3_fdmarl.team.engines import AgentDecision, AgentInputs, make_engine
+from sb3_fdmarl.team.spaces import EnvFn, agent_input_space, channels_last_image, resolve_policy_class
+
+
+class FDMARL:
+    """
+    Fully decentralized team of communicating A2C agents (FD-MARL).
+
+    One :class:`CommA2C` per agent, no parameter sharing; the only data that crosses agents are the messages
+    routed with a one-step delay by :class:`MessageRouter`. The trainer steps ``n_envs`` copies of a
+    PettingZoo ``ParallelEnv`` in lock-step, feeds each agent its own observation and inbox, and calls every
+    agent's own SB3 machinery (buffer, callbacks, ``train``, logger).
+
+    :param policy: ``"MlpCommPolicy"``, ``"LstmCommPolicy"`` or a ``CommActorCriticPolicy`` subclass
+    :param env_fn: builds one PettingZoo ``ParallelEnv`` (called ``n_envs`` times)
+    :param n_envs: number of env copies stepped in lock-step
+    :param comm_dim: message length; 0 gives independent A2C learners (no channel)
+    :param influence_coef: weight (float or schedule) of the influence reward; 0 is the no-influence ablation
+    :param seed: agents are seeded with ``seed + index``, env copy ``i`` with ``seed + i`` at its first reset
+    :param verbose: SB3 verbosity of every agent
+    :param tensorboard_log: TensorBoard root; every agent logs into its own run folder
+    :param device: torch device of every agent
+    :param policy_kwargs: forwarded to every agent's policy
+    :param agent_kwargs: forwarded to every ``CommA2C`` (``n_steps``, ``learning_rate``, ``ent_coef``, ...)
+    :param engine: ``"stacked"`` (default): agents with one architecture and equal settings run as batched calls
+        over their own parameters (``MlpCommPolicy`` with Discrete actions; the others fall back to the loop);
+        ``"loop"``: every agent's own SB3 methods one agent at a time (the reference implementation)
+    :param native_env_batching: step the env copies with the env's own batched implementation where it has one
+        (Traffic Junction, grid_meet, Cleanup); False loops over the PettingZoo copies
+    """
+
+    def __init__(
+        self,
+        policy: str | type[CommActorCriticPolicy],
+        env_fn: EnvFn,
+        n_envs: int = 1,
+        comm_dim: int = 8,
+        influence_coef: float | Schedule = 0.1,
+        seed: int | None = None,
+        verbose: int = 0,
+        tensorboard_log: str | None = None,
+        device: th.device | str = "cpu",
+        policy_kwargs: dict[str, Any] | None = None,
+        agent_kwargs: dict[str, Any] | None = None,
+        engine: str = "stacked",
+        native_env_batching: bool = True,
+        _init_setup_model: bool = True,
+    ):
+        comm_dim = check_comm_dim(comm_dim)
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        self.policy = policy
+        self.policy_class = resolve_policy_class(policy)
+        self.env_fn = env_fn
+        self.n_envs = n_envs
+        self.comm_dim = comm_dim
+        self.influence_coef = influence_coef
+        self.seed = seed
+        self.verbose = verbose
+        self.tensorboard_log = tensorboard_log
+        self.device = device
+        self.policy_kwargs = dict(policy_kwargs or {})
+        self.agent_kwargs = dict(agent_kwargs or {})
+        self.engine_name = engine
+        self.window = int(self.policy_kwargs.get("window", self.policy_class.default_window))
+        self.envs = [env_fn() for _ in range(n_envs)]
+        self.possible_agents = self._check_env(self.envs[0])
+        if self.comm_dim > 0 and len(self.possible_agents) < 2:
+            raise ValueError(f"a message channel needs at least 2 agents, the env has {self.possible_agents}; use comm_dim=0")
+        self.vec_env = batched_env(self.envs, native=native_env_batching)
+        self.router = MessageRouter(self.possible_agents, self.comm_dim, n_envs)
+        self._transpose_image = {a: channels_last_image(self.envs[0].observation_space(a)) for a in self.possible_agents}
+        self.num_timesteps = 0
+        self.logger: Logger = configure(None, [])
+        self.ep_info_buffer: deque[dict[str, float]] = deque(maxlen=100)
+        self._state_ready = False
+        self.agents: dict[str, CommA2C] = {}
+        make_engine(engine, {})  # reject an unknown engine name before building anything
+        if _init_setup_model:
+            self.agents = {agent_id: self._make_agent(agent_id, index) for index, agent_id in enumerate(self.possible_agents)}
+            self._setup_agents()
+
+    # ------------------------------------------------------------------ set-up
+    def _check_env(self, env: ParallelEnv) -> list[str]:
+        if not (hasattr(env, "possible_agents") and hasattr(env, "observation_space") and hasattr(env, "action_space")):
+            raise ValueError(f"env_fn must build a PettingZoo ParallelEnv, got {type(env).__name__}")
+        possible_agents = list(env.possible_agents)
+        if len(set(possible_agents)) != len(possible_agents) or not possible_agents:
+            raise ValueError(f"possible_agents must be a non-empty list of unique ids, got {possible_agents}")
+        return possible_agents
+
+    def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
+        """Input space (of ``window`` stacked inputs, default the policy's) and action space of one agent."""
+        env = self.envs[0]
+        window = self.window if window is None else window
+        input_space = agent_input_space(env.observation_space(agent_id), len(self.possible_agents) - 1, self.comm_dim, window)
+        return input_space, env.action_space(agent_id)
+
+    def _agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
+        """A batch of env observations in the agent's layout (channels-first for images)."""
+        return VecTransposeImage.transpose_image(observations) if self._transpose_image[agent_id] else observations
+
+    def _make_agent(self, agent_id: str, index: int) -> CommA2C:
+        observation_space, action_space = self.agent_spaces(agent_id)
+        return CommA2C(
+            self.policy,
+            AgentSpaceVecEnv(observation_space, action_space, self.n_envs),
+            comm_dim=self.comm_dim,
+            influence_coef=self.influence_coef,
+            seed=None if self.seed is None else self.seed + index,
+            verbose=self.verbose,
+            tensorboard_log=self.tensorboard_log,
+            device=self.device,
+            policy_kwargs=self.policy_kwargs,
+            **self.agent_kwargs,
+        )
+
+    def _setup_agents(self) -> None:
+        """Check the agents can collect rollouts together and build the engine that runs them."""
+        n_steps = {agent.n_steps for agent in self.agents.values()}
+        if len(n_steps) != 1:
+            raise ValueError(f"all agents must collect rollouts of the same length, got n_steps {sorted(n_steps)}")
+        self.n_steps = n_steps.pop()
+        self.engine = make_engine(self.engine_name, self.agents)
+
+    # ----------------------------------------------------------- episode state
+    def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
+        unknown = [agent_id for agent_id in agent_ids if agent_id not in self.possible_agents]
+        if unknown:
+            raise ValueError(
+                f"the env returned agents {unknown} from {where}, which are not in possible_agents {self.possible_agents}; "
+                "agents must keep the names declared in possible_agents for the whole episode"
+            )
+
+    def _reset_state(self) -> None:
+        shape = (len(self.possible_agents), self.n_envs)
+        reset = self.vec_env.reset(seed=self.seed)
+        self.router.clear(slice(None))
+        self._obs = {
+            agent_id: self._agent_observations(agent_id, reset.observations[agent_id]) for agent_id in self.possible_agents
+        }
+        self._active = reset.present.copy()
+        self._episode_starts = np.ones(shape, dtype=np.float32)
+        self._episode_return = np.zeros(shape)
+        self._episode_length = np.zeros(shape, dtype=np.int64)
+        self._team_return = np.zeros(self.n_envs)
+        self._team_length = np.zeros(self.n_envs, dtype=np.int64)
+        self._windows: dict[str, InputWindow] = {}
+        if self.window > 1:
+            for agent_id in self.possible_agents:
+                self._windows[agent_id] = InputWindow(self.agent_spaces(agent_id, window=1)[0], self.window, self.n_envs)
+        self._state_ready = True
+
+    def _latest_inputs(self, agent_id: str, observations: np.ndarray) -> AgentInputs:
+        inputs = {OBS_KEY: observations}
+        if self.comm_dim > 0:
+            inputs[INBOX_KEY] = self.router.inbox(agent_id)
+        return inputs
+
+    def _agent_inputs(self, slot: int, agent_id: str) -> AgentInputs:
+        """The input of one agent: own observation and inbox, nothing of any other agent."""
+        inputs = self._latest_inputs(agent_id, self._obs[agent_id])
+        if self.window > 1:
+            inputs = self._windows[agent_id].push(inputs, self._episode_starts[slot])
+        return inputs
+
+    def _agent_inputs_peek(self, slot: int, agent_id: str, observations: np.ndarray, new_life: np.ndarray) -> AgentInputs:
+        """An input of an agent without advancing its window (the window resets where ``new_life``)."""
+        inputs = self._latest_inputs(agent_id, observations)
+        if self.window == 1:
+            return inputs
+        return self._windows[agent_id].peek(inputs, new_life=new_life)
+
+    def _inbox_present(self, agent_id: str) -> np.ndarray | None:
+        return self.router.inbox_present(agent_id) if self.comm_dim > 0 else None
+
+    # ----------------------------------------------------------------- rollout
+    def collect_rollouts(self, agent_callbacks: dict[str, BaseCallback], callback: BaseCallback) -> bool:
+        """
+        Collect ``n_steps`` lock-step transitions in every env copy into every agent's own buffer.
+
+        :return: False when a callback asked to stop training
+        """
+        for agent_id, agent in self.agents.items():
+            agent.policy.set_training_mode(False)
+            agent.rollout_buffer.reset()
+            agent_callbacks[agent_id].on_rollout_start()
+        callback.on_rollout_start()
+        self.engine.start_rollout()
+
+        for _ in range(self.n_steps):
+            inputs = {agent_id: self._agent_inputs(slot, agent_id) for slot, agent_id in enumerate(self.possible_agents)}
+            inbox_present = {agent_id: self._inbox_present(agent_id) for agent_id in self.possible_agents}
+            decisions = self.engine.decide(inputs)
+            step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
+            for slot, agent_id in enumerate(self.possible_agents):
+                sent = decisions[agent_id].sent
+                if sent is not None:
+                    self.router.post(agent_id, sent, self._active[slot])
+            env_rewards = np.where(self._active, step.rewards, 0.0).astype(np.float32)
+            rewards, comm_rewards = self._bootstrap_truncated(step, env_rewards)
+            for slot, agent_id in enumerate(self.possible_agents):
+                self._store_step(
+                    slot,
+                    agent_id,
+                    inputs[agent_id],
+                    inbox_present[agent_id],
+                    decisions[agent_id],
+                    rewards[slot],
+                    comm_rewards[slot],
+                )
+            self._advance(step, env_rewards)
+            self.num_timesteps += self.n_envs
+            for agent in self.agents.values():
+                agent.num_timesteps += self.n_envs
+            callback.update_locals({"step": step, "decisions": decisions})
+            keep_going = [agent_callbacks[agent_id].on_step() for agent_id in self.possible_agents] + [callback.on_step()]
+            if not all(keep_going):
+                return False
+
+        self._finish_rollout(agent_callbacks)
+        callback.on_rollout_end()
+        return True
+
+    def _bootstrap_truncated(self, step: BatchedStep, env_rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Env and comm rewards ``(n_agents, n_envs)`` to store, with ``gamma * V(terminal input)`` added where an
+        agent was truncated (PettingZoo truncations: SB3 would not bootstrap them).
+        """
+        rewards = env_rewards.copy()
+        weights = np.array([[agent.r_env_weight] for agent in self.agents.values()], dtype=np.float32)
+        comm_rewards = weights * rewards
+        bootstrap = self._active & step.truncated & ~step.terminated & step.observed_alive & ~step.new_life
+        if bootstrap.any():
+            no_new_life = np.zeros(self.n_envs)
+            terminal = {
+                agent_id: self._agent_inputs_peek(
+                    slot, agent_id, self._agent_observations(agent_id, step.terminal_observations[agent_id]), no_new_life
+                )
+                for slot, agent_id in enumerate(self.possible_agents)
+            }
+            needed = {agent_id for slot, agent_id in enumerate(self.possible_agents) if bootstrap[slot].any()}
+            values = self.engine.values(terminal, needed)
+            for slot, agent_id in enumerate(self.possible_agents):
+                if agent_id in needed:
+                    gamma = self.agents[agent_id].gamma
+                    env_values, comm_values = values[agent_id]
+                    rewards[slot] += np.where(bootstrap[slot], gamma * env_values, 0.0).astype(np.float32)
+                    if comm_values is not None:
+                        comm_rewards[slot] += np.where(bootstrap[slot], gamma * comm_values, 0.0).astype(np.float32)
+        return rewards, comm_rewards
+
+    def _store_step(
+        self,
+        slot: int,
+        agent_id: str,
+        inputs: AgentInputs,
+        inbox_present: np.ndarray | None,
+        decision: AgentDecision,
+        rewards: np.ndarray,
+        comm_rewards: np.ndarray,
+    ) -> None:
+        agent = self.agents[agent_id]
+        actions = decision.actions
+        if isinstance(agent.action_space, spaces.Discrete):
+            actions = actions.reshape(-1, 1)
+        # Absent steps are stored with zero values so that their advantages are exactly zero (they are masked too).
+        active = self._active[slot].astype(np.float32)
+        agent.rollout_buffer.add(
+            inputs,
+            actions,
+            rewards,
+            self._episode_starts[slot],
+            th.as_tensor(decision.values * active),
+            th.as_tensor(decision.log_probs),
+            active=active,
+            comm_reward=comm_rewards,
+            message=decision.messages,
+            comm_value=None if decision.comm_values is None else decision.comm_values * active,
+            comm_log_prob=decision.comm_log_probs,
+            inbox_present=inbox_present,
+        )
+
+    def _advance(self, step: BatchedStep, rewards: np.ndarray) -> None:
+        """Book the step's episodes and move every agent to its next input (auto-reset copies start afresh)."""
+        was_active = self._active
+        ended = was_active & (step.terminated | step.truncated | ~step.step_present | step.new_life)
+        self._episode_return += rewards * was_active
+        self._episode_length += was_active
+        for slot, agent_id in enumerate(self.possible_agents):
+            if ended[slot].any():
+                self._record_episodes(slot, agent_id, ended[slot], np.where(was_active[slot], step.success[slot], np.nan))
+        self._team_return += rewards.sum(axis=0)
+        self._team_length += 1
+        self._obs = {
+            agent_id: self._agent_observations(agent_id, step.observations[agent_id]) for agent_id in self.possible_agents
+        }
+        self._episode_starts = (ended | ~was_active).astype(np.float32)
+        self._active = step.present.copy()
+        for env_index in np.flatnonzero(step.episode_ended):
+            self.ep_info_buffer.append({"r": float(self._team_return[env_index]), "l": int(self._team_length[env_index])})
+            self._team_return[env_index] = 0.0
+            self._team_length[env_index] = 0
+            self._episode_starts[:, env_index] = 1.0
+            self._episode_return[:, env_index] = 0.0
+            self._episode_length[:, env_index] = 0
+            self.router.clear(int(env_index))
+
+    def _record_episodes(self, slot: int, agent_id: str, ended: np.ndarray, success: np.ndarray) -> None:
+        """Monitor-style ``info["episode"]`` for every finished life, so SB3's ``rollout/ep_rew_mean`` works."""
+        infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
+        for env_index in np.flatnonzero(ended):
+            infos[env_index]["episode"] = {
+                "r": float(self._episode_return[slot, env_index]),
+                "l": int(self._episode_length[slot, env_index]),
+                "t": round(time.time() - self._start_time, 6),
+            }
+            if not np.isnan(success[env_index]):
+                infos[env_index]["is_success"] = bool(success[env_index])
+        self._episode_return[slot, ended] = 0.0
+        self._episode_length[slot, ended] = 0
+        self.agents[agent_id]._update_info_buffer(infos, ended)
+
+    def _finish_rollout(self, agent_callbacks: dict[str, BaseCallback]) -> None:
+        """Final values and GAE of every buffer, then the influence rewards through each agent's callbacks."""
+        final = {
+            agent_id: self._agent_inputs_peek(slot, agent_id, self._obs[agent_id], self._episode_starts[slot])
+            for slot, agent_id in enumerate(self.possible_agents)
+        }
+        values = self.engine.values(final, set(self.possible_agents))
+        for slot, (agent_id, agent) in enumerate(self.agents.items()):
+            env_values, comm_values = values[agent_id]
+            buffer = agent.rollout_buffer
+            buffer.set_final_observation(final[agent_id], self._inbox_present(agent_id))
+            buffer.compute_returns_and_advantage(
+                th.as_tensor(env_values),
+                self._episode_starts[slot],
+                None if comm_values is None else th.as_tensor(comm_values),
+            )
+        self._influence = self.engine.compute_influence()
+        for agent_id in self.possible_agents:
+            agent_callbacks[agent_id].on_rollout_end()
+
+    def _precomputed_influence(self, agent_id: str, agent: CommA2C) -> np.ndarray | None:
+        return self._influence.get(agent_id)
+
+    # ------------------------------------------------------------------- learn
+    def _init_callback(self, callback: MaybeCallback) -> BaseCallback:
+        if isinstance(callback, list):
+            callback = CallbackList(callback)
+        elif callback is None:
+            callback = CallbackList([])
+        elif not isinstance(callback, BaseCallback):
+            callback = ConvertCallback(callback)
+        callback.init_callback(self)  # type: ignore[arg-type]
+        return callback
+
+    def learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "FDMARL",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> "FDMARL":
+        """
+        Train every agent for ``total_timesteps`` env steps (summed over env copies, as in SB3).
+
+        :param callback: team callback(s): SB3 ``BaseCallback`` objects whose ``model`` is this team
+        :param log_interval: dump every agent's logs every ``log_interval`` rollouts
+        :param tb_log_name: TensorBoard run name; each agent logs to ``<tb_log_name>_<agent_id>``
+        :param reset_num_timesteps: start counting from 0 (False continues a loaded or earlier run)
+        :param progress_bar: show SB3's progress bar (tqdm + rich)
+        """
+        self._start_time = time.time()
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+        else:
+            total_timesteps += self.num_timesteps
+        agent_callbacks: dict[str, BaseCallback] = {}
+        for index, (agent_id, agent) in enumerate(self.agents.items()):
+            agent.num_timesteps = self.num_timesteps
+            influence = InfluenceRewardCallback(influence_source=functools.partial(self._precomputed_influence, agent_id))
+            _, agent_callbacks[agent_id] = agent._setup_learn(
+                total_timesteps - self.num_timesteps,
+                CallbackList([influence]),
+                reset_num_timesteps=reset_num_timesteps,
+                tb_log_name=f"{tb_log_name}_{agent_id}",
+                progress_bar=progress_bar and index == 0,
+            )
+        team_callback = self._init_callback(callback)
+        if reset_num_timesteps or not self._state_ready:
+            self._reset_state()
+        for agent_callback in agent_callbacks.values():
+            agent_callback.on_training_start(locals(), globals())
+        team_callback.on_training_start(locals(), globals())
+
+        iteration = 0
+        while self.num_timesteps < total_timesteps:
+            if not self.collect_rollouts(agent_callbacks, team_callback):
+                break
+            iteration += 1
+            for agent in self.agents.values():
+                agent._update_current_progress_remaining(agent.num_timesteps, total_timesteps)
+                if log_interval is not None and iteration % log_interval == 0:
+                    agent.dump_logs(iteration)
+            self.engine.train()
+
+        for agent_callback in agent_callbacks.values():
+            agent_callback.on_training_end()
+        team_callback.on_training_end()
+        return self
+
+    def get_env(self) -> None:
+        """Team callbacks get no VecEnv: the team steps PettingZoo envs (``team.envs``)."""
+        return None
+
+    def get_vec_normalize_env(self) -> None:
+        return None
+
+    def set_logger(self, logger: Logger) -> None:
+        """Logger of team-level metrics (team callbacks write here); each agent keeps its own logger."""
+        self.logger = logger
+
+    # --------------------------------------------------------------- inference
+    def predict(
+        self,
+        observations: dict[str, np.ndarray],
+        inbox: dict[str, np.ndarray] | None = None,
+        deterministic: bool = False,
+        episode_start: bool = False,
+    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """
+        Actions and messages of the agents present in ``observations`` (one env, not batched).
+
+        :param observations: ``{agent_id: observation}`` of the agents that act now
+        :param inbox: ``{sender_id: message}`` sent at the previous step (missing senders count as silent);
+            ``None`` at the first step of an episode
+        :param deterministic: use the modes of the action and message distributions
+        :param episode_start: True at the first step of an episode (empties LSTM windows)
+        :return: ``({agent_id: env action}, {agent_id: message to deliver at the next step})``
+        """
+        self._check_agent_ids(observations, "predict() observations")
+        self._check_agent_ids(inbox or {}, "predict() inbox")
+        router = MessageRouter(self.possible_agents, self.comm_dim, 1)
+        for sender, received in (inbox or {}).items():
+            router.post(sender, np.asarray(received).reshape(1, -1), np.array([True]))
+        if episode_start or not hasattr(self, "_predict_windows"):
+            self._predict_windows: dict[str, InputWindow] = {}
+        for absent in set(self._predict_windows) - set(observations):  # a returning agent starts a new life
+            del self._predict_windows[absent]
+        actions: dict[str, Any] = {}
+        messages: dict[str, np.ndarray] = {}
+        for agent_id, observation in observations.items():
+            agent = self.agents[agent_id]
+            inputs: dict[str, np.ndarray] = {OBS_KEY: self._agent_observations(agent_id, np.asarray(observation)[None])}
+            if self.comm_dim > 0:
+                inputs[INBOX_KEY] = router.inbox(agent_id)
+            if self.window > 1:
+                if agent_id not in self._predict_windows:
+                    self._predict_windows[agent_id] = InputWindow(self.agent_spaces(agent_id, window=1)[0], self.window, 1)
+                inputs = self._predict_windows[agent_id].push(inputs, np.zeros(1))
+            action, message = agent.policy.predict_with_message(inputs, deterministic=deterministic)
+            actions[agent_id] = env_action(agent.action_space, action[0])
+            if message is not None:
+                messages[agent_id] = message[0]
+        return actions, messages
+
+    # -------------------------------------------------------------- save/load
+    def save(self, path: str | os.PathLike) -> None:
+        """Save the team as a folder: one ordinary SB3 zip per agent plus ``manifest.json``."""
+        persistence.save_team(self, path)
+
+    @classmethod
+    def load(
+        cls,
+        path: str | os.PathLike,
+        env_fn: EnvFn,
+        n_envs: int | None = None,
+        device: th.device | str = "cpu",
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        engine: str = "stacked",
+    ) -> "FDMARL":
+        """
+        Load a team saved by :meth:`save` onto ``env_fn``'s environment.
+
+        :raises ValueError: when the env's agents or spaces do not match the saved ones
+        """
+        manifest = persistence.read_manifest(path)
+        team = cls(
+            manifest["policy"],
+            env_fn,
+            n_envs=n_envs or manifest["n_envs"],
+            comm_dim=manifest["comm_dim"],
+            seed=manifest["seed"],
+            verbose=verbose,
+            tensorboard_log=tensorboard_log,
+            device=device,
+            policy_kwargs={"window": manifest["window"]},
+            engine=engine,
+            _init_setup_model=False,
+        )
+        team.agents = persistence.load_agents(team, path, manifest, device, tensorboard_log, verbose)
+        team._setup_agents()
+        team.influence_coef = team.agents[team.possible_agents[0]].influence_coef  # each agent keeps its own settings
+        team.num_timesteps = manifest["num_timesteps"]
+        return team

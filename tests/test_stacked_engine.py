@@ -1,0 +1,234 @@
+"""The stacked engine against the loop engine (the reference), and the privacy boundary on the stacked path."""
+
+import copy
+import io
+import os
+import zipfile
+
+import numpy as np
+import pytest
+import torch as th
+from helpers import collect_rollout
+from mpe2 import simple_speaker_listener_v4
+from stable_baselines3.common.utils import obs_as_tensor
+
+from sb3_fdmarl import FDMARL, CommA2C
+from sb3_fdmarl.agent_env import AgentSpaceVecEnv
+from sb3_fdmarl.envs import traffic_junction_v0
+from sb3_fdmarl.team import LoopEngine, StackedEngine
+
+SETTINGS = dict(n_envs=4, comm_dim=3, seed=0, policy_kwargs=dict(net_arch=[16, 16]), agent_kwargs=dict(n_steps=6))
+
+
+def traffic_junction_env():
+    return traffic_junction_v0.parallel_env(difficulty="easy", p_arrive=(0.5, 0.5))
+
+
+def speaker_listener_env():
+    return simple_speaker_listener_v4.parallel_env(continuous_actions=False, max_cycles=25)
+
+
+ENVS = [traffic_junction_env, speaker_listener_env]
+
+
+def make_team(env_fn, engine, **overrides):
+    settings = copy.deepcopy(SETTINGS)
+    settings["agent_kwargs"].update(overrides)
+    team = FDMARL("MlpCommPolicy", env_fn, engine=engine, **settings)
+    team.learn(0)  # loggers and env state, no update
+    return team
+
+
+def all_parameters(team):
+    return {
+        f"{agent_id}.{name}": tensor.detach().clone()
+        for agent_id, agent in team.agents.items()
+        for name, tensor in agent.policy.state_dict().items()
+    }
+
+
+def assert_same_parameters(first, second, atol):
+    a, b = all_parameters(first), all_parameters(second)
+    assert a.keys() == b.keys()
+    for name in a:
+        assert th.allclose(a[name], b[name], atol=atol, rtol=0), (name, (a[name] - b[name]).abs().max())
+
+
+@pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
+def test_groups_follow_architectures(env_fn):
+    team = make_team(env_fn, "stacked")
+    assert isinstance(team.engine, StackedEngine)
+    assert sorted(team.engine.stacked_agents) == sorted(team.possible_agents)
+    sizes = sorted(len(ids) for ids, _ in team.engine.groups)
+    assert sizes == ([5] if env_fn is traffic_junction_env else [1, 1])  # speaker and listener differ in spaces
+    lstm = FDMARL("LstmCommPolicy", env_fn, engine="stacked", **SETTINGS)
+    assert lstm.engine.groups == [] and sorted(lstm.engine.loop.agents) == sorted(lstm.possible_agents)
+
+
+@pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
+def test_decisions_and_values_equal_each_agents_own_policy(env_fn):
+    team = make_team(env_fn, "stacked")
+    collect_rollout(team)
+    reference = LoopEngine(team.agents)
+    team.engine.start_rollout()
+    inputs = {}
+    for agent_id, agent in team.agents.items():
+        buffer = agent.rollout_buffer
+        inputs[agent_id] = {key: value[2] for key, value in buffer.observations.items()}  # a stored step, real inputs
+    stacked = team.engine.decide(inputs, deterministic=True)
+    looped = reference.decide(inputs, deterministic=True)
+    everyone = set(team.possible_agents)
+    stacked_values, looped_values = team.engine.values(inputs, everyone), reference.values(inputs, everyone)
+    for agent_id in team.possible_agents:
+        np.testing.assert_array_equal(stacked[agent_id].actions, looped[agent_id].actions)
+        for field in ("values", "log_probs", "messages", "comm_values", "comm_log_probs", "sent"):
+            np.testing.assert_allclose(getattr(stacked[agent_id], field), getattr(looped[agent_id], field), atol=1e-5)
+        for a, b in zip(stacked_values[agent_id], looped_values[agent_id], strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+@pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
+def test_sampled_decisions_have_the_policys_log_probs(env_fn):
+    team = make_team(env_fn, "stacked")
+    collect_rollout(team)
+    team.engine.start_rollout()
+    inputs = {
+        a: {key: value[1] for key, value in agent.rollout_buffer.observations.items()} for a, agent in team.agents.items()
+    }
+    decisions = team.engine.decide(inputs)
+    for agent_id, agent in team.agents.items():
+        decision = decisions[agent_id]
+        with th.no_grad():
+            _, log_prob, _, _, comm_log_prob, _ = agent.policy.evaluate_actions_and_messages(
+                obs_as_tensor(inputs[agent_id], "cpu"), th.as_tensor(decision.actions), th.as_tensor(decision.messages)
+            )
+        np.testing.assert_allclose(decision.log_probs, log_prob.numpy(), atol=1e-5)
+        np.testing.assert_allclose(decision.comm_log_probs, comm_log_prob.numpy(), atol=1e-5)
+        np.testing.assert_allclose(decision.sent, np.tanh(decision.messages), atol=1e-6)
+
+
+@pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
+def test_three_updates_equal_the_loop_engine(env_fn):
+    # Small clip norms and one agent with its own clip norm and learning rate: clipping is per agent.
+    loop_team = make_team(env_fn, "loop", max_grad_norm=0.05, normalize_advantage=True)
+    stacked_team = make_team(env_fn, "stacked", max_grad_norm=0.05, normalize_advantage=True)
+    for team in (loop_team, stacked_team):
+        odd = team.agents[team.possible_agents[-1]]
+        odd.max_grad_norm = 0.5
+        odd.policy.optimizer.param_groups[0]["lr"] = odd.learning_rate = 3e-3
+        odd.lr_schedule = lambda _: 3e-3
+    assert_same_parameters(loop_team, stacked_team, atol=0)
+    for _ in range(3):
+        collect_rollout(loop_team)
+        for agent_id, agent in stacked_team.agents.items():
+            agent.rollout_buffer = copy.deepcopy(loop_team.agents[agent_id].rollout_buffer)
+        loop_team.engine.train()
+        stacked_team.engine.train()
+        assert_same_parameters(loop_team, stacked_team, atol=1e-5)
+    for agent_id, agent in stacked_team.agents.items():
+        reference = loop_team.agents[agent_id]
+        for optimizer in ("optimizer", "moc_optimizer"):
+            states = [getattr(a.policy, optimizer).state_dict()["state"] for a in (agent, reference)]
+            assert states[0].keys() == states[1].keys()
+            for key in states[0]:
+                for name, value in states[0][key].items():
+                    assert th.allclose(th.as_tensor(value), th.as_tensor(states[1][key][name]), atol=1e-5), (
+                        agent_id,
+                        key,
+                        name,
+                    )
+        assert agent._n_updates == reference._n_updates == 3
+
+
+def test_influence_equals_each_agents_own_estimate():
+    # Messages sent with noise; then near-zero noise makes the counterfactuals deterministic (the message means),
+    # and the moment-matched KL has no sampling: both engines must give the same numbers.
+    team = make_team(traffic_junction_env, "stacked", kl_estimator="moment")
+    collect_rollout(team)
+    for agent in team.agents.values():
+        with th.no_grad():
+            agent.policy.comm_log_std.fill_(-18.0)
+    team.engine.start_rollout()
+    stacked = team.engine.compute_influence()
+    for agent_id, agent in team.agents.items():
+        own = agent.compute_influence_rewards()
+        assert own.shape == (team.n_steps, team.n_envs)
+        np.testing.assert_allclose(stacked[agent_id], own, atol=1e-4)
+    assert any(np.abs(values).sum() > 0 for values in stacked.values())
+
+
+def test_learning_through_the_stacked_engine_logs_like_the_loop():
+    team = FDMARL("MlpCommPolicy", traffic_junction_env, **SETTINGS)
+    team.learn(3 * team.n_envs * team.n_steps)
+    for agent in team.agents.values():
+        assert agent._n_updates == 3
+        logged = agent.logger.name_to_value  # the last update's records, not dumped yet
+        assert {"train/policy_loss", "train/comm_policy_loss", "train/moc_loss", "train/explained_variance"} <= set(logged)
+
+
+def test_agent_losses_have_zero_gradient_on_other_agents():
+    team = make_team(traffic_junction_env, "stacked")
+    collect_rollout(team)
+    (ids, group), *_ = team.engine.groups
+    for agent in team.agents.values():  # rewards in every agent's buffer, so every loss term is non-trivial
+        agent.rollout_buffer.advantages[:] = np.random.default_rng(0).normal(size=agent.rollout_buffer.advantages.shape)
+    losses, _, _ = group.policy_losses()
+    for j in range(len(ids)):
+        gradients = th.autograd.grad(losses[j], [p for agent in group.agents for p in agent.policy.policy_parameters()],
+                                     retain_graph=True, allow_unused=True)  # fmt: skip
+        owners = [k for k, agent in enumerate(group.agents) for _ in agent.policy.policy_parameters()]
+        for owner, gradient in zip(owners, gradients, strict=True):
+            if owner != j:
+                assert gradient is None or th.count_nonzero(gradient) == 0
+        assert any(g is not None and th.count_nonzero(g) > 0 for g in gradients)
+
+
+def test_changing_one_agents_rewards_changes_only_its_parameters():
+    teams = [make_team(traffic_junction_env, "stacked") for _ in range(2)]
+    collect_rollout(teams[0])
+    changed = teams[0].possible_agents[1]
+    for agent_id, agent in teams[1].agents.items():
+        agent.rollout_buffer = copy.deepcopy(teams[0].agents[agent_id].rollout_buffer)
+    buffer = teams[1].agents[changed].rollout_buffer
+    buffer.advantages += 5.0
+    buffer.comm_advantages -= 3.0
+    buffer.returns += 1.0
+    for team in teams:
+        team.engine.train()
+    before, after = all_parameters(teams[0]), all_parameters(teams[1])
+    for name in before:
+        same = th.equal(before[name], after[name])
+        assert same == (not name.startswith(f"{changed}.") or "moc" in name), name
+
+
+def test_saved_agent_files_hold_only_their_own_weights(tmp_path):
+    team = FDMARL("MlpCommPolicy", traffic_junction_env, **SETTINGS)
+    team.learn(2 * team.n_envs * team.n_steps)
+    team.save(tmp_path / "team")
+    agent_id = team.possible_agents[2]
+    lone = CommA2C(
+        "MlpCommPolicy",
+        AgentSpaceVecEnv(*team.agent_spaces(agent_id), team.n_envs),
+        comm_dim=SETTINGS["comm_dim"],
+        policy_kwargs=SETTINGS["policy_kwargs"],
+        **SETTINGS["agent_kwargs"],
+    )
+    lone.save(tmp_path / "lone.zip")
+
+    def policy_file(path):
+        with zipfile.ZipFile(path) as archive:
+            return archive.read("policy.pth")
+
+    saved, alone = policy_file(tmp_path / "team" / f"{agent_id}.zip"), policy_file(tmp_path / "lone.zip")
+    assert len(saved) == len(alone)
+    weights = th.load(io.BytesIO(saved), weights_only=True)
+    assert weights.keys() == th.load(io.BytesIO(alone), weights_only=True).keys()
+    for name, tensor in weights.items():
+        assert th.equal(tensor, team.agents[agent_id].policy.state_dict()[name])
+    loaded = CommA2C.load(os.fspath(tmp_path / "team" / f"{agent_id}.zip"))
+    assert th.equal(loaded.policy.action_net.weight, team.agents[agent_id].policy.action_net.weight)
+
+
+def test_unknown_engine_is_rejected():
+    with pytest.raises(ValueError, match=r"unknown engine 'fast'; allowed: \('stacked', 'loop'\)"):
+        FDMARL("MlpCommPolicy", traffic_junction_env, engine="fast")
