@@ -121,7 +121,13 @@ def test_enjoy_reproduces_the_training_evaluation(trained_run: Path, tmp_path: P
     assert evaluation["num_timesteps"] == 512 and evaluation["n_episodes"] == 3
     assert "team return:" in result.stdout
     with Image.open(gif) as image:
-        assert image.n_frames == first_length + 1  # reset frame + one per step of the first evaluation episode
+        # reset frame + one per step of the first evaluation episode; Pillow merges identical consecutive frames
+        # (agents standing still) into one with their durations summed, so count frames by duration
+        durations = []
+        for index in range(image.n_frames):
+            image.seek(index)
+            durations.append(image.info["duration"])
+        assert sum(durations) == (first_length + 1) * 200  # the default --fps 5: 200 ms a frame
         assert image.size == (64, 64)
 
     missing = run_zoo("enjoy", "--algo", "fdmarl", "--env", ENV_ID, "-f", str(trained_run.parents[1]), "--exp-id", "9")
