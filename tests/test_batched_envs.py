@@ -7,8 +7,9 @@ import pytest
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from toy_envs import CountingEnv
 
-from sb3_fdmarl.envs import grid_meet_v0, traffic_junction_v0
+from sb3_fdmarl.envs import cleanup_v0, grid_meet_v0, traffic_junction_v0
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, ParallelEnvCopies, batched_env
+from sb3_fdmarl.envs.cleanup_batched import BatchedCleanup
 from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
 from sb3_fdmarl.envs.traffic_junction_batched import BatchedTrafficJunction
 
@@ -190,3 +191,25 @@ def test_grid_meet_invalid_action():
     native.reset(seed=0)
     with pytest.raises(ValueError, match="must be in 0..4"):
         native.step({"alpha": np.array([0, 5]), "beta": np.array([0, 0])})
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{}, {"n_agents": 3, "fixed_view_rotation": False, "beams_visible": False, "render_mode": "rgb_array"}]
+)
+def test_cleanup_matches_loop(kwargs):
+    _, _, ended = compare(lambda: cleanup_v0.parallel_env(max_cycles=300, **kwargs), 1000, BatchedCleanup)
+    assert ended == N_ENVS * (1000 // 300)
+
+
+def test_cleanup_spawns_apples_and_waste():
+    """Clean beams only (and moves), so that the river gets clean enough for apples and new waste to spawn."""
+    native = batched_env([cleanup_v0.parallel_env(max_cycles=300, render_mode="rgb_array") for _ in range(N_ENVS)])
+    reference = ParallelEnvCopies([cleanup_v0.parallel_env(max_cycles=300) for _ in range(N_ENVS)])
+    native.reset(seed=1), reference.reset(seed=1)
+    rng, densities, apples = np.random.default_rng(1), [], 0
+    for _ in range(300):
+        actions = {agent: rng.choice([0, 1, 2, 3, 5, 6, 8, 8, 8], size=N_ENVS) for agent in native.possible_agents}
+        assert_same_step(native.step(actions), reference.step(actions))
+        densities.append(min(env.waste_density for env in native.copies))
+        apples = max(apples, max(int(env.apples.sum()) for env in native.copies))
+    assert min(densities) < 0.3 and apples > 0

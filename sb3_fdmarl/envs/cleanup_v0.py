@@ -36,13 +36,17 @@ last step's infos also give ``collective_return``, the sum over agents of the ep
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.envs.batched import BatchedParallelEnv
 
 CLEANUP_MAP = (
     "@@@@@@@@@@@@@@@@@@",
@@ -181,6 +185,13 @@ class CleanupEnv(ParallelEnv):
         self.beams: list[tuple[np.ndarray, int]] = []
         self.episode_rewards = np.zeros(self.n_agents)
         self.t = 0
+
+    @classmethod
+    def batched(cls, copies: Sequence[CleanupEnv]) -> BatchedParallelEnv:
+        """All ``copies`` stepped in one NumPy call (:class:`.cleanup_batched.BatchedCleanup`)."""
+        from sb3_fdmarl.envs.cleanup_batched import BatchedCleanup
+
+        return BatchedCleanup(copies)
 
     @property
     def waste_density(self) -> float:
