@@ -63,6 +63,53 @@ grid_meet-32x32:
   env_kwargs:
     distance_reward: true
 
+# grid_meet_v1: episodes end at the shortest meeting time + slack (default 2), potential-based distance shaping;
+# same starting values as grid_meet (UNTUNED).
+grid_meet_v1-8x8:
+  n_timesteps: !!float 2e5
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: potential
+
+grid_meet_v1-16x16:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: potential
+
+grid_meet_v1-32x32:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: potential
+
 # Traffic Junction: fixed-length episodes (20 / 40 / 80 steps); one rollout covers a fifth of an episode.
 traffic_junction-easy:
   n_timesteps: !!float 2e6

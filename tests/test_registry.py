@@ -19,6 +19,9 @@ EXPECTED_IDS = {
     "grid_meet-8x8",
     "grid_meet-16x16",
     "grid_meet-32x32",
+    "grid_meet_v1-8x8",
+    "grid_meet_v1-16x16",
+    "grid_meet_v1-32x32",
     "simple_speaker_listener_v4",
     "simple_reference_v3",
 }
@@ -82,7 +85,8 @@ def test_missing_package_raises_import_error():
 def test_registry_import_is_lazy():
     code = (
         "import sys, sb3_fdmarl.envs.registry\n"
-        "lazy = [m for m in ('mpe2', 'sb3_fdmarl.envs.grid_meet_v0', 'sb3_fdmarl.envs.cleanup_v0') if m in sys.modules]\n"
+        "lazy = ('mpe2', 'sb3_fdmarl.envs.grid_meet_v0', 'sb3_fdmarl.envs.grid_meet_v1', 'sb3_fdmarl.envs.cleanup_v0')\n"
+        "lazy = [m for m in lazy if m in sys.modules]\n"
         "assert not lazy, lazy\n"
     )
     package_root = str(Path(sb3_fdmarl.__file__).resolve().parents[1])

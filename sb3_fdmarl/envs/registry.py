@@ -95,6 +95,7 @@ for _difficulty in ("easy", "medium", "hard"):
 register("cleanup", "sb3_fdmarl.envs.cleanup_v0:parallel_env")
 for _size in (8, 16, 32):
     register(f"grid_meet-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v0:parallel_env", size=_size)
+    register(f"grid_meet_v1-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v1:parallel_env", size=_size)
 register("simple_speaker_listener_v4", "mpe2.simple_speaker_listener_v4:parallel_env", continuous_actions=False)
 register("simple_reference_v3", "mpe2.simple_reference_v3:parallel_env", continuous_actions=False)
 
