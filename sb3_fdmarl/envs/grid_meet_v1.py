@@ -16,17 +16,36 @@ it; v0 stays the paper's protocol), with two changes:
   ``None`` (or ``False``, the default) adds nothing.
 
 Default slack: ``DEFAULT_SLACK = 2``, chosen from the scripted references of ``benchmarks/grid_meet_references.py``
-(``benchmarks/results/grid_meet_references.json``, 1000 episodes per cell, layouts of seeds 0..999), success rate:
+(``benchmarks/results/grid_meet_references.json``; success rate in %, 1000 layouts per cell, seeds 0..999, the
+same layouts for every slack). "Informed" agents walk towards the partner's position known one step late (what a
+perfect channel carries) and see walls only through their own 3x3 window, without or with a memory of the walls
+they saw; go-to-centre agents walk to the centre cell without messages; the map-known row sees the whole map and
+bounds any meet-at-the-centre convention from above.
 
-=================================  =====  =====  =====  =====  =====
-8x8, slack                             0      1      2      3      4
-=================================  =====  =====  =====  =====  =====
-informed (partner's position,          -      -      -      -      -
-1 step late, 3x3 walls)
-go-to-centre (3x3 walls)               -      -      -      -      -
-go-to-centre, map known (bound)        -      -      -      -      -
-uniform random                         -      -      -      -      -
-=================================  =====  =====  =====  =====  =====
+==================================  =====  =====  =====  =====  =====
+8x8, slack                              0      1      2      3      4
+==================================  =====  =====  =====  =====  =====
+informed, greedy (memoryless)        50.2   87.5   93.7   95.3   95.9
+informed, walls remembered           51.1   88.7   96.3   98.2   98.5
+go-to-centre (no messages)           29.1   51.1   71.4   82.2   88.1
+go-to-centre, map known (bound)      29.6   52.8   75.2   88.1   95.4
+uniform random                        3.7    7.3    9.4   12.1   13.5
+==================================  =====  =====  =====  =====  =====
+
+==================================  =====  =====  =====  =====  =====
+16x16, slack                            0      1      2      3      4
+==================================  =====  =====  =====  =====  =====
+informed, greedy (memoryless)        48.1   83.8   90.7   92.3   93.0
+informed, walls remembered           48.8   85.7   95.1   96.4   97.6
+go-to-centre (no messages)           12.5   24.6   36.0   47.9   57.5
+go-to-centre, map known (bound)      15.0   28.6   41.5   54.2   65.4
+uniform random                        1.2    1.7    3.5    3.4    3.3
+==================================  =====  =====  =====  =====  =====
+
+Slack 2 is the smallest slack at which an informed reference (with wall memory) succeeds in >= 95 % on both sizes
+(96.3 and 95.1; the memoryless one 93.7 and 90.7), while go-to-centre falls to 71.4 and 36.0 (map-known bound
+75.2 and 41.5). At slack 0 or 1 even the informed agents stay below 89 %; at slack 3 and 4 go-to-centre comes
+within 16 and 10 points of the informed reference on 8x8.
 
 A fixed layout can be given at reset: ``env.reset(options={"layout": (free, alpha, beta)})`` with ``free`` a
 ``(size, size)`` boolean array of free cells and ``alpha`` / ``beta`` the start cells (free, connected, more than
