@@ -7,7 +7,7 @@ import pytest
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from toy_envs import CountingEnv
 
-from sb3_fdmarl.envs import cleanup_v0, grid_meet_v0, traffic_junction_v0
+from sb3_fdmarl.envs import cleanup_v0, grid_meet_v0, traffic_junction_v0, traffic_junction_v1
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, ParallelEnvCopies, batched_env
 from sb3_fdmarl.envs.cleanup_batched import BatchedCleanup
 from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
@@ -115,6 +115,13 @@ def test_traffic_junction_matches_loop(difficulty, vision):
     assert ended >= N_ENVS * (1000 // traffic_junction_v0.LAYOUTS[difficulty].max_steps)
 
 
+@pytest.mark.parametrize("difficulty", ["easy", "hard"])
+def test_traffic_junction_v1_matches_loop(difficulty):
+    make = lambda: traffic_junction_v1.parallel_env(difficulty=difficulty, vision=1, p_arrive=(0.6, 0.6))  # noqa: E731
+    copies, _, _ = compare(make, 1000, BatchedTrafficJunction)
+    assert not batched_env(copies).occupied_entries_block
+
+
 def test_traffic_junction_settings_changed_on_the_copies():
     def change(step: int, copies: list) -> None:
         if step == 150:
@@ -159,6 +166,8 @@ def test_traffic_junction_copies_must_share_the_layout():
     copies = [traffic_junction_v0.parallel_env(difficulty="easy"), traffic_junction_v0.parallel_env(difficulty="medium")]
     with pytest.raises(ValueError, match="difficulty and vision"):
         batched_env(copies)
+    mixed = [traffic_junction_v0.parallel_env(), traffic_junction_v1.parallel_env()]
+    assert type(batched_env(mixed)) is ParallelEnvCopies  # copies of two classes: the loop
 
 
 def test_batched_env_falls_back_to_the_loop():

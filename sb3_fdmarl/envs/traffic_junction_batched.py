@@ -27,16 +27,20 @@ class BatchedTrafficJunction(BatchedParallelEnv):
     ``had_collision`` of every copy up to date, and each reset goes through the copy's own curriculum update.
     Step the copies only through this object once it is reset (``copy.reset()`` would unbind its state).
 
-    :param copies: Traffic Junction envs of one difficulty and vision (``max_steps`` may differ)
+    :param copies: Traffic Junction envs of one class, difficulty and vision (``max_steps`` may differ)
+    :param occupied_entries_block: no arrival onto an entry cell that an alive car occupies (version 0);
+        ``False`` for version 1, which places the new car there all the same
     """
 
-    def __init__(self, copies: Sequence[TrafficJunctionEnv]):
+    def __init__(self, copies: Sequence[TrafficJunctionEnv], occupied_entries_block: bool = True):
         super().__init__(copies)
         self.envs: list[TrafficJunctionEnv] = list(copies)
+        self.occupied_entries_block = occupied_entries_block
         env = self.envs[0]
         for other in self.envs:
-            if type(other) is not TrafficJunctionEnv or (other.difficulty, other.vision) != (env.difficulty, env.vision):
-                raise ValueError("batched Traffic Junction copies must share one difficulty and vision")
+            same_layout = (other.difficulty, other.vision) == (env.difficulty, env.vision)
+            if not isinstance(env, TrafficJunctionEnv) or type(other) is not type(env) or not same_layout:
+                raise ValueError("batched Traffic Junction copies must share one env class, difficulty and vision")
         n_envs, n_cars = self.n_envs, env.n_cars
         self._route_cells, self._route_len = env._route_cells, env._route_len
         self._entry_cells = env._entry_cells
@@ -156,9 +160,10 @@ class BatchedTrafficJunction(BatchedParallelEnv):
 
     def _arrive(self) -> None:
         """The k-th entry (in entry order) that gets a car takes the k-th lowest free slot, while slots last."""
-        cells = self._car_cells()
-        occupied = ((cells[:, :, None] == self._entry_cells) & self.alive[:, :, None]).any(axis=1)
-        want = (self._draws < self._rates[:, None]) & ~occupied
+        want = self._draws < self._rates[:, None]
+        if self.occupied_entries_block:
+            on_entry = (self._car_cells()[:, :, None] == self._entry_cells) & self.alive[:, :, None]
+            want &= ~on_entry.any(axis=1)
         rank = np.cumsum(want, axis=1) - 1
         take = want & (rank < (~self.alive).sum(axis=1, keepdims=True))
         env_index, entry = np.nonzero(take)
