@@ -111,6 +111,8 @@ grid_meet_v1-32x32:
     distance_reward: potential
 
 # Traffic Junction: fixed-length episodes (20 / 40 / 80 steps); one rollout covers a fifth of an episode.
+# arrival_curriculum: the arrival rate rises from p_arrive[0] to p_arrive[1] over that fraction of training
+# (IC3Net raises it from epoch 250 to 1250 of 2000), and evaluation (eval callback, zoo.enjoy) runs at p_arrive[1].
 traffic_junction-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -123,6 +125,9 @@ traffic_junction-easy:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+    p_arrive: [0.1, 0.2]
+    fraction: [0.125, 0.625]
 
 traffic_junction-medium:
   n_timesteps: !!float 5e6
@@ -136,6 +141,9 @@ traffic_junction-medium:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [128, 128]
+  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+    p_arrive: [0.02, 0.05]
+    fraction: [0.125, 0.625]
 
 traffic_junction-hard:
   n_timesteps: !!float 1e7
@@ -149,6 +157,9 @@ traffic_junction-hard:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [128, 128]
+  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+    p_arrive: [0.03, 0.05]
+    fraction: [0.125, 0.625]
 
 # Cleanup: 15x15x3 uint8 images; SmallCnnExtractor is the reference network scale (one 3x3 conv with 6 filters,
 # two 32-unit layers), so the policy adds no further layers (net_arch: []).

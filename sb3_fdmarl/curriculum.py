@@ -83,7 +83,7 @@ class ArrivalCurriculumCallback(BaseCallback):
                 f"pass it to FDMARL.learn, not to {type(self.model).__name__}.learn."
             )
         for index, env in enumerate(self.model.envs):
-            self._check_env(index, env)
+            self.check_env(index, env)
         if self.curriculum_timesteps is not None:
             self.span = (float(self.curriculum_timesteps[0]), float(self.curriculum_timesteps[1]))
         else:
@@ -98,7 +98,8 @@ class ArrivalCurriculumCallback(BaseCallback):
         return True
 
     @staticmethod
-    def _check_env(index: int, env: Any) -> None:
+    def check_env(index: int, env: Any) -> None:
+        """Raise ``ValueError`` unless env copy ``index`` has a curriculum this callback can drive."""
         unwrapped = getattr(env, "unwrapped", env)
         if not callable(getattr(unwrapped, "set_training_progress", None)):
             raise ValueError(

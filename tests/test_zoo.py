@@ -16,11 +16,16 @@ import yaml
 from PIL import Image
 
 from sb3_fdmarl.envs.registry import SHIPPED_IDS
+from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
+from zoo.enjoy import evaluation_env
+from zoo.exp_manager import ExperimentManager
 from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments
+from zoo.train import parse_args
 from zoo.utils import ZooError, parse_value
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "grid_meet-8x8"
+TJ_ID = "traffic_junction-easy"
 TINY = ["-params", "n_envs:2", "n_steps:8", "policy_kwargs:{net_arch: [16]}", "--log-interval", "1", "--seed", "0"]
 SUBPROCESS_ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -219,6 +224,14 @@ def test_optimize_journal_storage(tmp_path: Path):
         (["--env", ENV_ID, "-params", "n_stepz:8"], "unknown key 'n_stepz' for fdmarl (did you mean 'n_steps'?)"),
         (["--env", ENV_ID, "-params", "n_steps"], "expects key:value pairs"),
         (["--env", ENV_ID, "--env-kwargs", "sizee:8"], "unexpected keyword argument 'sizee'"),
+        (["--env", TJ_ID, "-params", "arrival_curriculum:{fraction: [0.6, 0.4]}"], "arrival_curriculum must be null or"),
+        (["--env", TJ_ID, "-params", "arrival_curriculum:{fraction: [0, 1], timesteps: [0, 9]}"], "arrival_curriculum must"),
+        (["--env", TJ_ID, "-params", "arrival_curriculum:{fractoin: [0, 1]}"], "arrival_curriculum must be null or"),
+        (["--env", TJ_ID, "--env-kwargs", "p_arrive:[0.1,0.3]"], "arrival_curriculum sets p_arrive [0.1, 0.2] and env_kwargs"),
+        (
+            ["--env", ENV_ID, "-params", "arrival_curriculum:{fraction: [0, 1]}"],
+            "arrival_curriculum cannot drive 'grid_meet-8x8'",
+        ),
     ],
 )
 def test_user_errors_are_one_line(tmp_path: Path, args: list[str], expected: str):
@@ -281,3 +294,54 @@ def test_values_and_schedules(tmp_path: Path):
     conf.write_text(f"{ENV_ID}:\n  n_timesteps: 64\n")
     with pytest.raises(ZooError, match="no entry for 'x' and no 'default' entry"):
         load_hyperparams("fdmarl", "x", conf_file=str(conf))
+
+
+def test_traffic_junction_trains_on_its_arrival_curriculum_and_evaluates_at_the_final_rate(tmp_path: Path):
+    common = ["-f", str(tmp_path), "-params", "n_envs:2", "n_steps:5", "policy_kwargs:{net_arch: [16]}", "--seed", "0"]
+    train = ["--algo", "fdmarl", "--env", TJ_ID, "-n", "400", *common, "--eval-freq", "200", "--eval-episodes", "1"]
+    manager = ExperimentManager(parse_args(train), "python -m zoo.train")
+    assert manager.arguments.curriculum_timesteps == (50, 250)  # fraction [0.125, 0.625] of 400 steps
+    assert manager.env_fn().unwrapped.arrival_rate == 0.1 and manager.eval_env_fn().unwrapped.arrival_rate == 0.2
+
+    check_ok(run_zoo("train", *train, "--log-interval", "1"))
+    run = tmp_path / "fdmarl" / f"{TJ_ID}_1"
+    config = yaml.safe_load((run / TJ_ID / "config.yml").read_text())
+    assert config["arrival_curriculum"] == {"p_arrive": [0.1, 0.2], "fraction": [0.125, 0.625]}
+    progress = pd.read_csv(run / "progress.csv")
+    curriculum = progress.set_index("time/total_timesteps")["curriculum/progress"].dropna()
+    assert curriculum.loc[200] == pytest.approx(150 / 200) and curriculum.loc[400] == 1.0
+
+    summary = tmp_path / "enjoy.json"
+    result = run_zoo(
+        "enjoy", "--algo", "fdmarl", "--env", TJ_ID, "-f", str(tmp_path), "--n-episodes", "1", "--json", str(summary)
+    )
+    check_ok(result)
+    assert "at the end of its arrival curriculum" in result.stdout
+    evaluation = json.loads(summary.read_text())
+    assert evaluation["at_curriculum_end"] and evaluation["env_kwargs"] == {"p_arrive": [0.1, 0.2]}
+    env_fn, _, at_end = evaluation_env(TJ_ID, config, {})
+    assert at_end and env_fn().unwrapped.arrival_rate == 0.2
+    env_fn, _, at_end = evaluation_env(TJ_ID, {**config, "arrival_curriculum": None}, {})
+    assert not at_end and env_fn().unwrapped.arrival_rate == 0.1
+
+
+def test_traffic_junction_entries_follow_the_benchmark_curriculum():
+    spec = importlib.util.spec_from_file_location("tj_benchmark", REPO_ROOT / "benchmarks" / "traffic_junction.py")
+    assert spec is not None and spec.loader is not None
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    for algo in ALGOS:
+        for level, layout in LAYOUTS.items():
+            hyperparams = load_hyperparams(algo, f"traffic_junction-{level}")
+            assert hyperparams["arrival_curriculum"] == {
+                "p_arrive": list(layout.p_arrive),
+                "fraction": list(benchmark.CURRICULUM_FRACTION),
+            }
+            arguments = team_arguments(hyperparams, algo)
+            f0, f1 = benchmark.CURRICULUM_FRACTION
+            assert arguments.curriculum_timesteps == (round(f0 * arguments.n_timesteps), round(f1 * arguments.n_timesteps))
+            assert arguments.env_kwargs["p_arrive"] == list(layout.p_arrive)
+            assert "arrival_curriculum" not in arguments.team_kwargs
+    assert team_arguments(load_hyperparams("fdmarl", ENV_ID), "fdmarl").curriculum_timesteps is None
+    resumed = {**load_hyperparams("ia2c", TJ_ID), "n_timesteps": 1000, "arrival_curriculum": {"timesteps": [10, 20]}}
+    assert team_arguments(resumed, "ia2c").curriculum_timesteps == (10, 20)

@@ -16,10 +16,11 @@ import yaml
 from PIL import Image
 
 from sb3_fdmarl import FDMARL, evaluate_team
+from sb3_fdmarl.team import EnvFn
 from zoo.callbacks import latest_checkpoint
-from zoo.envs import make_env_fn
+from zoo.envs import AtCurriculumEnd, curriculum_env_fn, make_env_fn
 from zoo.exp_manager import BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, EVAL_SEED_OFFSET, TEAM_FOLDER
-from zoo.hyperparams import ALGOS
+from zoo.hyperparams import ALGOS, curriculum_arguments
 from zoo.utils import ArgumentParser, StoreDict, ZooError, get_latest_run_id
 
 
@@ -89,6 +90,22 @@ def team_folder(run_folder: str, args) -> str:
     return folder
 
 
+def evaluation_env(env_id: str, hyperparams: dict, env_kwargs: dict) -> tuple[EnvFn, dict, bool]:
+    """
+    The evaluation env factory of a run: its config's env kwargs (with ``arrival_curriculum``'s ``p_arrive``) updated
+    by ``env_kwargs``, at the end of the arrival curriculum when the run trained with one, as the training's own
+    evaluations were.
+
+    :return: ``(env_fn, env kwargs, whether the envs are set to the end of their curriculum)``
+    """
+    run_kwargs, curriculum = curriculum_arguments(hyperparams, int(hyperparams.get("n_timesteps", 1)))
+    kwargs = {**run_kwargs, **env_kwargs}
+    env_fn = make_env_fn(env_id, kwargs)
+    if curriculum is None:
+        return env_fn, kwargs, False
+    return curriculum_env_fn(env_id, env_fn), kwargs, True
+
+
 def record_episode(team: FDMARL, env, seed: int, deterministic: bool) -> list[np.ndarray]:
     """Frames (``env.render()`` in ``rgb_array`` mode) of one episode, the reset frame first."""
     observations, infos = env.reset(seed=seed)
@@ -122,8 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         run_folder = find_run_folder(args.log_folder, args.algo, args.env, args.exp_id)
         hyperparams = read_yaml(os.path.join(run_folder, args.env, "config.yml"))
         train_seed = read_yaml(os.path.join(run_folder, args.env, "args.yml"))["seed"]
-        env_kwargs = {**hyperparams.get("env_kwargs", {}), **args.env_kwargs}
-        env_fn = make_env_fn(args.env, env_kwargs)
+        env_fn, env_kwargs, at_curriculum_end = evaluation_env(args.env, hyperparams, args.env_kwargs)
         folder = team_folder(run_folder, args)
         try:
             team = FDMARL.load(folder, env_fn, n_envs=1, device=args.device)
@@ -132,13 +148,15 @@ def main(argv: list[str] | None = None) -> int:
         seed = train_seed + EVAL_SEED_OFFSET if args.seed is None else args.seed
         results = evaluate_team(team, env_fn, n_episodes=args.n_episodes, deterministic=not args.stochastic, seed=seed)
         if args.render_gif is not None:
-            render_env = make_env_fn(args.env, env_kwargs, render_mode="rgb_array")()
+            render_env_fn = make_env_fn(args.env, env_kwargs, render_mode="rgb_array")
+            render_env = (AtCurriculumEnd(render_env_fn) if at_curriculum_end else render_env_fn)()
             save_gif(record_episode(team, render_env, seed, not args.stochastic), args.render_gif, args.fps)
     except ZooError as error:
         print(f"python -m zoo.enjoy: error: {error}", file=sys.stderr)
         return 2
     returns = results["episode_return"]
-    print(f"Team {folder} ({team.num_timesteps} steps) on {args.env}, {results['n_episodes']} episodes")
+    where = " at the end of its arrival curriculum" if at_curriculum_end else ""
+    print(f"Team {folder} ({team.num_timesteps} steps) on {args.env}{where}, {results['n_episodes']} episodes")
     print(f"team return: {returns['mean']:.2f} +/- {returns['std']:.2f}")
     for agent_id, agent_returns in results["agent_returns"].items():
         print(f"  {agent_id} return: {agent_returns['mean']:.2f} +/- {agent_returns['std']:.2f}")
@@ -146,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {summary['mean']:.4f} +/- {summary['std']:.4f} ({summary['n']} episodes)")
     if args.json is not None:
         with open(args.json, "w") as file:
-            json.dump({"team": folder, "num_timesteps": team.num_timesteps, "seed": seed, **results}, file, indent=2)
+            header = {"team": folder, "num_timesteps": team.num_timesteps, "seed": seed, "env_kwargs": env_kwargs}
+            json.dump({**header, "at_curriculum_end": at_curriculum_end, **results}, file, indent=2)
     if args.render_gif is not None:
         print(f"GIF written to {args.render_gif}")
     return 0

@@ -30,8 +30,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
 
 from sb3_fdmarl import FDMARL
+from sb3_fdmarl.team import EnvFn
 from zoo.callbacks import TeamCheckpointCallback, TeamEvalCallback, TrialEvalCallback, latest_checkpoint
-from zoo.envs import make_env_fn
+from zoo.envs import curriculum_env_fn, make_env_fn
 from zoo.hyperparams import TeamArguments, load_hyperparams, team_arguments, validate
 from zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
 from zoo.loggers import run_logger
@@ -101,6 +102,9 @@ class ExperimentManager:
             args.seed = int(np.random.randint(2**31 - 1 - EVAL_SEED_OFFSET))
         self.seed: int = args.seed
         self.env_fn = make_env_fn(self.env_id, self.arguments.env_kwargs)
+        self.eval_env_fn: EnvFn = self.env_fn  # evaluation envs: at the end of the arrival curriculum, if any
+        if self.arguments.curriculum_timesteps is not None:
+            self.eval_env_fn = curriculum_env_fn(self.env_id, self.env_fn)
         self.save_path = save_path
 
     @classmethod
@@ -186,13 +190,21 @@ class ExperimentManager:
             print(f"Resuming {self.save_path} from {folder} ({steps} steps)")
         return team
 
+    @staticmethod
+    def _curriculum_callbacks(arguments: TeamArguments, verbose: int = 0) -> list[BaseCallback]:
+        callback = arguments.curriculum_callback()
+        if callback is None:
+            return []
+        callback.verbose = verbose
+        return [callback]
+
     def _callbacks(self, team: FDMARL) -> tuple[list[BaseCallback], TeamEvalCallback | None]:
         assert self.save_path is not None
-        callbacks: list[BaseCallback] = []
+        callbacks = self._curriculum_callbacks(self.arguments, self.args.verbose)
         eval_callback = None
         if self.args.eval_freq > 0:
             eval_callback = TeamEvalCallback(
-                self.env_fn,
+                self.eval_env_fn,
                 n_eval_episodes=self.args.eval_episodes,
                 eval_freq=self.args.eval_freq,
                 log_path=self.save_path,
@@ -268,14 +280,14 @@ class ExperimentManager:
         team = self._build_team(arguments)
         eval_callback = TrialEvalCallback(
             trial,
-            self.env_fn,
+            self.eval_env_fn,
             n_eval_episodes=self.args.eval_episodes,
             eval_freq=max(arguments.n_timesteps // self.args.n_evaluations, 1),
             eval_seed=self.seed + EVAL_SEED_OFFSET,
             verbose=0,
         )
         try:
-            team.learn(arguments.n_timesteps, callback=eval_callback)
+            team.learn(arguments.n_timesteps, callback=[*self._curriculum_callbacks(arguments), eval_callback])
         except (AssertionError, ValueError) as error:
             print(f"Trial {trial.number} failed, pruning it: {error}")
             raise optuna.TrialPruned() from error

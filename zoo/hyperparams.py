@@ -16,6 +16,7 @@ import yaml
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
+from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 from zoo.utils import ZooError, linear_schedule
@@ -91,6 +92,28 @@ def _mapping(value: Any) -> str | None:
     return None if isinstance(value, dict) and all(isinstance(key, str) for key in value) else "a mapping of names to values"
 
 
+def _pair(value: Any, valid: Callable[[Any], bool]) -> bool:
+    return isinstance(value, (list, tuple)) and len(value) == 2 and all(map(valid, value)) and value[0] <= value[1]
+
+
+CURRICULUM_KEYS = ("fraction", "timesteps", "p_arrive")
+
+
+def _arrival_curriculum(value: Any) -> str | None:
+    expected = (
+        "null or a mapping with fraction: [f0, f1] (0 <= f0 <= f1 <= 1) or timesteps: [s0, s1] (integers, "
+        "0 <= s0 <= s1), and optionally p_arrive: [start, end] (0 <= start <= end <= 1)"
+    )
+    if value is None:
+        return None
+    if not isinstance(value, dict) or set(value) - set(CURRICULUM_KEYS) or ("fraction" in value) == ("timesteps" in value):
+        return expected
+    unit = lambda x: _number(x) and 0 <= x <= 1  # noqa: E731
+    count = lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= 0  # noqa: E731
+    checks = {"fraction": unit, "timesteps": count, "p_arrive": unit}
+    return None if all(_pair(value[key], checks[key]) for key in value) else expected
+
+
 def _timesteps(value: Any) -> str | None:
     return None if _number(value) and value >= 1 and float(value).is_integer() else "a whole number >= 1 (e.g. !!float 1e6)"
 
@@ -101,6 +124,7 @@ TEAM_KEYS: dict[str, Check] = {
     "n_envs": _integer(1),
     "policy_kwargs": _mapping,
     "env_kwargs": _mapping,
+    "arrival_curriculum": _arrival_curriculum,
 }
 CHANNEL_KEYS: dict[str, Check] = {"comm_dim": _integer(1)}
 INFLUENCE_KEYS: dict[str, Check] = {"influence_coef": _float_or_schedule(0.0, low_open=True)}
@@ -254,11 +278,51 @@ def policy_kwargs_value(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass
 class TeamArguments:
-    """An entry turned into what building and training a team needs."""
+    """
+    An entry turned into what building and training a team needs.
+
+    ``curriculum_timesteps`` is the span ``(s0, s1)`` of team timesteps over which the arrival rate rises (``None``:
+    no curriculum); a ``fraction`` entry is resolved against ``n_timesteps``, so a resumed run keeps its span.
+    """
 
     n_timesteps: int
     env_kwargs: dict[str, Any]
     team_kwargs: dict[str, Any]
+    curriculum_timesteps: tuple[int, int] | None = None
+
+    def curriculum_callback(self) -> ArrivalCurriculumCallback | None:
+        """The team callback that drives the arrival curriculum, or ``None``."""
+        if self.curriculum_timesteps is None:
+            return None
+        return ArrivalCurriculumCallback(curriculum_timesteps=self.curriculum_timesteps)
+
+
+def curriculum_arguments(hyperparams: dict[str, Any], n_timesteps: int) -> tuple[dict[str, Any], tuple[int, int] | None]:
+    """
+    The env kwargs and the curriculum span of an entry's ``arrival_curriculum``.
+
+    ``arrival_curriculum`` (Traffic Junction, DESIGN.md section 3.1) drives
+    :class:`~sb3_fdmarl.curriculum.ArrivalCurriculumCallback`: the training envs' arrival rate rises from
+    ``p_arrive[0]`` to ``p_arrive[1]`` (the env's ``p_arrive`` kwarg; without it, the level's own rates) over
+    ``fraction`` of ``n_timesteps`` or over the absolute ``timesteps`` span, and evaluation runs at the final rate.
+
+    :return: ``(env_kwargs, (s0, s1) or None)``
+    """
+    env_kwargs = dict(hyperparams.get("env_kwargs", {}))
+    curriculum = hyperparams.get("arrival_curriculum")
+    if curriculum is None:
+        return env_kwargs, None
+    if "p_arrive" in curriculum:
+        if "p_arrive" in env_kwargs:
+            raise ZooError(
+                f"arrival_curriculum sets p_arrive {curriculum['p_arrive']!r} and env_kwargs sets p_arrive "
+                f"{env_kwargs['p_arrive']!r}: set it in one place (e.g. -params 'arrival_curriculum:{{...}}')"
+            )
+        env_kwargs["p_arrive"] = list(curriculum["p_arrive"])
+    if "timesteps" in curriculum:
+        return env_kwargs, (int(curriculum["timesteps"][0]), int(curriculum["timesteps"][1]))
+    f0, f1 = curriculum["fraction"]
+    return env_kwargs, (round(f0 * n_timesteps), round(f1 * n_timesteps))
 
 
 def team_arguments(hyperparams: dict[str, Any], algo: str) -> TeamArguments:
@@ -284,4 +348,6 @@ def team_arguments(hyperparams: dict[str, Any], algo: str) -> TeamArguments:
         "policy_kwargs": policy_kwargs_value(hyperparams.get("policy_kwargs", {})),
         "agent_kwargs": agent_kwargs,
     }
-    return TeamArguments(int(hyperparams["n_timesteps"]), dict(hyperparams.get("env_kwargs", {})), team_kwargs)
+    n_timesteps = int(hyperparams["n_timesteps"])
+    env_kwargs, curriculum_timesteps = curriculum_arguments(hyperparams, n_timesteps)
+    return TeamArguments(n_timesteps, env_kwargs, team_kwargs, curriculum_timesteps)
