@@ -142,6 +142,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.optimizer = self.optimizer_class(self.policy_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
         self.moc_optimizer = th.optim.Adam(self.moc.parameters(), lr=self.moc_learning_rate) if self.moc is not None else None
 
+    def set_training_mode(self, mode: bool) -> None:
+        """SB3's train/eval switch, skipped when the policy is in ``mode`` already (the switch visits every module)."""
+        if self.training != mode:
+            super().set_training_mode(mode)
+
     def policy_parameters(self) -> list[nn.Parameter]:
         """Parameters trained by the policy optimizer (everything but the MOC)."""
         moc_ids = {id(p) for p in self.moc.parameters()} if self.moc is not None else set()

@@ -117,6 +117,19 @@ def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
     return th.as_tensor(stacked.reshape(stacked.shape[0], stacked.shape[1] * stacked.shape[2], *stacked.shape[3:]))
 
 
+def _buckets_by_size(sizes: np.ndarray, ratio: float = 0.6) -> list[list[int]]:
+    """Indices of the non-zero ``sizes``, largest first, in runs whose smallest is >= ``ratio`` times their largest."""
+    buckets: list[list[int]] = []
+    for index in np.argsort(-sizes, kind="stable"):
+        if sizes[index] == 0:
+            break
+        if buckets and sizes[index] >= ratio * sizes[buckets[-1][0]]:
+            buckets[-1].append(int(index))
+        else:
+            buckets.append([int(index)])
+    return buckets
+
+
 class StackedGroup:
     """
     Agents of one :func:`stack_key`, run as batched calls over their own parameters.
@@ -216,46 +229,97 @@ class StackedGroup:
 
     # ---------------------------------------------------------------- influence
     def influence(self) -> list[np.ndarray]:
-        """Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
-        :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls."""
-        first = self.agents[0]
-        if not self.has_moc:
-            return [np.zeros_like(agent.rollout_buffer.rewards) for agent in self.agents]
+        """
+        Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
+        :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
+
+        Only steps that earn influence (the agent acted and its life goes on) go through the MOC, and only pairs
+        with a partner that can answer through the KL: the others are zero in both engines. Agents with similar
+        numbers of such steps are batched together (Traffic Junction fills its lowest free slots first).
+        """
         batches: list[InfluenceBatch] = [agent.influence_batch() for agent in self.agents]  # type: ignore[misc]
-        weights, log_std = self._rollout_weights, self._rollout_log_std
-        assert log_std is not None
+        valid = np.stack([batch.valid.reshape(-1) for batch in batches]) > 0  # (N, B)
+        influence = th.zeros(valid.shape)
+        if self.has_moc:
+            n_valid = valid.sum(1)
+            for members in _buckets_by_size(n_valid):
+                width = int(n_valid[members].max())
+                rows = th.as_tensor(np.argsort(~valid[members], axis=1, kind="stable")[:, :width])  # valid steps first
+                padded = th.as_tensor(np.arange(width)[None, :] >= n_valid[members, None])
+                influence[members] = influence[members].scatter_(
+                    1, rows, self._influence_of_steps(batches, members, rows, padded)
+                )
+        return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
+
+    def _influence_of_steps(
+        self, batches: list[InfluenceBatch], members: list[int], rows: th.Tensor, padded: th.Tensor
+    ) -> th.Tensor:
+        """Influence ``(len(members), width)`` of the steps ``rows`` of the agents ``members``; ``padded`` rows count 0."""
+
+        def take(field: str) -> th.Tensor:
+            tensor = th.stack([getattr(batches[k], field) for k in members])
+            index = rows.reshape(*rows.shape, *([1] * (tensor.dim() - 2))).expand(*rows.shape, *tensor.shape[2:])
+            return tensor.gather(1, index)
+
+        first = self.agents[0]
+        select = th.as_tensor(members)
+        weights = {name: [(w[select], b[select]) for w, b in layers] for name, layers in self._rollout_weights.items()}
+        assert self._rollout_log_std is not None
+        log_std = self._rollout_log_std[select]
+        n_counterfactuals, d = first.n_counterfactuals, self.comm_dim
         with th.no_grad():
-            latent_pi = self.nets["pi"](self.features([batch.current_obs for batch in batches]), weights["pi"])
-            mean = self._message_mean(latent_pi, th.stack([batch.actions for batch in batches]), weights)
-            noise = th.randn(first.n_counterfactuals, *mean.shape)
-            counterfactuals = th.tanh(mean + log_std.exp() * noise)  # (M, N, B, d)
-            next_features = th.stack([batch.next_features for batch in batches])
-            own_mean, own_std = self._moc(next_features, th.stack([batch.sent_messages for batch in batches]), weights["moc"])
-            n_counterfactuals, n_agents, batch_size, _ = counterfactuals.shape
-            repeated = next_features.unsqueeze(1).expand(n_agents, n_counterfactuals, *next_features.shape[1:])
-            mix_mean, mix_std = self._moc(
-                repeated.reshape(n_agents, n_counterfactuals * batch_size, -1),
-                counterfactuals.transpose(0, 1).reshape(n_agents, n_counterfactuals * batch_size, -1),
-                weights["moc"],
-            )
-            unflatten = (n_agents, n_counterfactuals, batch_size, self.n_other_agents, self.comm_dim)
-            influence = influence_from_predictions(
+            x = self.features([{key: batches[k].current_obs[key] for key in self.obs_keys} for k in members])
+            index = rows.unsqueeze(-1).expand(*rows.shape, x.shape[-1])
+            latent_pi = self.nets["pi"](x.gather(1, index), weights["pi"])
+            mean = self._message_mean(latent_pi, take("actions"), weights)
+            n_agents, width, _ = mean.shape
+            noise = th.randn(n_agents, n_counterfactuals, width, d)
+            counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
+            receivers = take("receivers") * ~padded.unsqueeze(-1)
+            pair_agent, pair_step, pair_partner = th.nonzero(receivers > 0, as_tuple=True)
+            if len(pair_agent) == 0:
+                return th.zeros(n_agents, width)
+            next_features = take("next_features")
+            own = self.nets["moc"](th.cat([next_features, take("sent_messages")], dim=-1), weights["moc"])
+            own = own.reshape(n_agents, width, self.n_other_agents, 2 * d)[pair_agent, pair_step, pair_partner]  # (P, 2d)
+            mixture = self._moc_counterfactuals(next_features, counterfactuals, weights["moc"])  # (n, M, W, n_o, 2d)
+            mixture = mixture[pair_agent, :, pair_step, pair_partner].transpose(0, 1)  # (M, P, 2d)
+            own_mean, own_std = moc_gaussian(own, 1, d)
+            mix_mean, mix_std = moc_gaussian(mixture, 1, d)
+            pair_influence = influence_from_predictions(
                 own_mean,
                 own_std,
-                mix_mean.reshape(unflatten).transpose(0, 1),
-                mix_std.reshape(unflatten).transpose(0, 1),
-                th.stack([batch.receivers for batch in batches]),
+                mix_mean,
+                mix_std,
+                th.ones(len(pair_agent), 1),
                 estimator=first.kl_estimator,
                 n_kl_samples=first.n_kl_samples,
                 clip=first.influence_clip,
             )
-        return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
+            influence = th.zeros(n_agents, width)
+            influence.index_put_((pair_agent, pair_step), pair_influence, accumulate=True)
+        return influence
+
+    def _moc_counterfactuals(self, features: th.Tensor, counterfactuals: th.Tensor, weights: StackedWeights) -> th.Tensor:
+        """
+        The MOC's raw output given each counterfactual message: ``(N, W, F)`` features and ``(N, M, W, d)``
+        messages to ``(N, M, W, n_other_agents, 2 * d)``. The features' part of the first layer is computed once.
+        """
+        n_agents, n_counterfactuals, width, d = counterfactuals.shape
+        weight, bias = weights[0]
+        n_features = features.shape[-1]
+        from_features = th.baddbmm(bias, features, weight[:, :n_features])  # (N, W, H)
+        from_messages = th.bmm(counterfactuals.reshape(n_agents, n_counterfactuals * width, d), weight[:, n_features:])
+        hidden = (from_messages.reshape(n_agents, n_counterfactuals, width, -1) + from_features.unsqueeze(1)).flatten(1, 2)
+        out = self.nets["moc"].after_first_linear(hidden, weights)
+        return out.reshape(n_agents, n_counterfactuals, width, self.n_other_agents, 2 * d)
 
     # -------------------------------------------------------------------- train
     def train(self) -> None:
         """One update of every agent, as :meth:`CommA2C.train` does it agent by agent."""
+        # No set_training_mode(True): stacked architectures hold only linear layers and activations, which act
+        # the same in both modes, and the switch visits every module of every agent.
         for agent in self.agents:
-            agent.policy.set_training_mode(True)
             agent._update_learning_rate(agent.policy.optimizer)
         moc_losses = self._train_mocs()
         terms = self._train_policies()
@@ -263,28 +327,44 @@ class StackedGroup:
             agent.record_update(agent_terms, moc_loss)
 
     def _train_mocs(self) -> list[float | None]:
-        first = self.agents[0]
+        """
+        One MOC update of every agent, as :meth:`CommA2C._train_moc`; only transitions with a received target enter
+        the batched calls (the others have zero weight in the loss), agents of similar counts batched together.
+        """
         batches = [agent.moc_batch() for agent in self.agents]
-        used = [index for index, batch in enumerate(batches) if batch is not None]
-        if not used:
-            return [None] * self.n_agents
-        template = batches[used[0]]
-        assert template is not None
-        # Agents without usable transitions get zero masks: zero loss, zero gradient, and no optimizer step.
-        filled = [batch or template._replace(target_mask=th.zeros_like(template.target_mask)) for batch in batches]
-        features, own_messages, targets, target_mask = (th.stack(field) for field in zip(*filled, strict=True))
-        for _ in range(first.moc_gradient_steps):
-            mean, std = self._moc(features, own_messages, self.nets["moc"].stack())
-            losses = masked_gaussian_nll(mean, std, targets, target_mask, batch_dims=1)
+        has_target = [None if batch is None else (batch.target_mask.sum(-1) > 0).numpy() for batch in batches]
+        n_rows = np.array([0 if rows is None else int(rows.sum()) for rows in has_target])
+        buckets = []
+        for members in _buckets_by_size(n_rows):
+            width = int(n_rows[members].max())
+            order = np.stack([np.argsort(~has_target[k], kind="stable")[:width] for k in members])  # type: ignore[operator]
+            rows = th.as_tensor(order)
+            fields = []
+            for field in zip(*(batches[k] for k in members), strict=True):
+                tensor = th.stack(field)
+                index = rows.reshape(*rows.shape, *([1] * (tensor.dim() - 2))).expand(*rows.shape, *tensor.shape[2:])
+                fields.append(tensor.gather(1, index))
+            buckets.append((th.as_tensor(members), fields))
+        losses: list[float | None] = [None] * self.n_agents
+        for _ in range(self.agents[0].moc_gradient_steps if buckets else 0):
+            stacked = self.nets["moc"].stack()
+            total = th.zeros(())
+            for members, (features, own_messages, targets, target_mask) in buckets:
+                weights = [(weight[members], bias[members]) for weight, bias in stacked]
+                mean, std = self._moc(features, own_messages, weights)
+                bucket_losses = masked_gaussian_nll(mean, std, targets, target_mask, batch_dims=1)
+                total = total + bucket_losses.sum()
+                for k, value in zip(members.tolist(), bucket_losses.tolist(), strict=True):
+                    losses[k] = value
             for parameter in self.nets["moc"].parameters():
                 parameter.grad = None
-            losses.sum().backward()
-            for index in used:
-                optimizer = self.agents[index].policy.moc_optimizer
-                assert optimizer is not None
-                optimizer.step()
-        values = losses.tolist()
-        return [values[index] if batches[index] is not None else None for index in range(self.n_agents)]
+            total.backward()
+            for members, _ in buckets:
+                for k in members.tolist():
+                    optimizer = self.agents[k].policy.moc_optimizer
+                    assert optimizer is not None
+                    optimizer.step()
+        return losses
 
     def _train_policies(self) -> list[dict[str, float]]:
         losses, terms, active_steps = self.policy_losses()

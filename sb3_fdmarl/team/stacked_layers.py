@@ -59,6 +59,10 @@ class StackedSequential:
                 self.layers.append([layers[position] for layers in per_agent])  # type: ignore[misc]
             else:
                 self.layers.append(first)
+        if not per_agent[0] or not isinstance(per_agent[0][0], nn.Linear):
+            self.first_in_features = None
+        else:
+            self.first_in_features = per_agent[0][0].in_features
         self.out_features = next(
             (layers[-1].out_features for layers in reversed(self.layers) if isinstance(layers, list)), None
         )
@@ -85,8 +89,17 @@ class StackedSequential:
         :param weights: from :meth:`stack`
         :return: ``(N, batch, out_features)``
         """
-        linear = iter(weights)
-        for layers in self.layers:
+        return self.after_first_linear(x, weights, start=0)
+
+    def after_first_linear(self, x: th.Tensor, weights: StackedWeights, start: int = 1) -> th.Tensor:
+        """
+        The layers from position ``start`` on (default: all but the first linear layer, whose output ``x`` is).
+
+        :param x: ``(N, batch, .)`` input of layer ``start``
+        :param weights: from :meth:`stack`, all linear positions
+        """
+        linear = iter(weights[1:] if start == 1 else weights)
+        for layers in self.layers[start:]:
             if isinstance(layers, list):
                 weight, bias = next(linear)
                 x = th.baddbmm(bias, x, weight)
