@@ -3,9 +3,14 @@
 Usage::
 
     python benchmarks/env_speed.py [--steps N] [--repeats R] [--output PATH]
+    python benchmarks/env_speed.py --n-envs 16 [--steps N] [--repeats R] [--output PATH]
 
 Actions are sampled before the clock starts, so the numbers measure ``env.step`` (plus the resets of the
 episodes that end inside the run). An env whose module or package cannot be imported is skipped.
+
+With ``--n-envs N`` it times batched stepping of N copies instead (``sb3_fdmarl.envs.batched``, with
+auto-reset): the reference loop over the copies (``ParallelEnvCopies``) against ``batched_env``, the env's
+native batched class where it has one; steps/s count env steps summed over the copies.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from sb3_fdmarl.envs import make
+from sb3_fdmarl.envs.batched import batched_env
 
 ENV_IDS = (
     "traffic_junction-easy",
@@ -34,6 +40,7 @@ ENV_IDS = (
     "simple_reference_v3",
 )
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "env_speed.json"
+DEFAULT_BATCHED_OUTPUT = Path(__file__).parent / "results" / "batched_env_speed.json"
 
 
 def measure(env_id: str, steps: int, seed: int) -> tuple[float, int]:
@@ -54,6 +61,23 @@ def measure(env_id: str, steps: int, seed: int) -> tuple[float, int]:
     return steps / elapsed, len(agents)
 
 
+def measure_batched(env_id: str, n_envs: int, steps: int, seed: int, native: bool) -> tuple[float, str]:
+    """Time ``steps`` random-action batched steps of ``n_envs`` copies; return (env steps per second, class name)."""
+    env = batched_env([make(env_id) for _ in range(n_envs)], native=native)
+    env.reset(seed=seed)
+    for i, agent in enumerate(env.possible_agents):
+        env.action_space(agent).seed(seed + i)
+    actions = [
+        {agent: np.stack([env.action_space(agent).sample() for _ in range(n_envs)]) for agent in env.possible_agents}
+        for _ in range(steps)
+    ]
+    start = time.perf_counter()
+    for step_actions in actions:
+        env.step(step_actions)
+    elapsed = time.perf_counter() - start
+    return steps * n_envs / elapsed, type(env).__name__
+
+
 def machine_info() -> dict[str, Any]:
     return {
         "platform": platform.platform(),
@@ -68,9 +92,31 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="env steps per repeat")
     parser.add_argument("--repeats", type=int, default=3, help="repeats per env (the median is reported)")
-    parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="JSON file to write")
+    parser.add_argument("--output", type=Path, default=None, help="JSON file to write")
+    parser.add_argument("--n-envs", type=int, default=0, help="time batched stepping of this many copies instead")
     args = parser.parse_args()
+    if args.n_envs:
+        results, skipped = batched_runs(args)
+        output = args.output or DEFAULT_BATCHED_OUTPUT
+    else:
+        results, skipped = single_runs(args)
+        output = args.output or DEFAULT_OUTPUT
 
+    report = {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine_info(),
+        "steps": args.steps,
+        "repeats": args.repeats,
+        **({"n_envs": args.n_envs} if args.n_envs else {}),
+        "results": results,
+        "skipped": skipped,
+    }
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"wrote {output}")
+
+
+def single_runs(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str, str]]:
     results, skipped = [], {}
     print(f"{'env id':<28} {'agents':>6} {'steps/s':>10} {'agent-steps/s':>14}")
     for env_id in ENV_IDS:
@@ -84,18 +130,34 @@ def main() -> None:
         median = statistics.median(rates)
         results.append({"env_id": env_id, "agents": n_agents, "steps_per_s": rates, "median_steps_per_s": median})
         print(f"{env_id:<28} {n_agents:>6} {median:>10.0f} {median * n_agents:>14.0f}")
+    return results, skipped
 
-    report = {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine_info(),
-        "steps": args.steps,
-        "repeats": args.repeats,
-        "results": results,
-        "skipped": skipped,
-    }
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.output}")
+
+def batched_runs(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str, str]]:
+    results, skipped = [], {}
+    print(f"{'env id':<28} {'loop steps/s':>12} {'batched steps/s':>15} {'speed-up':>8}  batched class")
+    for env_id in ENV_IDS:
+        try:
+            loop = [measure_batched(env_id, args.n_envs, args.steps, seed, native=False)[0] for seed in range(args.repeats)]
+            runs = [measure_batched(env_id, args.n_envs, args.steps, seed, native=True) for seed in range(args.repeats)]
+        except ImportError as error:
+            skipped[env_id] = str(error)
+            print(f"{env_id:<28} skipped: {error}")
+            continue
+        native, name = [rate for rate, _ in runs], runs[0][1]
+        loop_median, native_median = statistics.median(loop), statistics.median(native)
+        results.append(
+            {
+                "env_id": env_id,
+                "batched_class": name,
+                "loop_steps_per_s": loop,
+                "batched_steps_per_s": native,
+                "median_loop_steps_per_s": loop_median,
+                "median_batched_steps_per_s": native_median,
+            }
+        )
+        print(f"{env_id:<28} {loop_median:>12.0f} {native_median:>15.0f} {native_median / loop_median:>7.1f}x  {name}")
+    return results, skipped
 
 
 if __name__ == "__main__":
