@@ -22,6 +22,7 @@ from sb3_fdmarl.comm_a2c import CommA2C, InfluenceBatch
 from sb3_fdmarl.influence import diag_gaussian_log_prob, influence_from_predictions
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
 from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.team.row_buckets import RowBucket, bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
 
 GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
@@ -44,6 +45,8 @@ TRAINING_SETTINGS = (
     "n_steps",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
+INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
+LOSS_FIELDS = ("actions", "active", "advantages", "returns", "messages", "comm_advantages", "comm_returns")
 
 
 class GroupDecision(NamedTuple):
@@ -115,19 +118,6 @@ def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
     """Per-agent ``(n_steps, n_envs, ...)`` arrays as one ``(N, n_steps * n_envs, ...)`` tensor."""
     stacked = np.stack(arrays)
     return th.as_tensor(stacked.reshape(stacked.shape[0], stacked.shape[1] * stacked.shape[2], *stacked.shape[3:]))
-
-
-def _buckets_by_size(sizes: np.ndarray, ratio: float = 0.6) -> list[list[int]]:
-    """Indices of the non-zero ``sizes``, largest first, in runs whose smallest is >= ``ratio`` times their largest."""
-    buckets: list[list[int]] = []
-    for index in np.argsort(-sizes, kind="stable"):
-        if sizes[index] == 0:
-            break
-        if buckets and sizes[index] >= ratio * sizes[buckets[-1][0]]:
-            buckets[-1].append(int(index))
-        else:
-            buckets.append([int(index)])
-    return buckets
 
 
 class StackedGroup:
@@ -234,53 +224,43 @@ class StackedGroup:
         :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
 
         Only steps that earn influence (the agent acted and its life goes on) go through the MOC, and only pairs
-        with a partner that can answer through the KL: the others are zero in both engines. Agents with similar
-        numbers of such steps are batched together (Traffic Junction fills its lowest free slots first).
+        with a partner that can answer through the KL: the others are zero in both engines.
         """
+        if not self.has_moc:
+            return [np.zeros_like(agent.rollout_buffer.rewards) for agent in self.agents]
         batches: list[InfluenceBatch] = [agent.influence_batch() for agent in self.agents]  # type: ignore[misc]
         valid = np.stack([batch.valid.reshape(-1) for batch in batches]) > 0  # (N, B)
+        current_obs: list[Any] = [batch.current_obs for batch in batches]
+        inputs = {
+            "x": self.features([{key: obs[key] for key in self.obs_keys} for obs in current_obs]),
+            **{field: th.stack([getattr(batch, field) for batch in batches]) for field in INFLUENCE_FIELDS},
+        }
         influence = th.zeros(valid.shape)
-        if self.has_moc:
-            n_valid = valid.sum(1)
-            for members in _buckets_by_size(n_valid):
-                width = int(n_valid[members].max())
-                rows = th.as_tensor(np.argsort(~valid[members], axis=1, kind="stable")[:, :width])  # valid steps first
-                padded = th.as_tensor(np.arange(width)[None, :] >= n_valid[members, None])
-                influence[members] = influence[members].scatter_(
-                    1, rows, self._influence_of_steps(batches, members, rows, padded)
-                )
+        for bucket in row_buckets(valid):
+            steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
+            values = self._influence_of_steps(steps, bucket)
+            influence[bucket.members] = influence[bucket.members].scatter(1, bucket.rows, values)
         return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
 
-    def _influence_of_steps(
-        self, batches: list[InfluenceBatch], members: list[int], rows: th.Tensor, padded: th.Tensor
-    ) -> th.Tensor:
-        """Influence ``(len(members), width)`` of the steps ``rows`` of the agents ``members``; ``padded`` rows count 0."""
-
-        def take(field: str) -> th.Tensor:
-            tensor = th.stack([getattr(batches[k], field) for k in members])
-            index = rows.reshape(*rows.shape, *([1] * (tensor.dim() - 2))).expand(*rows.shape, *tensor.shape[2:])
-            return tensor.gather(1, index)
-
+    def _influence_of_steps(self, steps: dict[str, th.Tensor], bucket: RowBucket) -> th.Tensor:
+        """Influence ``(n, width)`` of a bucket's steps (``steps``: its rows of the influence inputs)."""
         first = self.agents[0]
-        select = th.as_tensor(members)
-        weights = {name: [(w[select], b[select]) for w, b in layers] for name, layers in self._rollout_weights.items()}
+        weights = bucket_weights(self._rollout_weights, bucket)
         assert self._rollout_log_std is not None
-        log_std = self._rollout_log_std[select]
+        log_std = self._rollout_log_std[bucket.members]
         n_counterfactuals, d = first.n_counterfactuals, self.comm_dim
         with th.no_grad():
-            x = self.features([{key: batches[k].current_obs[key] for key in self.obs_keys} for k in members])
-            index = rows.unsqueeze(-1).expand(*rows.shape, x.shape[-1])
-            latent_pi = self.nets["pi"](x.gather(1, index), weights["pi"])
-            mean = self._message_mean(latent_pi, take("actions"), weights)
+            mean = self._message_mean(self.nets["pi"](steps["x"], weights["pi"]), steps["actions"], weights)
             n_agents, width, _ = mean.shape
             noise = th.randn(n_agents, n_counterfactuals, width, d)
             counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
-            receivers = take("receivers") * ~padded.unsqueeze(-1)
+            receivers = steps["receivers"] * bucket.flagged.unsqueeze(-1)
             pair_agent, pair_step, pair_partner = th.nonzero(receivers > 0, as_tuple=True)
+            influence = th.zeros(n_agents, width)
             if len(pair_agent) == 0:
-                return th.zeros(n_agents, width)
-            next_features = take("next_features")
-            own = self.nets["moc"](th.cat([next_features, take("sent_messages")], dim=-1), weights["moc"])
+                return influence
+            next_features = steps["next_features"]
+            own = self.nets["moc"](th.cat([next_features, steps["sent_messages"]], dim=-1), weights["moc"])
             own = own.reshape(n_agents, width, self.n_other_agents, 2 * d)[pair_agent, pair_step, pair_partner]  # (P, 2d)
             mixture = self._moc_counterfactuals(next_features, counterfactuals, weights["moc"])  # (n, M, W, n_o, 2d)
             mixture = mixture[pair_agent, :, pair_step, pair_partner].transpose(0, 1)  # (M, P, 2d)
@@ -296,7 +276,6 @@ class StackedGroup:
                 n_kl_samples=first.n_kl_samples,
                 clip=first.influence_clip,
             )
-            influence = th.zeros(n_agents, width)
             influence.index_put_((pair_agent, pair_step), pair_influence, accumulate=True)
         return influence
 
@@ -329,38 +308,31 @@ class StackedGroup:
     def _train_mocs(self) -> list[float | None]:
         """
         One MOC update of every agent, as :meth:`CommA2C._train_moc`; only transitions with a received target enter
-        the batched calls (the others have zero weight in the loss), agents of similar counts batched together.
+        the batched calls (the others have zero weight in the loss).
         """
         batches = [agent.moc_batch() for agent in self.agents]
-        has_target = [None if batch is None else (batch.target_mask.sum(-1) > 0).numpy() for batch in batches]
-        n_rows = np.array([0 if rows is None else int(rows.sum()) for rows in has_target])
-        buckets = []
-        for members in _buckets_by_size(n_rows):
-            width = int(n_rows[members].max())
-            order = np.stack([np.argsort(~has_target[k], kind="stable")[:width] for k in members])  # type: ignore[operator]
-            rows = th.as_tensor(order)
-            fields = []
-            for field in zip(*(batches[k] for k in members), strict=True):
-                tensor = th.stack(field)
-                index = rows.reshape(*rows.shape, *([1] * (tensor.dim() - 2))).expand(*rows.shape, *tensor.shape[2:])
-                fields.append(tensor.gather(1, index))
-            buckets.append((th.as_tensor(members), fields))
+        usable = [batch for batch in batches if batch is not None]
         losses: list[float | None] = [None] * self.n_agents
-        for _ in range(self.agents[0].moc_gradient_steps if buckets else 0):
-            stacked = self.nets["moc"].stack()
+        if not usable:
+            return losses
+        empty = usable[0]._replace(target_mask=th.zeros_like(usable[0].target_mask))
+        fields = [th.stack(field) for field in zip(*(batch or empty for batch in batches), strict=True)]
+        buckets = row_buckets(fields[-1].sum(-1).numpy() > 0)
+        rows = [[gather_rows(field, bucket) for field in fields] for bucket in buckets]
+        for _ in range(self.agents[0].moc_gradient_steps):
+            stacked = {"moc": self.nets["moc"].stack()}
             total = th.zeros(())
-            for members, (features, own_messages, targets, target_mask) in buckets:
-                weights = [(weight[members], bias[members]) for weight, bias in stacked]
-                mean, std = self._moc(features, own_messages, weights)
+            for bucket, (features, own_messages, targets, target_mask) in zip(buckets, rows, strict=True):
+                mean, std = self._moc(features, own_messages, bucket_weights(stacked, bucket)["moc"])
                 bucket_losses = masked_gaussian_nll(mean, std, targets, target_mask, batch_dims=1)
                 total = total + bucket_losses.sum()
-                for k, value in zip(members.tolist(), bucket_losses.tolist(), strict=True):
+                for k, value in zip(bucket.members.tolist(), bucket_losses.tolist(), strict=True):
                     losses[k] = value
             for parameter in self.nets["moc"].parameters():
                 parameter.grad = None
             total.backward()
-            for members, _ in buckets:
-                for k in members.tolist():
+            for bucket in buckets:
+                for k in bucket.members.tolist():
                     optimizer = self.agents[k].policy.moc_optimizer
                     assert optimizer is not None
                     optimizer.step()
@@ -370,7 +342,8 @@ class StackedGroup:
         losses, terms, active_steps = self.policy_losses()
         for agent in self.agents:
             agent.policy.optimizer.zero_grad()
-        losses.sum().backward()
+        if losses.requires_grad:  # False when no agent acted in this rollout
+            losses.sum().backward()
         for agent, n_active in zip(self.agents, active_steps.tolist(), strict=True):
             if n_active > 0:
                 th.nn.utils.clip_grad_norm_(agent.policy.policy_parameters(), agent.max_grad_norm)
@@ -380,55 +353,61 @@ class StackedGroup:
 
     def policy_losses(self) -> tuple[th.Tensor, dict[str, th.Tensor], th.Tensor]:
         """
-        Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`.
+        Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`; only
+        active steps enter the batched calls.
 
         :return: the losses ``(N,)``, their terms (each ``(N,)``) and the number of active steps ``(N,)``
         """
-        first = self.agents[0]
         buffers = [agent.rollout_buffer for agent in self.agents]
-        x = self.features([{key: _flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers])
-        actions = _stack_array([buffer.actions for buffer in buffers]).long().squeeze(-1)
-        mask = _stack_array([buffer.active for buffer in buffers])
-        advantages = _stack_array([buffer.advantages for buffer in buffers])
-        returns = _stack_array([buffer.returns for buffer in buffers])
-
+        data = {
+            "x": self.features([{key: _flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]),
+            **{field: _stack_array([getattr(buffer, field) for buffer in buffers]) for field in LOSS_FIELDS},
+        }
+        data["actions"] = data["actions"].long().squeeze(-1)
+        counts = data["active"].sum(1)
         weights = self._stack(list(self.nets))
-        latent_pi, latent_vf = self._latents(x, weights)
+        log_std = self._comm_log_std() if self.comm_dim > 0 else th.zeros(self.n_agents, 1, 1)
+        losses = th.zeros(self.n_agents)
+        terms: dict[str, th.Tensor] = {}
+        for bucket in row_buckets(data["active"].numpy() > 0):
+            rows = {name: gather_rows(tensor, bucket) for name, tensor in data.items()}
+            bucket_losses, bucket_terms = self._a2c_losses(rows, bucket_weights(weights, bucket), log_std[bucket.members])
+            losses = losses.index_add(0, bucket.members, bucket_losses)
+            for name, values in bucket_terms.items():
+                terms[name] = terms.get(name, th.zeros(self.n_agents)).index_add(0, bucket.members, values.detach())
+        terms["active_fraction"] = counts / data["active"].shape[1]
+        return losses, terms, counts
+
+    def _a2c_losses(
+        self, data: dict[str, th.Tensor], weights: dict[str, StackedWeights], log_std: th.Tensor
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The masked losses ``(n,)`` and their terms of agents whose rows are ``data`` (each ``(n, width, ...)``)."""
+        first = self.agents[0]
+        mask, advantages, actions = data["active"], data["advantages"], data["actions"]
+        latent_pi, latent_vf = self._latents(data["x"], weights)
         log_p = self.nets["action"](latent_pi, weights["action"]).log_softmax(-1)
         log_prob = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
         entropy = -(log_p.exp() * log_p).sum(-1)
         values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
-        counts = mask.sum(1, keepdim=True)
         if first.normalize_advantage:
+            counts = mask.sum(1, keepdim=True)
             mean = _masked_mean(advantages, mask).unsqueeze(1)
             std = (((advantages - mean) ** 2 * mask).sum(1, keepdim=True) / (counts - 1).clamp(min=1.0)).sqrt()
             advantages = th.where(counts > 1, (advantages - mean) / (std + 1e-8), advantages)
-        policy_loss = -_masked_mean(advantages * log_prob, mask)
-        value_loss = _masked_mean((returns - values) ** 2, mask)
-        entropy_loss = -_masked_mean(entropy, mask)
-        loss = policy_loss + first.ent_coef * entropy_loss + first.vf_coef * value_loss
         terms = {
-            "policy_loss": policy_loss,
-            "value_loss": value_loss,
-            "entropy_loss": entropy_loss,
-            "active_fraction": mask.mean(1),
+            "policy_loss": -_masked_mean(advantages * log_prob, mask),
+            "value_loss": _masked_mean((data["returns"] - values) ** 2, mask),
+            "entropy_loss": -_masked_mean(entropy, mask),
         }
+        loss = terms["policy_loss"] + first.ent_coef * terms["entropy_loss"] + first.vf_coef * terms["value_loss"]
         if self.comm_dim > 0:
-            log_std = self._comm_log_std()
-            messages = _stack_array([buffer.messages for buffer in buffers])
             message_mean = self._message_mean(latent_pi, actions, weights)
-            comm_log_prob = diag_gaussian_log_prob(messages, message_mean, log_std.exp().expand_as(message_mean))
+            comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
             comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
             comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
-            comm_advantages = _stack_array([buffer.comm_advantages for buffer in buffers])
-            comm_returns = _stack_array([buffer.comm_returns for buffer in buffers])
-            comm_policy_loss = -_masked_mean(comm_advantages * comm_log_prob, mask)
-            comm_value_loss = _masked_mean((comm_returns - comm_values) ** 2, mask)
-            comm_entropy_loss = -_masked_mean(comm_entropy, mask)
-            loss = loss + first.comm_coef * comm_policy_loss + first.comm_ent_coef * comm_entropy_loss
-            loss = loss + first.comm_vf_coef * comm_value_loss
-            terms.update(
-                comm_policy_loss=comm_policy_loss, comm_value_loss=comm_value_loss, comm_entropy_loss=comm_entropy_loss
-            )
-
-        return loss, terms, counts.flatten()
+            terms["comm_policy_loss"] = -_masked_mean(data["comm_advantages"] * comm_log_prob, mask)
+            terms["comm_value_loss"] = _masked_mean((data["comm_returns"] - comm_values) ** 2, mask)
+            terms["comm_entropy_loss"] = -_masked_mean(comm_entropy, mask)
+            loss = loss + first.comm_coef * terms["comm_policy_loss"] + first.comm_ent_coef * terms["comm_entropy_loss"]
+            loss = loss + first.comm_vf_coef * terms["comm_value_loss"]
+        return loss, terms
