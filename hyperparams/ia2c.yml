@@ -142,6 +142,50 @@ traffic_junction-hard:
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 
+# Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
+# as the v0 entries above (UNTUNED).
+traffic_junction_v1-easy:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  policy_kwargs:
+    net_arch: [64, 64]
+  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+    p_arrive: [0.1, 0.2]
+    fraction: [0.125, 0.625]
+
+traffic_junction_v1-medium:
+  n_timesteps: !!float 5e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  policy_kwargs:
+    net_arch: [128, 128]
+  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+    p_arrive: [0.02, 0.05]
+    fraction: [0.125, 0.625]
+
+traffic_junction_v1-hard:
+  n_timesteps: !!float 1e7
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 16
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  policy_kwargs:
+    net_arch: [128, 128]
+  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+    p_arrive: [0.03, 0.05]
+    fraction: [0.125, 0.625]
+
 # Cleanup: 15x15x3 uint8 images; SmallCnnExtractor is the reference network scale (one 3x3 conv with 6 filters,
 # two 32-unit layers), so the policy adds no further layers (net_arch: []).
 cleanup:

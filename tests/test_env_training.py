@@ -16,7 +16,8 @@ from sb3_fdmarl.torch_layers import SmallCnnExtractor
 TINY_AGENT = dict(n_steps=5)
 ENV_KWARGS = {"cleanup": dict(max_cycles=50)}
 POLICY_KWARGS = {"cleanup": dict(features_extractor_class=SmallCnnExtractor, net_arch=[])}
-TIMESTEPS = {"cleanup": 400, "traffic_junction-hard": 1000}  # per-agent cost grows with the number of agents
+# per-agent cost grows with the number of agents
+TIMESTEPS = {"cleanup": 400, "traffic_junction-hard": 1000, "traffic_junction_v1-hard": 1000}
 DEFAULT_TIMESTEPS = 2000
 BUFFER_FIELDS = (
     "rewards",
@@ -61,7 +62,7 @@ class RateRecorder(BaseCallback):
 
 
 def test_every_registered_id_is_covered():
-    expected = {f"traffic_junction-{level}" for level in ("easy", "medium", "hard")}
+    expected = {f"traffic_junction{v}-{level}" for v in ("", "_v1") for level in ("easy", "medium", "hard")}
     expected |= {"cleanup", "grid_meet-8x8", "simple_speaker_listener_v4", "simple_reference_v3"}
     assert expected <= set(registered_ids())
 

@@ -10,11 +10,15 @@ import sb3_fdmarl
 from sb3_fdmarl.envs import make, register, registered_ids
 from sb3_fdmarl.envs.cleanup_v0 import CleanupEnv
 from sb3_fdmarl.envs.traffic_junction_v0 import TrafficJunctionEnv
+from sb3_fdmarl.envs.traffic_junction_v1 import TrafficJunctionV1Env
 
 EXPECTED_IDS = {
     "traffic_junction-easy",
     "traffic_junction-medium",
     "traffic_junction-hard",
+    "traffic_junction_v1-easy",
+    "traffic_junction_v1-medium",
+    "traffic_junction_v1-hard",
     "cleanup",
     "grid_meet-8x8",
     "grid_meet-16x16",
@@ -38,6 +42,15 @@ def test_make_traffic_junction(difficulty, n_cars):
     env = make(f"traffic_junction-{difficulty}")
     assert isinstance(env, TrafficJunctionEnv)
     assert env.difficulty == difficulty and len(env.possible_agents) == n_cars
+
+
+@pytest.mark.parametrize("difficulty, n_cars", [("easy", 5), ("medium", 10), ("hard", 20)])
+def test_make_traffic_junction_v1(difficulty, n_cars):
+    env = make(f"traffic_junction_v1-{difficulty}")
+    assert isinstance(env, TrafficJunctionV1Env) and env.metadata["name"] == "traffic_junction_v1"
+    assert env.difficulty == difficulty and len(env.possible_agents) == n_cars
+    assert not isinstance(make(f"traffic_junction-{difficulty}"), TrafficJunctionV1Env), "the v0 ids keep v0"
+    assert pettingzoo.make("parallel", f"sb3_fdmarl/traffic_junction_v1-{difficulty}").difficulty == difficulty
 
 
 def test_make_passes_and_overrides_kwargs():

@@ -331,8 +331,10 @@ def test_traffic_junction_entries_follow_the_benchmark_curriculum():
     benchmark = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(benchmark)
     for algo in ALGOS:
-        for level, layout in LAYOUTS.items():
-            hyperparams = load_hyperparams(algo, f"traffic_junction-{level}")
+        for env_id, layout in [
+            (f"traffic_junction{v}-{level}", layout) for v in ("", "_v1") for level, layout in LAYOUTS.items()
+        ]:
+            hyperparams = load_hyperparams(algo, env_id)
             assert hyperparams["arrival_curriculum"] == {
                 "p_arrive": list(layout.p_arrive),
                 "fraction": list(benchmark.CURRICULUM_FRACTION),

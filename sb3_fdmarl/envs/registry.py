@@ -92,6 +92,8 @@ def registered_ids() -> list[str]:
 
 for _difficulty in ("easy", "medium", "hard"):
     register(f"traffic_junction-{_difficulty}", "sb3_fdmarl.envs.traffic_junction_v0:parallel_env", difficulty=_difficulty)
+    # v1: IC3Net's arrival rule; "traffic_junction_v1-easy", not "...-v1", which PettingZoo would read as a version
+    register(f"traffic_junction_v1-{_difficulty}", "sb3_fdmarl.envs.traffic_junction_v1:parallel_env", difficulty=_difficulty)
 register("cleanup", "sb3_fdmarl.envs.cleanup_v0:parallel_env")
 for _size in (8, 16, 32):
     register(f"grid_meet-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v0:parallel_env", size=_size)

@@ -26,7 +26,9 @@ entry on hard, of 9 to 27 cells.
 Step order: every alive car acts (slot order; moves never interact); then, for each entry point, with
 probability ``p`` a free slot (the lowest one) is revived at that entry on a uniformly random route of the
 entry -- at most one car per entry per step, never more than N cars, and no arrival onto an entry cell that
-an alive car occupies (as in the IC3Net reference); then observations and rewards.
+an alive car occupies; then observations and rewards. IC3Net's ``_add_cars`` places a new car on its entry cell
+even when it is occupied; :mod:`~sb3_fdmarl.envs.traffic_junction_v1` follows IC3Net (version 0 is kept to
+reproduce earlier numbers).
 
 Agents ``car_0 .. car_{N-1}`` stay in ``env.agents`` for the whole episode. A free (dead) slot observes
 zeros, gets reward 0 and its action is ignored; an alive car without an action brakes. Every step's infos
