@@ -12,6 +12,7 @@ from stable_baselines3.common.utils import FloatSchedule, explained_variance, ob
 
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.influence import KL_ESTIMATORS, KLEstimator, influence_reward, unsquash_messages
+from sb3_fdmarl.learning_aids import channel_information, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.policies import (
     INBOX_KEY,
     CommActorCriticPolicy,
@@ -21,10 +22,6 @@ from sb3_fdmarl.policies import (
 )
 
 SelfCommA2C = TypeVar("SelfCommA2C", bound="CommA2C")
-
-
-def _masked_mean(values: th.Tensor, mask: th.Tensor) -> th.Tensor:
-    return (values * mask).sum() / mask.sum().clamp(min=1.0)
 
 
 def _flatten_steps(array: np.ndarray) -> np.ndarray:
@@ -40,6 +37,11 @@ class InfluenceBatch(NamedTuple):
     sent_messages: th.Tensor  # (B, comm_dim), squashed
     receivers: th.Tensor  # (B, n_other_agents), partners that can answer
     valid: np.ndarray  # (n_steps, n_envs), 0 where the step earns no influence
+
+
+class MocStats(NamedTuple):
+    loss: float  # the MOC's NLL of the received messages (before its last step)
+    marginal_nll: float  # their NLL under the batch marginal: loss below it is what the MOC knows
 
 
 class MocBatch(NamedTuple):
@@ -74,6 +76,15 @@ class CommA2C(A2C):
     :param influence_clip: upper clip of each pairwise KL
     :param kl_estimator: ``"mc"`` (exact mixture, Monte Carlo) or ``"moment"`` (moment-matched Gaussian)
     :param moc_gradient_steps: MOC optimizer steps per rollout
+    :param positive_signalling_coef: weight of the positive-signalling loss (Eccles et al. 2019; continuous
+        messages: "Inductive Bias for Emergent Communication in a Continuous Setting", 2023), see
+        :mod:`sb3_fdmarl.learning_aids`; 0 is the paper's configuration
+    :param positive_listening_coef: weight of the positive-listening loss (Eccles et al. 2019): minus the TV distance
+        between the action distribution with the real inbox and with a zeroed one (Discrete actions); 0: off
+    :param message_dropout: probability that the team trainer zeroes each of this agent's inbox slots in a
+        training step (Kim et al. 2019, "Message-Dropout"); never at evaluation
+    :param influence_warmup: share of training (by progress) during which the influence coefficient is 0
+        (Jaques et al.'s Cleanup runs keep it at 0 for the first 10M of 500M steps)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {  # type: ignore[assignment]
@@ -98,6 +109,10 @@ class CommA2C(A2C):
         influence_clip: float = 10.0,
         kl_estimator: KLEstimator = "mc",
         moc_gradient_steps: int = 1,
+        positive_signalling_coef: float = 0.0,
+        positive_listening_coef: float = 0.0,
+        message_dropout: float = 0.0,
+        influence_warmup: float = 0.0,
         policy_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -117,6 +132,14 @@ class CommA2C(A2C):
                 raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
         if not influence_clip > 0:
             raise ValueError(f"influence_clip must be > 0, got {influence_clip!r}")
+        for option, number, upper in (
+            ("positive_signalling_coef", positive_signalling_coef, np.inf),
+            ("positive_listening_coef", positive_listening_coef, np.inf),
+            ("message_dropout", message_dropout, 1.0),
+            ("influence_warmup", influence_warmup, 1.0),
+        ):
+            if isinstance(number, bool) or not isinstance(number, (int, float, np.floating)) or not 0 <= number < upper:
+                raise ValueError(f"{option} must be a number in [0, {upper}), got {number!r}")
         if kwargs.get("use_sde"):
             raise ValueError("use_sde=True is not supported by CommA2C (the team trainer does not resample gSDE noise)")
         self.comm_dim = check_comm_dim(comm_dim)
@@ -130,6 +153,10 @@ class CommA2C(A2C):
         self.influence_clip = influence_clip
         self.kl_estimator = kl_estimator
         self.moc_gradient_steps = moc_gradient_steps
+        self.positive_signalling_coef = float(positive_signalling_coef)
+        self.positive_listening_coef = float(positive_listening_coef)
+        self.message_dropout = float(message_dropout)
+        self.influence_warmup = float(influence_warmup)
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim
         super().__init__(
@@ -148,6 +175,11 @@ class CommA2C(A2C):
         self.rollout_buffer_kwargs = dict(self.rollout_buffer_kwargs, comm_dim=self.comm_dim, n_other_agents=n_other_agents)
         super()._setup_model()
         self.influence_coef_schedule = FloatSchedule(self.influence_coef)
+        if self.positive_listening_coef > 0 and not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(
+                "positive_listening_coef needs a Discrete action space (a TV distance between categoricals), "
+                f"got {self.action_space}"
+            )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "influence_coef_schedule"]
@@ -159,7 +191,9 @@ class CommA2C(A2C):
         return state_dicts, variables
 
     def current_influence_coef(self) -> float:
-        """``influence_coef`` at the current training progress."""
+        """``influence_coef`` at the current training progress (0 during the ``influence_warmup``)."""
+        if 1.0 - self._current_progress_remaining < self.influence_warmup:
+            return 0.0
         return float(self.influence_coef_schedule(self._current_progress_remaining))
 
     def _buffer_tensor(self, array: np.ndarray) -> th.Tensor:
@@ -260,11 +294,11 @@ class CommA2C(A2C):
             target_mask=self._buffer_tensor(pair_mask),
         )
 
-    def _train_moc(self) -> float | None:
+    def _train_moc(self) -> MocStats | None:
         """
         Gaussian NLL of the messages received at ``t+2`` given own features at ``t+1`` and own message at ``t``.
 
-        :return: the last MOC loss, or ``None`` when no transition of this rollout is usable
+        :return: the last MOC loss and the NLL under the batch marginal, or ``None`` when no transition is usable
         """
         batch = self.moc_batch()
         if batch is None:
@@ -275,7 +309,7 @@ class CommA2C(A2C):
             self.policy.moc_optimizer.zero_grad()
             loss.backward()
             self.policy.moc_optimizer.step()
-        return loss.item()
+        return MocStats(loss.item(), marginal_gaussian_nll(batch.targets, batch.target_mask).item())
 
     def collect_rollouts(self, *args: Any, **kwargs: Any) -> bool:
         raise RuntimeError(
@@ -299,10 +333,10 @@ class CommA2C(A2C):
         mask = data.active
         advantages = data.advantages
         if self.normalize_advantage and mask.sum() > 1:
-            advantages = (advantages - _masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
-        policy_loss = -_masked_mean(advantages * log_prob, mask)
-        value_loss = _masked_mean((data.returns - values.flatten()) ** 2, mask)
-        entropy_loss = -_masked_mean(-log_prob if entropy is None else entropy, mask)
+            advantages = (advantages - masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
+        policy_loss = -masked_mean(advantages * log_prob, mask)
+        value_loss = masked_mean((data.returns - values.flatten()) ** 2, mask)
+        entropy_loss = -masked_mean(-log_prob if entropy is None else entropy, mask)
         loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
         terms = {
             "policy_loss": policy_loss.item(),
@@ -312,9 +346,9 @@ class CommA2C(A2C):
         }
         if self.comm_dim > 0:
             assert comm_values is not None and comm_log_prob is not None and comm_entropy is not None
-            comm_policy_loss = -_masked_mean(data.comm_advantages * comm_log_prob, mask)
-            comm_value_loss = _masked_mean((data.comm_returns - comm_values.flatten()) ** 2, mask)
-            comm_entropy_loss = -_masked_mean(comm_entropy, mask)
+            comm_policy_loss = -masked_mean(data.comm_advantages * comm_log_prob, mask)
+            comm_value_loss = masked_mean((data.comm_returns - comm_values.flatten()) ** 2, mask)
+            comm_entropy_loss = -masked_mean(comm_entropy, mask)
             loss = loss + self.comm_coef * comm_policy_loss + self.comm_ent_coef * comm_entropy_loss
             loss = loss + self.comm_vf_coef * comm_value_loss
             terms.update(
@@ -322,13 +356,33 @@ class CommA2C(A2C):
                 comm_value_loss=comm_value_loss.item(),
                 comm_entropy_loss=comm_entropy_loss.item(),
             )
+            loss = loss + self._learning_aids(data, actions, terms)
         return loss, terms
+
+    def _learning_aids(self, data: CommRolloutBufferSamples, actions: th.Tensor, terms: dict[str, float]) -> th.Tensor:
+        """Positive signalling and listening (their weighted loss; exactly 0 when off) and the channel diagnostics."""
+        mask = data.active
+        loss = th.zeros((), device=self.device)
+        with th.set_grad_enabled(self.positive_signalling_coef > 0):
+            message_distribution = self.policy.message_distribution(data.observations, actions).distribution
+            snr = message_snr(message_distribution.mean, message_distribution.stddev, mask)
+        terms["comm_snr"] = snr.mean().item()
+        if self.positive_signalling_coef > 0:
+            loss = loss - self.positive_signalling_coef * channel_information(snr)
+        if self.policy.n_other_agents > 0 and isinstance(self.action_space, spaces.Discrete):
+            with th.set_grad_enabled(self.positive_listening_coef > 0):
+                distance, heard = self.policy.listening(data.observations)
+                listening_mean = masked_mean(distance, mask * heard)
+            terms["listening"] = listening_mean.item()
+            if self.positive_listening_coef > 0:
+                loss = loss - self.positive_listening_coef * listening_mean
+        return loss
 
     def train(self) -> None:
         """One A2C gradient step on both heads (masked), after one MOC update."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        moc_loss = self._train_moc()
+        moc = self._train_moc()
         for data in self.rollout_buffer.get(batch_size=None):
             loss, terms = self.compute_loss(data)
             if data.active.sum() > 0:
@@ -336,10 +390,10 @@ class CommA2C(A2C):
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.policy_parameters(), self.max_grad_norm)
                 self.policy.optimizer.step()
-        self.record_update(terms, moc_loss)
+        self.record_update(terms, moc)
 
-    def record_update(self, terms: dict[str, float], moc_loss: float | None) -> None:
-        """Count one update and log its loss terms, explained variances, stds and MOC loss."""
+    def record_update(self, terms: dict[str, float], moc: MocStats | None) -> None:
+        """Count one update and log its loss terms, channel diagnostics, explained variances, stds and MOC losses."""
         buffer = self.rollout_buffer
         active = buffer.active > 0
         self._n_updates += 1
@@ -353,5 +407,6 @@ class CommA2C(A2C):
             comm_explained_var = explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
             self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
-        if moc_loss is not None:
-            self.logger.record("train/moc_loss", moc_loss)
+        if moc is not None:
+            self.logger.record("train/moc_loss", moc.loss)
+            self.logger.record("train/moc_information_gain", moc.marginal_nll - moc.loss)

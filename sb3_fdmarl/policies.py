@@ -12,6 +12,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_fdmarl.learning_aids import listening
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
@@ -67,6 +68,8 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     :param comm_dim: message length; 0 builds a plain actor-critic (no channel)
     :param comm_net_arch: hidden layers of the message head
     :param comm_log_std_init: initial log standard deviation of the message distribution
+    :param comm_mean_gain: orthogonal-init gain of the message-mean layer (0.01: messages start almost constant;
+        about 1: they vary with the input from the start, DESIGN.md §1.3)
     :param moc_net_arch: hidden layers of the MOC
     :param moc_learning_rate: Adam learning rate of the MOC
     :param window: number of past inputs the features extractor sees (1 for MLP trunks)
@@ -83,6 +86,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         comm_dim: int = 8,
         comm_net_arch: list[int] | None = None,
         comm_log_std_init: float = 0.0,
+        comm_mean_gain: float = 0.01,
         moc_net_arch: list[int] | None = None,
         moc_learning_rate: float = 1e-3,
         window: int | None = None,
@@ -93,6 +97,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.comm_dim = comm_dim
         self.comm_net_arch = [64] if comm_net_arch is None else list(comm_net_arch)
         self.comm_log_std_init = comm_log_std_init
+        self.comm_mean_gain = comm_mean_gain
         self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
         self.moc_learning_rate = moc_learning_rate
         self.window = self.default_window if window is None else int(window)
@@ -128,7 +133,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             self.comm_value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
             if self.ortho_init:
                 self.comm_latent_net.apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
-                self.comm_net.apply(lambda module: self.init_weights(module, gain=0.01))
+                self.comm_net.apply(lambda module: self.init_weights(module, gain=self.comm_mean_gain))
                 self.comm_value_net.apply(lambda module: self.init_weights(module, gain=1.0))
         if self.has_moc:
             self.moc = ModelOfOtherCommunication(
@@ -159,6 +164,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 comm_dim=self.comm_dim,
                 comm_net_arch=self.comm_net_arch,
                 comm_log_std_init=self.comm_log_std_init,
+                comm_mean_gain=self.comm_mean_gain,
                 moc_net_arch=self.moc_net_arch,
                 moc_learning_rate=self.moc_learning_rate,
                 window=self.window,
@@ -230,6 +236,21 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         """Distribution of the pre-squash message given the inputs and the chosen action."""
         latent_pi, _ = self._latents(obs)
         return self._message_distribution_from_latent(latent_pi, actions)
+
+    def listening(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        """
+        How much the inbox moves the action distribution: TV distance to the distribution with the inbox zeroed
+        (that pass without gradient), and which steps heard anything. Discrete action spaces only.
+
+        :return: ``(batch,)`` distances and ``(batch,)`` float flags
+        """
+        assert isinstance(obs, dict)
+        zeroed = dict(obs, **{INBOX_KEY: th.zeros_like(obs[INBOX_KEY])})
+        probs = self.get_distribution(obs).distribution.probs  # type: ignore[union-attr]
+        with th.no_grad():
+            zero_inbox_probs = self.get_distribution(zeroed).distribution.probs  # type: ignore[union-attr]
+        heard = (obs[INBOX_KEY] != 0).flatten(1).any(1).float()
+        return listening(probs, zero_inbox_probs), heard
 
     def moc_features(self, obs: PyTorchObs) -> th.Tensor:
         """Actor features of the inputs, the MOC's conditioning (detach them before use as a target)."""

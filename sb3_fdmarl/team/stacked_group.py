@@ -15,13 +15,15 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
-from sb3_fdmarl.comm_a2c import CommA2C, InfluenceBatch
+from sb3_fdmarl.comm_a2c import CommA2C, InfluenceBatch, MocStats
 from sb3_fdmarl.influence import diag_gaussian_log_prob, influence_from_predictions
+from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
-from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy
 from sb3_fdmarl.team.row_buckets import RowBucket, bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
 
@@ -43,6 +45,8 @@ TRAINING_SETTINGS = (
     "kl_estimator",
     "moc_gradient_steps",
     "n_steps",
+    "positive_signalling_coef",
+    "positive_listening_coef",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
 INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
@@ -105,11 +109,6 @@ def stack_key(agent: CommA2C) -> tuple | None:
     )
 
 
-def _masked_mean(values: th.Tensor, mask: th.Tensor) -> th.Tensor:
-    """Per-agent mean over the steps where ``mask`` is 1: ``(N, B) -> (N,)``."""
-    return (values * mask).sum(1) / mask.sum(1).clamp(min=1.0)
-
-
 def _flatten_steps(array: np.ndarray) -> np.ndarray:
     return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
 
@@ -136,6 +135,10 @@ class StackedGroup:
         self.n_agents = len(agents)
         assert isinstance(first.observation_space, spaces.Dict)
         self.obs_keys = list(first.observation_space.spaces)  # the order CombinedExtractor concatenates them in
+        widths = [get_flattened_obs_dim(first.observation_space.spaces[key]) for key in self.obs_keys]
+        offsets = dict(zip(self.obs_keys, np.cumsum([0, *widths]).tolist(), strict=False))
+        inbox_width = widths[self.obs_keys.index(INBOX_KEY)] if INBOX_KEY in self.obs_keys else 0
+        self._inbox_columns = slice(offsets.get(INBOX_KEY, 0), offsets.get(INBOX_KEY, 0) + inbox_width)
         self.n_actions = int(first.action_space.n)  # type: ignore[attr-defined]
         self.comm_dim = first.comm_dim
         self.n_other_agents = first.policy.n_other_agents
@@ -305,7 +308,7 @@ class StackedGroup:
         for agent, agent_terms, moc_loss in zip(self.agents, terms, moc_losses, strict=True):
             agent.record_update(agent_terms, moc_loss)
 
-    def _train_mocs(self) -> list[float | None]:
+    def _train_mocs(self) -> list[MocStats | None]:
         """
         One MOC update of every agent, as :meth:`CommA2C._train_moc`; only transitions with a received target enter
         the batched calls (the others have zero weight in the loss).
@@ -314,7 +317,7 @@ class StackedGroup:
         usable = [batch for batch in batches if batch is not None]
         losses: list[float | None] = [None] * self.n_agents
         if not usable:
-            return losses
+            return [None] * self.n_agents
         empty = usable[0]._replace(target_mask=th.zeros_like(usable[0].target_mask))
         fields = [th.stack(field) for field in zip(*(batch or empty for batch in batches), strict=True)]
         buckets = row_buckets(fields[-1].sum(-1).numpy() > 0)
@@ -336,7 +339,12 @@ class StackedGroup:
                     optimizer = self.agents[k].policy.moc_optimizer
                     assert optimizer is not None
                     optimizer.step()
-        return losses
+        marginal = [
+            None if batch is None else marginal_gaussian_nll(batch.targets, batch.target_mask).item() for batch in batches
+        ]
+        return [
+            None if loss is None or base is None else MocStats(loss, base) for loss, base in zip(losses, marginal, strict=True)
+        ]
 
     def _train_policies(self) -> list[dict[str, float]]:
         losses, terms, active_steps = self.policy_losses()
@@ -391,13 +399,13 @@ class StackedGroup:
         values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
         if first.normalize_advantage:
             counts = mask.sum(1, keepdim=True)
-            mean = _masked_mean(advantages, mask).unsqueeze(1)
+            mean = masked_mean(advantages, mask).unsqueeze(1)
             std = (((advantages - mean) ** 2 * mask).sum(1, keepdim=True) / (counts - 1).clamp(min=1.0)).sqrt()
             advantages = th.where(counts > 1, (advantages - mean) / (std + 1e-8), advantages)
         terms = {
-            "policy_loss": -_masked_mean(advantages * log_prob, mask),
-            "value_loss": _masked_mean((data["returns"] - values) ** 2, mask),
-            "entropy_loss": -_masked_mean(entropy, mask),
+            "policy_loss": -masked_mean(advantages * log_prob, mask),
+            "value_loss": masked_mean((data["returns"] - values) ** 2, mask),
+            "entropy_loss": -masked_mean(entropy, mask),
         }
         loss = terms["policy_loss"] + first.ent_coef * terms["entropy_loss"] + first.vf_coef * terms["value_loss"]
         if self.comm_dim > 0:
@@ -405,9 +413,24 @@ class StackedGroup:
             comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
             comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
             comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
-            terms["comm_policy_loss"] = -_masked_mean(data["comm_advantages"] * comm_log_prob, mask)
-            terms["comm_value_loss"] = _masked_mean((data["comm_returns"] - comm_values) ** 2, mask)
-            terms["comm_entropy_loss"] = -_masked_mean(comm_entropy, mask)
+            terms["comm_policy_loss"] = -masked_mean(data["comm_advantages"] * comm_log_prob, mask)
+            terms["comm_value_loss"] = masked_mean((data["comm_returns"] - comm_values) ** 2, mask)
+            terms["comm_entropy_loss"] = -masked_mean(comm_entropy, mask)
             loss = loss + first.comm_coef * terms["comm_policy_loss"] + first.comm_ent_coef * terms["comm_entropy_loss"]
             loss = loss + first.comm_vf_coef * terms["comm_value_loss"]
+            snr = message_snr(message_mean, log_std.exp().expand_as(message_mean), mask)
+            terms["comm_snr"] = snr.mean(-1)
+            if first.positive_signalling_coef > 0:
+                loss = loss - first.positive_signalling_coef * channel_information(snr)
+            if self.n_other_agents > 0:
+                zeroed = data["x"].clone()
+                zeroed[..., self._inbox_columns] = 0.0
+                with th.no_grad():
+                    zero_inbox_log_p = self.nets["action"](
+                        self.nets["pi"](zeroed, weights["pi"]), weights["action"]
+                    ).log_softmax(-1)
+                heard = (data["x"][..., self._inbox_columns] != 0).any(-1).float()
+                terms["listening"] = masked_mean(listening(log_p.exp(), zero_inbox_log_p.exp()), mask * heard)
+                if first.positive_listening_coef > 0:
+                    loss = loss - first.positive_listening_coef * terms["listening"]
         return loss, terms

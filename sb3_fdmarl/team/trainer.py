@@ -170,6 +170,7 @@ class FDMARL:
         self._episode_length = np.zeros(shape, dtype=np.int64)
         self._team_return = np.zeros(self.n_envs)
         self._team_length = np.zeros(self.n_envs, dtype=np.int64)
+        self._dropout_rng = np.random.default_rng(self.seed)
         self._windows: dict[str, InputWindow] = {}
         if self.window > 1:
             for agent_id in self.possible_agents:
@@ -182,12 +183,21 @@ class FDMARL:
             inputs[INBOX_KEY] = self.router.inbox(agent_id)
         return inputs
 
-    def _agent_inputs(self, slot: int, agent_id: str) -> AgentInputs:
-        """The input of one agent: own observation and inbox, nothing of any other agent."""
+    def _agent_inputs(self, slot: int, agent_id: str) -> tuple[AgentInputs, np.ndarray | None]:
+        """
+        The training input of one agent (own observation and inbox, nothing of any other agent) and which inbox
+        slots hold a message; with the agent's ``message_dropout``, each slot is dropped (zeroed) at that rate.
+        """
         inputs = self._latest_inputs(agent_id, self._obs[agent_id])
+        present = self._inbox_present(agent_id)
+        dropout = self.agents[agent_id].message_dropout
+        if dropout > 0 and present is not None:
+            kept = self._dropout_rng.random(present.shape) >= dropout
+            inputs[INBOX_KEY] = inputs[INBOX_KEY] * np.repeat(kept, self.comm_dim, axis=1)
+            present = present * kept
         if self.window > 1:
             inputs = self._windows[agent_id].push(inputs, self._episode_starts[slot])
-        return inputs
+        return inputs, present
 
     def _agent_inputs_peek(self, slot: int, agent_id: str, observations: np.ndarray, new_life: np.ndarray) -> AgentInputs:
         """An input of an agent without advancing its window (the window resets where ``new_life``)."""
@@ -214,8 +224,9 @@ class FDMARL:
         self.engine.start_rollout()
 
         for _ in range(self.n_steps):
-            inputs = {agent_id: self._agent_inputs(slot, agent_id) for slot, agent_id in enumerate(self.possible_agents)}
-            inbox_present = {agent_id: self._inbox_present(agent_id) for agent_id in self.possible_agents}
+            inputs, inbox_present = {}, {}
+            for slot, agent_id in enumerate(self.possible_agents):
+                inputs[agent_id], inbox_present[agent_id] = self._agent_inputs(slot, agent_id)
             decisions = self.engine.decide(inputs)
             step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
             for slot, agent_id in enumerate(self.possible_agents):

@@ -1,0 +1,77 @@
+"""Channel diagnostics and decentralized learning aids, each computed from one agent's own batch only.
+
+Why a channel stays silent and what breaks the deadlock: ``DESIGN.md`` §1.3. The measures here are shared by
+the loop engine (:class:`~sb3_fdmarl.comm_a2c.CommA2C`) and the stacked engine, and are logged by both:
+
+- :func:`message_snr`: signal-to-noise of the message head, the batch variance of the (squashed) message mean over
+  the mean noise variance, per dimension; 0 when messages do not depend on the input;
+- :func:`listening`: total-variation distance between the agent's action distribution with its real inbox and with
+  the inbox zeroed (its own network on its own input: a counterfactual pass, no partner data);
+- :func:`marginal_gaussian_nll`: the NLL of the received messages under their batch marginal, against which the
+  MOC's NLL gives its information gain.
+
+The aids built on them (options of ``CommA2C``):
+
+- positive signalling (Eccles et al. 2019, "Biases for Emergent Communication in Multi-agent Reinforcement
+  Learning"; for continuous messages, "Inductive Bias for Emergent Communication in a Continuous Setting", 2023):
+  a speaker loss ``-0.5 * sum_d log(1 + snr_d)``, the mutual information between input and message of a Gaussian
+  channel with that signal-to-noise ratio: messages that vary across inputs and are consistent for one input;
+- positive listening (Eccles et al. 2019): a listener loss ``-listening``, with the zero-inbox pass held fixed
+  (no gradient), over steps where something was heard.
+"""
+
+import torch as th
+
+
+def masked_mean(values: th.Tensor, mask: th.Tensor, dim: int = -1) -> th.Tensor:
+    """Mean of ``values`` over ``dim`` where ``mask`` is 1 (0 where nothing is masked in)."""
+    return (values * mask).sum(dim) / mask.sum(dim).clamp(min=1.0)
+
+
+def message_snr(mean: th.Tensor, std: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """
+    Per-dimension signal-to-noise of sent messages ``tanh(u)``, ``u ~ N(mean, std)``, over a batch.
+
+    Signal: the batch variance of ``tanh(mean)``; noise: the mean of ``(std * (1 - tanh(mean)^2))^2``, the variance
+    of the sent message by the delta method.
+
+    :param mean: ``(..., batch, d)`` pre-squash message means
+    :param std: their standard deviations (broadcastable to ``mean``)
+    :param mask: ``(..., batch)``, 1 for the steps that count
+    :return: ``(..., d)``
+    """
+    squashed = th.tanh(mean)
+    weights = mask.unsqueeze(-1)
+    count = weights.sum(-2).clamp(min=1.0)
+    centre = (squashed * weights).sum(-2, keepdim=True) / count.unsqueeze(-2)
+    signal = ((squashed - centre) ** 2 * weights).sum(-2) / count
+    noise = ((std * (1.0 - squashed**2)) ** 2 * weights).sum(-2) / count
+    return signal / (noise + 1e-8)
+
+
+def channel_information(snr: th.Tensor) -> th.Tensor:
+    """``0.5 * sum_d log(1 + snr_d)`` nats: the input-message information of Gaussian channels ``(..., d) -> (...)``;
+    the positive-signalling loss is its negative."""
+    return 0.5 * th.log1p(snr).sum(-1)
+
+
+def listening(probs: th.Tensor, zero_inbox_probs: th.Tensor) -> th.Tensor:
+    """Total-variation distance between two action distributions ``(..., n_actions)``: ``(...)``."""
+    return 0.5 * (probs - zero_inbox_probs).abs().sum(-1)
+
+
+def marginal_gaussian_nll(targets: th.Tensor, target_mask: th.Tensor, batch_dims: int = 0) -> th.Tensor:
+    """
+    NLL of the received messages under one diagonal Gaussian per partner fitted to the batch (their marginal):
+    the baseline of the MOC's NLL, so ``marginal - moc`` is what the MOC knows beyond the marginal.
+
+    :param targets: ``(*batch_dims, batch, n_other_agents, d)`` pre-squash received messages
+    :param target_mask: ``(*batch_dims, batch, n_other_agents)``
+    """
+    weights = target_mask.unsqueeze(-1)
+    count = weights.sum(-3, keepdim=True).clamp(min=1.0)
+    centre = (targets * weights).sum(-3, keepdim=True) / count
+    variance = (((targets - centre) ** 2 * weights).sum(-3, keepdim=True) / count).clamp(min=1e-6)
+    log_prob = th.distributions.Normal(centre, variance.sqrt()).log_prob(targets).sum(-1)
+    reduce = tuple(range(batch_dims, log_prob.dim()))
+    return -(log_prob * target_mask).sum(reduce) / target_mask.sum(reduce).clamp(min=1.0)
