@@ -2,7 +2,6 @@
 
 import functools
 import os
-import time
 from collections import deque
 from typing import Any
 
@@ -18,16 +17,17 @@ from stable_baselines3.common.vec_env import VecTransposeImage
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.envs.batched import BatchedStep, batched_env, env_action
-from sb3_fdmarl.input_window import InputWindow
-from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY, CommActorCriticPolicy, check_comm_dim
+from sb3_fdmarl.envs.batched import batched_env
+from sb3_fdmarl.policies import CommActorCriticPolicy, check_comm_dim
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team import persistence
-from sb3_fdmarl.team.engines import AgentDecision, AgentInputs, make_engine
+from sb3_fdmarl.team.engines import make_engine
+from sb3_fdmarl.team.inference import TeamPredictor
+from sb3_fdmarl.team.rollout import TeamRollout
 from sb3_fdmarl.team.spaces import EnvFn, agent_input_space, channels_last_image, resolve_policy_class
 
 
-class FDMARL:
+class FDMARL(TeamRollout):
     """
     Fully decentralized team of communicating A2C agents (FD-MARL).
 
@@ -100,6 +100,7 @@ class FDMARL:
         self.ep_info_buffer: deque[dict[str, float]] = deque(maxlen=100)
         self._state_ready = False
         self.agents: dict[str, CommA2C] = {}
+        self._predictor = TeamPredictor(self)
         make_engine(engine, {})  # reject an unknown engine name before building anything
         if _init_setup_model:
             self.agents = {agent_id: self._make_agent(agent_id, index) for index, agent_id in enumerate(self.possible_agents)}
@@ -148,238 +149,6 @@ class FDMARL:
         self.n_steps = n_steps.pop()
         self.engine = make_engine(self.engine_name, self.agents)
 
-    # ----------------------------------------------------------- episode state
-    def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
-        unknown = [agent_id for agent_id in agent_ids if agent_id not in self.possible_agents]
-        if unknown:
-            raise ValueError(
-                f"the env returned agents {unknown} from {where}, which are not in possible_agents {self.possible_agents}; "
-                "agents must keep the names declared in possible_agents for the whole episode"
-            )
-
-    def _reset_state(self) -> None:
-        shape = (len(self.possible_agents), self.n_envs)
-        reset = self.vec_env.reset(seed=self.seed)
-        self.router.clear(slice(None))
-        self._obs = {
-            agent_id: self._agent_observations(agent_id, reset.observations[agent_id]) for agent_id in self.possible_agents
-        }
-        self._active = reset.present.copy()
-        self._episode_starts = np.ones(shape, dtype=np.float32)
-        self._episode_return = np.zeros(shape)
-        self._episode_length = np.zeros(shape, dtype=np.int64)
-        self._team_return = np.zeros(self.n_envs)
-        self._team_length = np.zeros(self.n_envs, dtype=np.int64)
-        self._dropout_rng = np.random.default_rng(self.seed)
-        self._windows: dict[str, InputWindow] = {}
-        if self.window > 1:
-            for agent_id in self.possible_agents:
-                self._windows[agent_id] = InputWindow(self.agent_spaces(agent_id, window=1)[0], self.window, self.n_envs)
-        self._state_ready = True
-
-    def _latest_inputs(self, agent_id: str, observations: np.ndarray) -> AgentInputs:
-        inputs = {OBS_KEY: observations}
-        if self.comm_dim > 0:
-            inputs[INBOX_KEY] = self.router.inbox(agent_id)
-        return inputs
-
-    def _agent_inputs(self, slot: int, agent_id: str) -> tuple[AgentInputs, np.ndarray | None]:
-        """
-        The training input of one agent (own observation and inbox, nothing of any other agent) and which inbox
-        slots hold a message; with the agent's ``message_dropout``, each slot is dropped (zeroed) at that rate.
-        """
-        inputs = self._latest_inputs(agent_id, self._obs[agent_id])
-        present = self._inbox_present(agent_id)
-        dropout = self.agents[agent_id].message_dropout
-        if dropout > 0 and present is not None:
-            kept = self._dropout_rng.random(present.shape) >= dropout
-            inputs[INBOX_KEY] = inputs[INBOX_KEY] * np.repeat(kept, self.comm_dim, axis=1)
-            present = present * kept
-        if self.window > 1:
-            inputs = self._windows[agent_id].push(inputs, self._episode_starts[slot])
-        return inputs, present
-
-    def _agent_inputs_peek(self, slot: int, agent_id: str, observations: np.ndarray, new_life: np.ndarray) -> AgentInputs:
-        """An input of an agent without advancing its window (the window resets where ``new_life``)."""
-        inputs = self._latest_inputs(agent_id, observations)
-        if self.window == 1:
-            return inputs
-        return self._windows[agent_id].peek(inputs, new_life=new_life)
-
-    def _inbox_present(self, agent_id: str) -> np.ndarray | None:
-        return self.router.inbox_present(agent_id) if self.comm_dim > 0 else None
-
-    # ----------------------------------------------------------------- rollout
-    def collect_rollouts(self, agent_callbacks: dict[str, BaseCallback], callback: BaseCallback) -> bool:
-        """
-        Collect ``n_steps`` lock-step transitions in every env copy into every agent's own buffer.
-
-        :return: False when a callback asked to stop training
-        """
-        for agent_id, agent in self.agents.items():
-            agent.policy.set_training_mode(False)
-            agent.rollout_buffer.reset()
-            agent_callbacks[agent_id].on_rollout_start()
-        callback.on_rollout_start()
-        self.engine.start_rollout()
-
-        for _ in range(self.n_steps):
-            inputs, inbox_present = {}, {}
-            for slot, agent_id in enumerate(self.possible_agents):
-                inputs[agent_id], inbox_present[agent_id] = self._agent_inputs(slot, agent_id)
-            decisions = self.engine.decide(inputs)
-            step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
-            for slot, agent_id in enumerate(self.possible_agents):
-                sent = decisions[agent_id].sent
-                if sent is not None:
-                    self.router.post(agent_id, sent, self._active[slot])
-            env_rewards = np.where(self._active, step.rewards, 0.0).astype(np.float32)
-            rewards, comm_rewards = self._bootstrap_truncated(step, env_rewards)
-            for slot, agent_id in enumerate(self.possible_agents):
-                self._store_step(
-                    slot,
-                    agent_id,
-                    inputs[agent_id],
-                    inbox_present[agent_id],
-                    decisions[agent_id],
-                    rewards[slot],
-                    comm_rewards[slot],
-                )
-            self._advance(step, env_rewards)
-            self.num_timesteps += self.n_envs
-            for agent in self.agents.values():
-                agent.num_timesteps += self.n_envs
-            callback.update_locals({"step": step, "decisions": decisions})
-            keep_going = [agent_callbacks[agent_id].on_step() for agent_id in self.possible_agents] + [callback.on_step()]
-            if not all(keep_going):
-                return False
-
-        self._finish_rollout(agent_callbacks)
-        callback.on_rollout_end()
-        return True
-
-    def _bootstrap_truncated(self, step: BatchedStep, env_rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """
-        Env and comm rewards ``(n_agents, n_envs)`` to store, with ``gamma * V(terminal input)`` added where an
-        agent was truncated (PettingZoo truncations: SB3 would not bootstrap them).
-        """
-        rewards = env_rewards.copy()
-        weights = np.array([[agent.r_env_weight] for agent in self.agents.values()], dtype=np.float32)
-        comm_rewards = weights * rewards
-        bootstrap = self._active & step.truncated & ~step.terminated & step.observed_alive & ~step.new_life
-        if bootstrap.any():
-            no_new_life = np.zeros(self.n_envs)
-            terminal = {
-                agent_id: self._agent_inputs_peek(
-                    slot, agent_id, self._agent_observations(agent_id, step.terminal_observations[agent_id]), no_new_life
-                )
-                for slot, agent_id in enumerate(self.possible_agents)
-            }
-            needed = {agent_id for slot, agent_id in enumerate(self.possible_agents) if bootstrap[slot].any()}
-            values = self.engine.values(terminal, needed)
-            for slot, agent_id in enumerate(self.possible_agents):
-                if agent_id in needed:
-                    gamma = self.agents[agent_id].gamma
-                    env_values, comm_values = values[agent_id]
-                    rewards[slot] += np.where(bootstrap[slot], gamma * env_values, 0.0).astype(np.float32)
-                    if comm_values is not None:
-                        comm_rewards[slot] += np.where(bootstrap[slot], gamma * comm_values, 0.0).astype(np.float32)
-        return rewards, comm_rewards
-
-    def _store_step(
-        self,
-        slot: int,
-        agent_id: str,
-        inputs: AgentInputs,
-        inbox_present: np.ndarray | None,
-        decision: AgentDecision,
-        rewards: np.ndarray,
-        comm_rewards: np.ndarray,
-    ) -> None:
-        agent = self.agents[agent_id]
-        actions = decision.actions
-        if isinstance(agent.action_space, spaces.Discrete):
-            actions = actions.reshape(-1, 1)
-        # Absent steps are stored with zero values so that their advantages are exactly zero (they are masked too).
-        active = self._active[slot].astype(np.float32)
-        agent.rollout_buffer.add(
-            inputs,
-            actions,
-            rewards,
-            self._episode_starts[slot],
-            th.as_tensor(decision.values * active),
-            th.as_tensor(decision.log_probs),
-            active=active,
-            comm_reward=comm_rewards,
-            message=decision.messages,
-            comm_value=None if decision.comm_values is None else decision.comm_values * active,
-            comm_log_prob=decision.comm_log_probs,
-            inbox_present=inbox_present,
-        )
-
-    def _advance(self, step: BatchedStep, rewards: np.ndarray) -> None:
-        """Book the step's episodes and move every agent to its next input (auto-reset copies start afresh)."""
-        was_active = self._active
-        ended = was_active & (step.terminated | step.truncated | ~step.step_present | step.new_life)
-        self._episode_return += rewards * was_active
-        self._episode_length += was_active
-        for slot, agent_id in enumerate(self.possible_agents):
-            if ended[slot].any():
-                self._record_episodes(slot, agent_id, ended[slot], np.where(was_active[slot], step.success[slot], np.nan))
-        self._team_return += rewards.sum(axis=0)
-        self._team_length += 1
-        self._obs = {
-            agent_id: self._agent_observations(agent_id, step.observations[agent_id]) for agent_id in self.possible_agents
-        }
-        self._episode_starts = (ended | ~was_active).astype(np.float32)
-        self._active = step.present.copy()
-        for env_index in np.flatnonzero(step.episode_ended):
-            self.ep_info_buffer.append({"r": float(self._team_return[env_index]), "l": int(self._team_length[env_index])})
-            self._team_return[env_index] = 0.0
-            self._team_length[env_index] = 0
-            self._episode_starts[:, env_index] = 1.0
-            self._episode_return[:, env_index] = 0.0
-            self._episode_length[:, env_index] = 0
-            self.router.clear(int(env_index))
-
-    def _record_episodes(self, slot: int, agent_id: str, ended: np.ndarray, success: np.ndarray) -> None:
-        """Monitor-style ``info["episode"]`` for every finished life, so SB3's ``rollout/ep_rew_mean`` works."""
-        infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
-        for env_index in np.flatnonzero(ended):
-            infos[env_index]["episode"] = {
-                "r": float(self._episode_return[slot, env_index]),
-                "l": int(self._episode_length[slot, env_index]),
-                "t": round(time.time() - self._start_time, 6),
-            }
-            if not np.isnan(success[env_index]):
-                infos[env_index]["is_success"] = bool(success[env_index])
-        self._episode_return[slot, ended] = 0.0
-        self._episode_length[slot, ended] = 0
-        self.agents[agent_id]._update_info_buffer(infos, ended)
-
-    def _finish_rollout(self, agent_callbacks: dict[str, BaseCallback]) -> None:
-        """Final values and GAE of every buffer, then the influence rewards through each agent's callbacks."""
-        final = {
-            agent_id: self._agent_inputs_peek(slot, agent_id, self._obs[agent_id], self._episode_starts[slot])
-            for slot, agent_id in enumerate(self.possible_agents)
-        }
-        values = self.engine.values(final, set(self.possible_agents))
-        for slot, (agent_id, agent) in enumerate(self.agents.items()):
-            env_values, comm_values = values[agent_id]
-            buffer = agent.rollout_buffer
-            buffer.set_final_observation(final[agent_id], self._inbox_present(agent_id))
-            buffer.compute_returns_and_advantage(
-                th.as_tensor(env_values),
-                self._episode_starts[slot],
-                None if comm_values is None else th.as_tensor(comm_values),
-            )
-        self._influence = self.engine.compute_influence()
-        for agent_id in self.possible_agents:
-            agent_callbacks[agent_id].on_rollout_end()
-
-    def _precomputed_influence(self, agent_id: str, agent: CommA2C) -> np.ndarray | None:
-        return self._influence.get(agent_id)
-
     # ------------------------------------------------------------------- learn
     def _init_callback(self, callback: MaybeCallback) -> BaseCallback:
         if isinstance(callback, list):
@@ -409,7 +178,6 @@ class FDMARL:
         :param reset_num_timesteps: start counting from 0 (False continues a loaded or earlier run)
         :param progress_bar: show SB3's progress bar (tqdm + rich)
         """
-        self._start_time = time.time()
         if reset_num_timesteps:
             self.num_timesteps = 0
         else:
@@ -477,31 +245,7 @@ class FDMARL:
         :param episode_start: True at the first step of an episode (empties LSTM windows)
         :return: ``({agent_id: env action}, {agent_id: message to deliver at the next step})``
         """
-        self._check_agent_ids(observations, "predict() observations")
-        self._check_agent_ids(inbox or {}, "predict() inbox")
-        router = MessageRouter(self.possible_agents, self.comm_dim, 1)
-        for sender, received in (inbox or {}).items():
-            router.post(sender, np.asarray(received).reshape(1, -1), np.array([True]))
-        if episode_start or not hasattr(self, "_predict_windows"):
-            self._predict_windows: dict[str, InputWindow] = {}
-        for absent in set(self._predict_windows) - set(observations):  # a returning agent starts a new life
-            del self._predict_windows[absent]
-        actions: dict[str, Any] = {}
-        messages: dict[str, np.ndarray] = {}
-        for agent_id, observation in observations.items():
-            agent = self.agents[agent_id]
-            inputs: dict[str, np.ndarray] = {OBS_KEY: self._agent_observations(agent_id, np.asarray(observation)[None])}
-            if self.comm_dim > 0:
-                inputs[INBOX_KEY] = router.inbox(agent_id)
-            if self.window > 1:
-                if agent_id not in self._predict_windows:
-                    self._predict_windows[agent_id] = InputWindow(self.agent_spaces(agent_id, window=1)[0], self.window, 1)
-                inputs = self._predict_windows[agent_id].push(inputs, np.zeros(1))
-            action, message = agent.policy.predict_with_message(inputs, deterministic=deterministic)
-            actions[agent_id] = env_action(agent.action_space, action[0])
-            if message is not None:
-                messages[agent_id] = message[0]
-        return actions, messages
+        return self._predictor.predict(observations, inbox, deterministic, episode_start)
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | os.PathLike) -> None:
