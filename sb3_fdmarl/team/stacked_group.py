@@ -19,12 +19,13 @@ from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
-from sb3_fdmarl.comm_a2c import CommA2C, InfluenceBatch, MocStats
-from sb3_fdmarl.influence import diag_gaussian_log_prob, influence_from_predictions
+from sb3_fdmarl.comm_a2c import CommA2C, MocStats
+from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
 from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy
-from sb3_fdmarl.team.row_buckets import RowBucket, bucket_weights, gather_rows, row_buckets
+from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
+from sb3_fdmarl.team.stacked_influence import group_influence
 from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
 
 GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
@@ -49,7 +50,6 @@ TRAINING_SETTINGS = (
     "positive_listening_coef",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
-INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
 LOSS_FIELDS = ("actions", "active", "advantages", "returns", "messages", "comm_advantages", "comm_returns")
 
 
@@ -224,77 +224,10 @@ class StackedGroup:
     def influence(self) -> list[np.ndarray]:
         """
         Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
-        :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
-
-        Only steps that earn influence (the agent acted and its life goes on) go through the MOC, and only pairs
-        with a partner that can answer through the KL: the others are zero in both engines.
+        :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls
+        (:func:`~sb3_fdmarl.team.stacked_influence.group_influence`).
         """
-        if not self.has_moc:
-            return [np.zeros_like(agent.rollout_buffer.rewards) for agent in self.agents]
-        batches: list[InfluenceBatch] = [agent.influence_batch() for agent in self.agents]  # type: ignore[misc]
-        valid = np.stack([batch.valid.reshape(-1) for batch in batches]) > 0  # (N, B)
-        current_obs: list[Any] = [batch.current_obs for batch in batches]
-        inputs = {
-            "x": self.features([{key: obs[key] for key in self.obs_keys} for obs in current_obs]),
-            **{field: th.stack([getattr(batch, field) for batch in batches]) for field in INFLUENCE_FIELDS},
-        }
-        influence = th.zeros(valid.shape)
-        for bucket in row_buckets(valid):
-            steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
-            values = self._influence_of_steps(steps, bucket)
-            influence[bucket.members] = influence[bucket.members].scatter(1, bucket.rows, values)
-        return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
-
-    def _influence_of_steps(self, steps: dict[str, th.Tensor], bucket: RowBucket) -> th.Tensor:
-        """Influence ``(n, width)`` of a bucket's steps (``steps``: its rows of the influence inputs)."""
-        first = self.agents[0]
-        weights = bucket_weights(self._rollout_weights, bucket)
-        assert self._rollout_log_std is not None
-        log_std = self._rollout_log_std[bucket.members]
-        n_counterfactuals, d = first.n_counterfactuals, self.comm_dim
-        with th.no_grad():
-            mean = self._message_mean(self.nets["pi"](steps["x"], weights["pi"]), steps["actions"], weights)
-            n_agents, width, _ = mean.shape
-            noise = th.randn(n_agents, n_counterfactuals, width, d)
-            counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
-            receivers = steps["receivers"] * bucket.flagged.unsqueeze(-1)
-            pair_agent, pair_step, pair_partner = th.nonzero(receivers > 0, as_tuple=True)
-            influence = th.zeros(n_agents, width)
-            if len(pair_agent) == 0:
-                return influence
-            next_features = steps["next_features"]
-            own = self.nets["moc"](th.cat([next_features, steps["sent_messages"]], dim=-1), weights["moc"])
-            own = own.reshape(n_agents, width, self.n_other_agents, 2 * d)[pair_agent, pair_step, pair_partner]  # (P, 2d)
-            mixture = self._moc_counterfactuals(next_features, counterfactuals, weights["moc"])  # (n, M, W, n_o, 2d)
-            mixture = mixture[pair_agent, :, pair_step, pair_partner].transpose(0, 1)  # (M, P, 2d)
-            own_mean, own_std = moc_gaussian(own, 1, d)
-            mix_mean, mix_std = moc_gaussian(mixture, 1, d)
-            pair_influence = influence_from_predictions(
-                own_mean,
-                own_std,
-                mix_mean,
-                mix_std,
-                th.ones(len(pair_agent), 1),
-                estimator=first.kl_estimator,
-                n_kl_samples=first.n_kl_samples,
-                clip=first.influence_clip,
-            )
-            influence.index_put_((pair_agent, pair_step), pair_influence, accumulate=True)
-        return influence
-
-    def _moc_counterfactuals(self, features: th.Tensor, counterfactuals: th.Tensor, weights: StackedWeights) -> th.Tensor:
-        """
-        The MOC's raw output given each counterfactual message: ``(N, W, F)`` features and ``(N, M, W, d)``
-        messages to ``(N, M, W, n_other_agents, 2 * d)``. The features' part of the first layer is computed once.
-        """
-        n_agents, n_counterfactuals, width, d = counterfactuals.shape
-        weight, bias = weights[0]
-        n_features = features.shape[-1]
-        from_features = th.baddbmm(bias, features, weight[:, :n_features])  # (N, W, H)
-        from_messages = th.bmm(counterfactuals.reshape(n_agents, n_counterfactuals * width, d), weight[:, n_features:])
-        hidden = (from_messages.reshape(n_agents, n_counterfactuals, width, -1) + from_features.unsqueeze(1)).flatten(1, 2)
-        out = self.nets["moc"].after_first_linear(hidden, weights)
-        return out.reshape(n_agents, n_counterfactuals, width, self.n_other_agents, 2 * d)
+        return group_influence(self)
 
     # -------------------------------------------------------------------- train
     def train(self) -> None:

@@ -1,0 +1,97 @@
+"""The counterfactual influence of every agent of a stacked group, in batched calls over the steps that count."""
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch as th
+
+from sb3_fdmarl.comm_a2c import InfluenceBatch
+from sb3_fdmarl.influence import influence_from_predictions
+from sb3_fdmarl.moc import moc_gaussian
+from sb3_fdmarl.team.row_buckets import RowBucket, bucket_weights, gather_rows, row_buckets
+from sb3_fdmarl.team.stacked_layers import StackedWeights
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.team.stacked_group import StackedGroup
+
+INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
+
+
+def group_influence(group: "StackedGroup") -> list[np.ndarray]:
+    """
+    Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
+    :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
+
+    Only steps that earn influence (the agent acted and its life goes on) go through the MOC, and only pairs
+    with a partner that can answer through the KL: the others are zero in both engines.
+    """
+    if not group.has_moc:
+        return [np.zeros_like(agent.rollout_buffer.rewards) for agent in group.agents]
+    batches: list[InfluenceBatch] = [agent.influence_batch() for agent in group.agents]  # type: ignore[misc]
+    valid = np.stack([batch.valid.reshape(-1) for batch in batches]) > 0  # (N, B)
+    current_obs: list[Any] = [batch.current_obs for batch in batches]
+    inputs = {
+        "x": group.features([{key: obs[key] for key in group.obs_keys} for obs in current_obs]),
+        **{field: th.stack([getattr(batch, field) for batch in batches]) for field in INFLUENCE_FIELDS},
+    }
+    influence = th.zeros(valid.shape)
+    for bucket in row_buckets(valid):
+        steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
+        values = _influence_of_steps(group, steps, bucket)
+        influence[bucket.members] = influence[bucket.members].scatter(1, bucket.rows, values)
+    return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
+
+
+def _influence_of_steps(group: "StackedGroup", steps: dict[str, th.Tensor], bucket: RowBucket) -> th.Tensor:
+    """Influence ``(n, width)`` of a bucket's steps (``steps``: its rows of the influence inputs)."""
+    first = group.agents[0]
+    weights = bucket_weights(group._rollout_weights, bucket)
+    assert group._rollout_log_std is not None
+    log_std = group._rollout_log_std[bucket.members]
+    n_counterfactuals, d = first.n_counterfactuals, group.comm_dim
+    with th.no_grad():
+        mean = group._message_mean(group.nets["pi"](steps["x"], weights["pi"]), steps["actions"], weights)
+        n_agents, width, _ = mean.shape
+        noise = th.randn(n_agents, n_counterfactuals, width, d)
+        counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
+        receivers = steps["receivers"] * bucket.flagged.unsqueeze(-1)
+        pair_agent, pair_step, pair_partner = th.nonzero(receivers > 0, as_tuple=True)
+        influence = th.zeros(n_agents, width)
+        if len(pair_agent) == 0:
+            return influence
+        next_features = steps["next_features"]
+        own = group.nets["moc"](th.cat([next_features, steps["sent_messages"]], dim=-1), weights["moc"])
+        own = own.reshape(n_agents, width, group.n_other_agents, 2 * d)[pair_agent, pair_step, pair_partner]  # (P, 2d)
+        mixture = _moc_counterfactuals(group, next_features, counterfactuals, weights["moc"])  # (n, M, W, n_o, 2d)
+        mixture = mixture[pair_agent, :, pair_step, pair_partner].transpose(0, 1)  # (M, P, 2d)
+        own_mean, own_std = moc_gaussian(own, 1, d)
+        mix_mean, mix_std = moc_gaussian(mixture, 1, d)
+        pair_influence = influence_from_predictions(
+            own_mean,
+            own_std,
+            mix_mean,
+            mix_std,
+            th.ones(len(pair_agent), 1),
+            estimator=first.kl_estimator,
+            n_kl_samples=first.n_kl_samples,
+            clip=first.influence_clip,
+        )
+        influence.index_put_((pair_agent, pair_step), pair_influence, accumulate=True)
+    return influence
+
+
+def _moc_counterfactuals(
+    group: "StackedGroup", features: th.Tensor, counterfactuals: th.Tensor, weights: StackedWeights
+) -> th.Tensor:
+    """
+    The MOC's raw output given each counterfactual message: ``(N, W, F)`` features and ``(N, M, W, d)``
+    messages to ``(N, M, W, n_other_agents, 2 * d)``. The features' part of the first layer is computed once.
+    """
+    n_agents, n_counterfactuals, width, d = counterfactuals.shape
+    weight, bias = weights[0]
+    n_features = features.shape[-1]
+    from_features = th.baddbmm(bias, features, weight[:, :n_features])  # (N, W, H)
+    from_messages = th.bmm(counterfactuals.reshape(n_agents, n_counterfactuals * width, d), weight[:, n_features:])
+    hidden = (from_messages.reshape(n_agents, n_counterfactuals, width, -1) + from_features.unsqueeze(1)).flatten(1, 2)
+    out = group.nets["moc"].after_first_linear(hidden, weights)
+    return out.reshape(n_agents, n_counterfactuals, width, group.n_other_agents, 2 * d)
