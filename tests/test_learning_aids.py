@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch as th
 from helpers import collect_rollout
-from test_stacked_engine import all_parameters, assert_same_parameters, make_team, traffic_junction_env
+from test_stacked_engine import all_parameters, make_team, traffic_junction_env, train_on_the_same_rollouts
 
 from sb3_fdmarl import FDMARL, CommA2C
 from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, message_snr
@@ -64,14 +64,7 @@ def test_off_reproduces_the_paper_loss():
 @pytest.mark.parametrize("env_fn", [traffic_junction_env], ids=["traffic_junction"])
 def test_stacked_aids_equal_the_loop_engine(env_fn):
     loop_team, stacked_team = make_team(env_fn, "loop", **AIDS), make_team(env_fn, "stacked", **AIDS)
-    assert_same_parameters(loop_team, stacked_team, atol=0)
-    for _ in range(3):
-        collect_rollout(loop_team)
-        for agent_id, agent in stacked_team.agents.items():
-            agent.rollout_buffer = copy.deepcopy(loop_team.agents[agent_id].rollout_buffer)
-        loop_team.engine.train()
-        stacked_team.engine.train()
-        assert_same_parameters(loop_team, stacked_team, atol=1e-5)
+    train_on_the_same_rollouts(loop_team, stacked_team, n_updates=3)
     for agent_id in loop_team.possible_agents:
         logged = [team.agents[agent_id].logger.name_to_value for team in (loop_team, stacked_team)]
         for key in ("train/comm_snr", "train/listening", "train/moc_information_gain"):

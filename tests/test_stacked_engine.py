@@ -54,6 +54,18 @@ def assert_same_parameters(first, second, atol):
         assert th.allclose(a[name], b[name], atol=atol, rtol=0), (name, (a[name] - b[name]).abs().max())
 
 
+def train_on_the_same_rollouts(loop_team, stacked_team, n_updates):
+    """The loop team collects; both teams train on its buffers; their parameters stay equal within 1e-5."""
+    assert_same_parameters(loop_team, stacked_team, atol=0)
+    for _ in range(n_updates):
+        collect_rollout(loop_team)
+        for agent_id, agent in stacked_team.agents.items():
+            agent.rollout_buffer = copy.deepcopy(loop_team.agents[agent_id].rollout_buffer)
+        loop_team.engine.train()
+        stacked_team.engine.train()
+        assert_same_parameters(loop_team, stacked_team, atol=1e-5)
+
+
 @pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
 def test_groups_follow_architectures(env_fn):
     team = make_team(env_fn, "stacked")
@@ -117,14 +129,7 @@ def test_three_updates_equal_the_loop_engine(env_fn):
         odd.max_grad_norm = 0.5
         odd.policy.optimizer.param_groups[0]["lr"] = odd.learning_rate = 3e-3
         odd.lr_schedule = lambda _: 3e-3
-    assert_same_parameters(loop_team, stacked_team, atol=0)
-    for _ in range(3):
-        collect_rollout(loop_team)
-        for agent_id, agent in stacked_team.agents.items():
-            agent.rollout_buffer = copy.deepcopy(loop_team.agents[agent_id].rollout_buffer)
-        loop_team.engine.train()
-        stacked_team.engine.train()
-        assert_same_parameters(loop_team, stacked_team, atol=1e-5)
+    train_on_the_same_rollouts(loop_team, stacked_team, n_updates=3)
     for agent_id, agent in stacked_team.agents.items():
         reference = loop_team.agents[agent_id]
         for optimizer in ("optimizer", "moc_optimizer"):

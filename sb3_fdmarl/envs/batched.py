@@ -92,6 +92,16 @@ class BatchedParallelEnv(ABC):
         """
 
 
+def check_agent_ids(agent_ids: Any, possible_agents: Sequence[str], where: str) -> None:
+    """A ``ValueError`` naming the ids of ``agent_ids`` (returned by ``where``) that are not ``possible_agents``."""
+    unknown = [agent_id for agent_id in agent_ids if agent_id not in possible_agents]
+    if unknown:
+        raise ValueError(
+            f"the env returned agents {unknown} from {where}, which are not in possible_agents {list(possible_agents)}; "
+            "agents must keep the names declared in possible_agents for the whole episode"
+        )
+
+
 def env_action(action_space: spaces.Space, action: np.ndarray) -> Any:
     """One agent's action as its PettingZoo env takes it (an int for Discrete, clipped for Box)."""
     if isinstance(action_space, spaces.Discrete):
@@ -110,12 +120,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
         self._obs_dtype = {a: self.observation_space(a).dtype for a in self.possible_agents}
 
     def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
-        unknown = [agent_id for agent_id in agent_ids if agent_id not in self.possible_agents]
-        if unknown:
-            raise ValueError(
-                f"the env returned agents {unknown} from {where}, which are not in possible_agents {self.possible_agents}; "
-                "agents must keep the names declared in possible_agents for the whole episode"
-            )
+        check_agent_ids(agent_ids, self.possible_agents, where)
 
     def _zeros(self) -> dict[str, np.ndarray]:
         return {a: np.zeros((self.n_envs, *self._obs_shape[a]), dtype=self._obs_dtype[a]) for a in self.possible_agents}

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep
+from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep, check_agent_ids
 from sb3_fdmarl.input_window import InputWindow
 from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY
 from sb3_fdmarl.router import MessageRouter
@@ -52,12 +52,7 @@ class TeamRollout:
 
     # ----------------------------------------------------------- episode state
     def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
-        unknown = [agent_id for agent_id in agent_ids if agent_id not in self.possible_agents]
-        if unknown:
-            raise ValueError(
-                f"the env returned agents {unknown} from {where}, which are not in possible_agents {self.possible_agents}; "
-                "agents must keep the names declared in possible_agents for the whole episode"
-            )
+        check_agent_ids(agent_ids, self.possible_agents, where)
 
     def _reset_state(self) -> None:
         shape = (len(self.possible_agents), self.n_envs)
