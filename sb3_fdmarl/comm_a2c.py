@@ -24,6 +24,11 @@ from sb3_fdmarl.policies import (
 SelfCommA2C = TypeVar("SelfCommA2C", bound="CommA2C")
 
 
+def _explained_variance(predictions: np.ndarray, targets: np.ndarray) -> float:
+    """SB3's explained variance; NaN without a warning when the agent never acted in the rollout."""
+    return float(explained_variance(predictions, targets)) if targets.size > 1 else float("nan")
+
+
 def _flatten_steps(array: np.ndarray) -> np.ndarray:
     return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
 
@@ -398,13 +403,13 @@ class CommA2C(A2C):
         active = buffer.active > 0
         self._n_updates += 1
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/explained_variance", explained_variance(buffer.values[active], buffer.returns[active]))
+        self.logger.record("train/explained_variance", _explained_variance(buffer.values[active], buffer.returns[active]))
         for name, value in terms.items():
             self.logger.record(f"train/{name}", value)
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         if self.comm_dim > 0:
-            comm_explained_var = explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
+            comm_explained_var = _explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
             self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
         if moc is not None:
