@@ -89,11 +89,12 @@ import traffic_junction as tj_benchmark  # noqa: E402
 
 # ---------------------------------------------------------------------------------------------------- methods
 PAPER: dict[str, Any] = dict(comm_dim=8, influence_coef=0.1)
-LEARNING_AIDS: dict[str, Any] = dict(  # PLACEHOLDER values, to tune (DESIGN.md §1.3, issue 8 "What to build" 2.)
+# The best of six aid combinations in a one-seed pilot on grid_meet_v1-8x8 at 300k env steps (success, live messages):
+# paper 69.3 %, +listening 0.1 & mean gain 1: 59.0 %, +signalling 0.01 & listening 0.1 & gain 1: 59.0 %, +signalling 0.01
+# & gain 1: 56.3 %, all four aids: 48.3 %, gain 1 & log-std -1: 42.0 % (independent A2C 70.7 %). None beat the paper's
+# configuration there; this benchmark measures the best of them at the full budget and over seeds.
+LEARNING_AIDS: dict[str, Any] = dict(
     positive_listening_coef=0.1,  # CommA2C
-    positive_signalling_coef=0.01,  # CommA2C
-    message_dropout=0.1,  # CommA2C
-    influence_warmup=0.2,  # CommA2C: share of training with influence coefficient 0
     comm_mean_gain=1.0,  # policy (POLICY_OPTIONS)
 )
 METHODS: dict[str, dict[str, Any]] = {
