@@ -19,7 +19,7 @@ from sb3_fdmarl.envs.registry import SHIPPED_IDS
 from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
 from zoo.enjoy import evaluation_env
 from zoo.exp_manager import ExperimentManager
-from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments
+from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments, validate
 from zoo.train import parse_args
 from zoo.utils import ZooError, parse_value
 
@@ -347,3 +347,18 @@ def test_traffic_junction_entries_follow_the_benchmark_curriculum():
     assert team_arguments(load_hyperparams("fdmarl", ENV_ID), "fdmarl").curriculum_timesteps is None
     resumed = {**load_hyperparams("ia2c", TJ_ID), "n_timesteps": 1000, "arrival_curriculum": {"timesteps": [10, 20]}}
     assert team_arguments(resumed, "ia2c").curriculum_timesteps == (10, 20)
+
+
+def test_engine_and_learning_aid_keys():
+    entry = dict(
+        n_timesteps=64, comm_dim=4, engine="loop", positive_listening_coef=0.1, message_dropout=0.2, influence_warmup=0.3
+    )
+    validate(entry, "fdmarl", "test")
+    arguments = team_arguments(entry, "fdmarl")
+    assert arguments.team_kwargs["engine"] == "loop"
+    assert arguments.team_kwargs["agent_kwargs"]["positive_listening_coef"] == 0.1
+    for key, value, expected in (("engine", "fast", "one of stacked, loop"), ("message_dropout", 1.5, "message_dropout")):
+        with pytest.raises(ZooError, match=expected):
+            validate(dict(entry, **{key: value}), "fdmarl", "test")
+    with pytest.raises(ZooError, match="unknown key 'positive_listening_coef' for ia2c"):
+        validate(dict(n_timesteps=64, positive_listening_coef=0.1), "ia2c", "test")

@@ -17,6 +17,7 @@ from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
+from sb3_fdmarl.team import ENGINES
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 from zoo.utils import ZooError, linear_schedule
@@ -125,6 +126,7 @@ TEAM_KEYS: dict[str, Check] = {
     "policy_kwargs": _mapping,
     "env_kwargs": _mapping,
     "arrival_curriculum": _arrival_curriculum,
+    "engine": _choice(ENGINES),
 }
 CHANNEL_KEYS: dict[str, Check] = {"comm_dim": _integer(1)}
 INFLUENCE_KEYS: dict[str, Check] = {"influence_coef": _float_or_schedule(0.0, low_open=True)}
@@ -150,6 +152,10 @@ COMM_AGENT_KEYS: dict[str, Check] = {
     "influence_clip": _float(0.0, low_open=True),
     "kl_estimator": _choice(("mc", "moment")),
     "moc_gradient_steps": _integer(1),
+    "positive_signalling_coef": _float(0.0),
+    "positive_listening_coef": _float(0.0),
+    "message_dropout": _float(0.0, 1.0),
+    "influence_warmup": _float(0.0, 1.0),
 }
 
 
@@ -347,6 +353,7 @@ def team_arguments(hyperparams: dict[str, Any], algo: str) -> TeamArguments:
         "influence_coef": influence_coef,
         "policy_kwargs": policy_kwargs_value(hyperparams.get("policy_kwargs", {})),
         "agent_kwargs": agent_kwargs,
+        "engine": hyperparams.get("engine", ENGINES[0]),
     }
     n_timesteps = int(hyperparams["n_timesteps"])
     env_kwargs, curriculum_timesteps = curriculum_arguments(hyperparams, n_timesteps)
