@@ -97,6 +97,7 @@ assert list(influence.index) == ["alpha", "beta"] and (influence.to_numpy() >= 0
 assert influence.loc["alpha", "alpha"] == 0 and influence.to_numpy().sum() > 0
 assert message_stats.shape == (2 * team.comm_dim, 3) and (message_stats["mean |c|"] <= 1).all()
 assert moc_prediction.shape == oracle.shape == (N_COUNTERFACTUALS, team.comm_dim)
+assert list(probe.index) == [(a, m) for m in ("mean", "sampled") for a in agents] and probe["R² null"].abs().max() < 0.5
 """,
 }
 
