@@ -60,9 +60,6 @@ import functools
 import inspect
 import json
 import multiprocessing
-import os
-import platform
-import subprocess
 import sys
 import time
 import traceback
@@ -73,11 +70,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import stable_baselines3
 import torch as th
 from pettingzoo import ParallelEnv
 
-import sb3_fdmarl
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.envs import make
@@ -85,6 +80,7 @@ from sb3_fdmarl.evaluation import channel_values
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import grid_meet_references  # noqa: E402  (benchmarks/ is not a package)
+import provenance  # noqa: E402
 import traffic_junction as tj_benchmark  # noqa: E402
 
 # ---------------------------------------------------------------------------------------------------- methods
@@ -591,28 +587,6 @@ def estimate_full_run(runs: list[dict[str, Any]], workers: int, eval_episodes: i
     return estimate
 
 
-def git(*command: str) -> str:
-    try:
-        out = subprocess.run(["git", *command], capture_output=True, text=True, check=True, cwd=Path(__file__).parent)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return out.stdout.strip()
-
-
-def machine_info() -> dict[str, Any]:
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "torch_threads_per_worker": 1,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "torch": th.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "sb3_fdmarl": sb3_fdmarl.__version__,
-    }
-
-
 def parse_timesteps(values: list[str] | None, tasks: list[str], quick: bool) -> dict[str, int]:
     budgets = {task: (QUICK["timesteps"] if quick else TASKS[task].timesteps) for task in tasks}
     for value in values or []:
@@ -669,9 +643,9 @@ def main() -> None:
     report: dict[str, Any] = {
         "benchmark": "communication",
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "commit": git("rev-parse", "HEAD"),  # the code that runs: read before training
-        "modified_tracked_files": git("status", "--porcelain", "--untracked-files=no").splitlines(),
-        "machine": machine_info(),
+        "commit": provenance.git_commit(),  # the code that runs: read before training
+        "modified_tracked_files": provenance.git("status", "--porcelain", "--untracked-files=no").splitlines(),
+        "machine": provenance.machine_info(torch_threads_per_worker=1),
         "command": " ".join(sys.argv),
         "settings": {
             "quick": args.quick,

@@ -18,14 +18,13 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from provenance import machine_info
 
 from sb3_fdmarl.envs import make
 from sb3_fdmarl.envs.batched import batched_env
@@ -76,16 +75,6 @@ def measure_batched(env_id: str, n_envs: int, steps: int, seed: int, native: boo
         env.step(step_actions)
     elapsed = time.perf_counter() - start
     return steps * n_envs / elapsed, type(env).__name__
-
-
-def machine_info() -> dict[str, Any]:
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-    }
 
 
 def main() -> None:

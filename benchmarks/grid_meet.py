@@ -18,7 +18,6 @@ import json
 import os
 import platform
 import statistics
-import subprocess
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 import stable_baselines3
 import torch as th
 from gymnasium import spaces
+from provenance import git_commit
 from stable_baselines3 import A2C
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -170,13 +170,6 @@ def print_table(rows: list[dict[str, Any]], title: str) -> None:
             f"{100 * success['mean']:>6.1f} ± {100 * success['std']:>5.1f} {diff['mean']:>5.2f} ± {diff['std']:>5.2f} "
             f"{reward['mean']:>6.1f} ± {reward['std']:>6.1f} {row['env_steps']:>10} {row['wall_time_s']:>7.0f}"
         )
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main() -> None:

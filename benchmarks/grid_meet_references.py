@@ -37,12 +37,12 @@ import argparse
 import datetime
 import json
 import platform
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from provenance import git_commit
 
 from sb3_fdmarl.envs.grid_meet_v0 import AGENTS, MOVES, bfs_distances
 from sb3_fdmarl.envs.grid_meet_v1 import GridMeetV1Env, parallel_env
@@ -221,15 +221,6 @@ def smallest_slack(
         if all(rows[reference][index]["success"] >= target for rows in table.values()):
             return slack
     return None
-
-
-def git_commit() -> str:
-    try:
-        command = ["git", "rev-parse", "HEAD"]
-        result = subprocess.run(command, capture_output=True, text=True, check=True, cwd=Path(__file__).parent)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return result.stdout.strip()
 
 
 def main() -> None:

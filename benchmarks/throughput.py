@@ -48,9 +48,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import stable_baselines3
 import torch as th
+from provenance import git_commit
+from provenance import machine_info as shared_machine_info
 from stable_baselines3 import A2C
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -344,14 +344,6 @@ def evaluate_targets(summaries: dict[str, dict[str, Any]], ratios: dict[str, dic
 PACKAGE_DIR = Path(sb3_fdmarl.__file__).resolve().parent  # the code that runs (git commands ask its repository)
 
 
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=PACKAGE_DIR)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return out.stdout.strip()
-
-
 def git_dirty() -> bool | None:
     """Whether tracked files of the imported ``sb3_fdmarl`` differ from the commit (then the code is not the commit's)."""
     try:
@@ -378,19 +370,9 @@ def cpu_model() -> str:
 
 
 def machine_info(device: str) -> dict[str, Any]:
-    info = {
-        "platform": platform.platform(),
-        "cpu": cpu_model(),
-        "cpu_count": os.cpu_count(),
-        "torch_threads": th.get_num_threads(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "torch": th.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "sb3_fdmarl": sb3_fdmarl.__version__,
-        "sb3_fdmarl_path": str(PACKAGE_DIR),
-        "device": device,
-    }
+    info = shared_machine_info(
+        cpu=cpu_model(), torch_threads=th.get_num_threads(), sb3_fdmarl_path=str(PACKAGE_DIR), device=device
+    )
     if hasattr(os, "getloadavg"):
         info["load_average_at_start"] = [round(x, 2) for x in os.getloadavg()]
     if device.startswith("cuda") and th.cuda.is_available():

@@ -30,20 +30,16 @@ import argparse
 import datetime
 import functools
 import json
-import os
-import platform
-import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import stable_baselines3
 import torch as th
 from pettingzoo import ParallelEnv
+from provenance import git_commit, machine_info
 
-import sb3_fdmarl
 from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.envs import make
@@ -144,30 +140,6 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     }
 
 
-def git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return out.stdout.strip()
-
-
-def machine_info() -> dict[str, Any]:
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "torch_threads": th.get_num_threads(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "torch": th.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "sb3_fdmarl": sb3_fdmarl.__version__,
-    }
-
-
 def settings(args: argparse.Namespace) -> dict[str, Any]:
     start, end = LAYOUTS[args.difficulty].p_arrive
     return {
@@ -225,7 +197,7 @@ def main() -> None:
     report: dict[str, Any] = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_commit": git_commit(),
-        "machine": machine_info(),
+        "machine": machine_info(torch_threads=th.get_num_threads()),
         "settings": settings(args),
         "runs": {name: [] for name in [*args.methods, *REFERENCES]},
     }

@@ -1,0 +1,42 @@
+"""Where a benchmark result comes from: the git commit and the machine, shared by the benchmark scripts."""
+
+import os
+import platform
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import stable_baselines3
+import torch as th
+
+import sb3_fdmarl
+
+
+def git(*command: str) -> str:
+    """Output of ``git <command>`` in this repository, or ``"unknown"`` when git cannot answer."""
+    try:
+        out = subprocess.run(["git", *command], capture_output=True, text=True, check=True, cwd=Path(__file__).parent)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
+def git_commit() -> str:
+    """The commit of the code that runs (read it before training, not after)."""
+    return git("rev-parse", "HEAD")
+
+
+def machine_info(**extra: Any) -> dict[str, Any]:
+    """Platform, CPU and library versions, plus ``extra`` entries of the calling benchmark."""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": th.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "sb3_fdmarl": sb3_fdmarl.__version__,
+        **extra,
+    }
