@@ -30,6 +30,7 @@ import argparse
 import datetime
 import functools
 import json
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -38,12 +39,14 @@ from typing import Any
 import numpy as np
 import torch as th
 from pettingzoo import ParallelEnv
-from provenance import git_commit, machine_info
 
 from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.envs import make
 from sb3_fdmarl.envs.traffic_junction_v0 import BRAKE, GAS, LAYOUTS
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # also when loaded by path (tests, other scripts)
+from provenance import git_commit, machine_info  # noqa: E402
 
 METHODS: dict[str, dict[str, Any]] = {
     "fdmarl": dict(comm_dim=8, influence_coef=0.1),
