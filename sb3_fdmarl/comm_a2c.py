@@ -1,16 +1,21 @@
 """CommA2C: SB3's A2C with a message head trained on its own communication reward."""
 
-from typing import Any, ClassVar, NamedTuple, TypeVar
+import io
+import os
+import pathlib
+from collections.abc import Iterable
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import A2C
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, PyTorchObs, Schedule
-from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
 
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
+from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan, flatten_steps
 from sb3_fdmarl.influence import KL_ESTIMATORS, KLEstimator, influence_reward, unsquash_messages
 from sb3_fdmarl.learning_aids import channel_information, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.policies import (
@@ -20,42 +25,9 @@ from sb3_fdmarl.policies import (
     check_agent_observation_space,
     check_comm_dim,
 )
+from sb3_fdmarl.safe_loading import safe_settings, untrusted_custom_objects
 
 SelfCommA2C = TypeVar("SelfCommA2C", bound="CommA2C")
-
-
-def _explained_variance(predictions: np.ndarray, targets: np.ndarray) -> float:
-    """SB3's explained variance; NaN without a warning when the agent never acted in the rollout."""
-    return float(explained_variance(predictions, targets)) if targets.size > 1 else float("nan")
-
-
-def _flatten_steps(array: np.ndarray) -> np.ndarray:
-    return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
-
-
-class InfluenceBatch(NamedTuple):
-    """One rollout's inputs of the influence estimate, steps flattened (``B = n_steps * n_envs``)."""
-
-    current_obs: PyTorchObs
-    next_features: th.Tensor  # (B, features_dim), own features at t+1
-    actions: th.Tensor  # (B,) or (B, action_dim), the stored actions
-    sent_messages: th.Tensor  # (B, comm_dim), squashed
-    receivers: th.Tensor  # (B, n_other_agents), partners that can answer
-    valid: np.ndarray  # (n_steps, n_envs), 0 where the step earns no influence
-
-
-class MocStats(NamedTuple):
-    loss: float  # the MOC's NLL of the received messages (before its last step)
-    marginal_nll: float  # their NLL under the batch marginal: loss below it is what the MOC knows
-
-
-class MocBatch(NamedTuple):
-    """One rollout's MOC training data (``B = (n_steps - 1) * n_envs``)."""
-
-    features: th.Tensor  # (B, features_dim), own features at t+1
-    own_messages: th.Tensor  # (B, comm_dim), squashed, sent at t
-    targets: th.Tensor  # (B, n_other_agents, comm_dim), pre-squash messages received at t+2
-    target_mask: th.Tensor  # (B, n_other_agents)
 
 
 class CommA2C(A2C):
@@ -186,6 +158,53 @@ class CommA2C(A2C):
                 f"got {self.action_space}"
             )
 
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, plus a plain-JSON ``safe_settings`` entry that lets :meth:`load` skip every pickle."""
+        excluded = (set(self._excluded_save_params()) | set(exclude or ())) - set(include or ())
+        state_dicts, variables = self._get_torch_save_params()
+        excluded |= {name.split(".")[0] for name in (*state_dicts, *variables)}
+        attributes = {key: value for key, value in vars(self).items() if key not in excluded}
+        self.safe_settings = safe_settings(attributes, self.policy_aliases)
+        super().save(path, exclude, include)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfCommA2C],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        trusted: bool = False,
+        **kwargs: Any,
+    ) -> SelfCommA2C:
+        """
+        Load an agent file. By default nothing in it is unpickled (see :mod:`sb3_fdmarl.safe_loading`).
+
+        Parameters are SB3's ``BaseAlgorithm.load``'s, plus:
+
+        :param trusted: ``True`` lets SB3 unpickle the file's ``:serialized:`` entries (custom policies, classes or
+            schedules outside the safe list, files of older versions); only for files whose origin you trust
+        :raises sb3_fdmarl.safe_loading.UnsafeFileError: (a ``ValueError``) when ``trusted=False`` and an entry
+            could only be restored by unpickling it; the message names the entry
+        """
+        if not trusted:
+            if isinstance(path, io.BufferedIOBase):
+                path = io.BytesIO(path.read())
+                replacements = untrusted_custom_objects(path, cls.policy_aliases)
+                path.seek(0)
+            else:
+                path = str(path) if os.path.exists(path) or str(path).endswith(".zip") else f"{path}.zip"
+                replacements = untrusted_custom_objects(path, cls.policy_aliases)
+            custom_objects = {**replacements, **(custom_objects or {})}
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "influence_coef_schedule"]
 
@@ -202,10 +221,10 @@ class CommA2C(A2C):
         return float(self.influence_coef_schedule(self._current_progress_remaining))
 
     def _buffer_tensor(self, array: np.ndarray) -> th.Tensor:
-        return th.as_tensor(_flatten_steps(array), device=self.device)
+        return th.as_tensor(flatten_steps(array), device=self.device)
 
     def _moc_features(self, observations: dict[str, np.ndarray]) -> th.Tensor:
-        obs_tensor = obs_as_tensor({key: _flatten_steps(value) for key, value in observations.items()}, self.device)
+        obs_tensor = obs_as_tensor({key: flatten_steps(value) for key, value in observations.items()}, self.device)
         return self.policy.moc_features(obs_tensor)
 
     def influence_batch(self) -> InfluenceBatch | None:
@@ -224,7 +243,7 @@ class CommA2C(A2C):
         with th.no_grad():
             next_features = self._moc_features({key: value[1:] for key, value in observations.items()})
         return InfluenceBatch(
-            current_obs=obs_as_tensor({key: _flatten_steps(value[:-1]) for key, value in observations.items()}, self.device),
+            current_obs=obs_as_tensor({key: flatten_steps(value[:-1]) for key, value in observations.items()}, self.device),
             next_features=next_features,
             actions=actions,
             sent_messages=th.tanh(self._buffer_tensor(buffer.messages)),
@@ -403,13 +422,15 @@ class CommA2C(A2C):
         active = buffer.active > 0
         self._n_updates += 1
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/explained_variance", _explained_variance(buffer.values[active], buffer.returns[active]))
+        self.logger.record(
+            "train/explained_variance", explained_variance_or_nan(buffer.values[active], buffer.returns[active])
+        )
         for name, value in terms.items():
             self.logger.record(f"train/{name}", value)
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         if self.comm_dim > 0:
-            comm_explained_var = _explained_variance(buffer.comm_values[active], buffer.comm_returns[active])
+            comm_explained_var = explained_variance_or_nan(buffer.comm_values[active], buffer.comm_returns[active])
             self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
         if moc is not None:

@@ -1,7 +1,6 @@
 """Team callbacks of the zoo: periodic evaluation (evaluations.npz, best team), checkpoints and Optuna reporting."""
 
 import os
-import shutil
 
 import numpy as np
 import optuna
@@ -148,7 +147,7 @@ class TeamEvalCallback(BaseCallback):
         if self.last_mean_reward > self.best_mean_reward:
             self.best_mean_reward = self.last_mean_reward
             if self.best_model_save_path is not None:
-                save_team_atomically(self.model, self.best_model_save_path)
+                self.model.save(self.best_model_save_path)
 
 
 class TrialEvalCallback(TeamEvalCallback):
@@ -204,19 +203,10 @@ class TeamCheckpointCallback(BaseCallback):
         if self.num_timesteps - self.last_save_timestep >= self.save_freq:
             self.last_save_timestep = self.num_timesteps
             path = os.path.join(self.save_path, f"{CHECKPOINT_PREFIX}{self.num_timesteps}{CHECKPOINT_SUFFIX}")
-            save_team_atomically(self.model, path)
+            self.model.save(path)  # FDMARL.save writes a temporary folder and renames it
             if self.verbose >= 1:
                 print(f"Saving team checkpoint to {path}")
         return True
-
-
-def save_team_atomically(team: FDMARL, path: str) -> None:
-    """Save ``team`` into ``path`` through a temporary folder and a rename, replacing an older save."""
-    temporary = f"{path}.tmp"
-    shutil.rmtree(temporary, ignore_errors=True)
-    team.save(temporary)
-    shutil.rmtree(path, ignore_errors=True)
-    os.replace(temporary, path)
 
 
 def latest_checkpoint(save_path: str) -> tuple[int, str] | None:

@@ -4,35 +4,25 @@ import argparse
 import glob
 import os
 import re
-from collections.abc import Callable
 from typing import Any
 
 import yaml
+from stable_baselines3.common.utils import LinearSchedule
 
 
 class ZooError(Exception):
     """A user error (bad id, key or value): the scripts print its message on one line and exit with code 2."""
 
 
-def linear_schedule(initial_value: float) -> Callable[[float], float]:
+def linear_schedule(initial_value: float) -> LinearSchedule:
     """
-    Linear schedule from ``initial_value`` (start of training) to 0 (end), as in rl-zoo.
+    Linear schedule from ``initial_value`` (start of training) to 0 (end), as in rl-zoo; SB3's ``LinearSchedule``,
+    so a saved agent describes it in plain JSON and loads without unpickling.
 
-    Parameters
-    ----------
-    initial_value
-        Value at ``progress_remaining == 1``.
-
-    Returns
-    -------
-    Callable[[float], float]
-        ``progress_remaining -> progress_remaining * initial_value``
+    :param initial_value: value at ``progress_remaining == 1``
+    :return: ``progress_remaining -> progress_remaining * initial_value``
     """
-
-    def schedule(progress_remaining: float) -> float:
-        return progress_remaining * initial_value
-
-    return schedule
+    return LinearSchedule(start=initial_value, end=0.0, end_fraction=1.0)
 
 
 def parse_value(text: str) -> Any:

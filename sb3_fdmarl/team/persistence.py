@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 from typing import TYPE_CHECKING, Any
 
 import torch as th
@@ -15,11 +16,33 @@ if TYPE_CHECKING:
 
 MANIFEST_FILE = "manifest.json"
 MANIFEST_FORMAT = "sb3_fdmarl.team/1"
+TEMPORARY_SUFFIX, REPLACED_SUFFIX = ".saving", ".replaced"
 
 
 def save_team(team: "FDMARL", path: str | os.PathLike) -> None:
-    """Write every agent's own zip (its parameters only) and the manifest into the folder ``path``."""
-    os.makedirs(path, exist_ok=True)
+    """
+    Write every agent's own zip (its parameters only) and the manifest into the folder ``path``.
+
+    The folder is written next to ``path`` under a temporary name and renamed into place, an older save at
+    ``path`` only after the new one is complete: a process killed mid-save leaves the old folder or the new one,
+    never a half-written one under ``path``.
+    """
+    path = os.fspath(path)
+    temporary = f"{path}{TEMPORARY_SUFFIX}"
+    shutil.rmtree(temporary, ignore_errors=True)
+    os.makedirs(temporary)
+    _write_team(team, temporary)
+    if os.path.isdir(path):
+        replaced = f"{path}{REPLACED_SUFFIX}"
+        shutil.rmtree(replaced, ignore_errors=True)
+        os.replace(path, replaced)
+        os.replace(temporary, path)
+        shutil.rmtree(replaced)
+    else:
+        os.replace(temporary, path)
+
+
+def _write_team(team: "FDMARL", path: str) -> None:
     agent_files = {}
     for agent_id, agent in team.agents.items():
         agent_files[agent_id] = f"{agent_id}.zip"
@@ -44,19 +67,61 @@ def save_team(team: "FDMARL", path: str | os.PathLike) -> None:
 
 
 def read_manifest(path: str | os.PathLike) -> dict[str, Any]:
-    """The manifest of a team folder, checked for its format and a built-in policy."""
+    """
+    The manifest of a team folder, validated: its format, a built-in policy, the types of its fields, agent ids,
+    and agent file names that are plain ``.zip`` names inside the folder (no path traversal, no links out).
+
+    :raises ValueError: naming the first bad field and what is allowed
+    """
     manifest_path = os.path.join(path, MANIFEST_FILE)
     if not os.path.isfile(manifest_path):
         raise ValueError(f"{path!s} is not an FD-MARL team folder: {MANIFEST_FILE} is missing")
-    with open(manifest_path) as file:
-        manifest = json.load(file)
-    if manifest.get("format") != MANIFEST_FORMAT:
-        raise ValueError(
-            f"unsupported team format {manifest.get('format')!r} in {manifest_path}; expected {MANIFEST_FORMAT!r}"
-        )
+    try:
+        with open(manifest_path) as file:
+            manifest = json.load(file)
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{manifest_path} is not valid JSON: {error}") from error
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        found = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
+        raise ValueError(f"unsupported team format {found!r} in {manifest_path}; expected {MANIFEST_FORMAT!r}")
+    for key, expected, allowed in MANIFEST_FIELDS:
+        if key not in manifest or not _has_type(key, manifest[key], expected):
+            raise ValueError(f"{manifest_path}: field {key!r} must be {allowed}, got {manifest.get(key)!r}")
     if manifest["policy"] not in CommA2C.policy_aliases:
         raise ValueError(f"team saved with custom policy {manifest['policy']!r}: load its agents with CommA2C.load instead")
+    agents, files = manifest["possible_agents"], manifest["agent_files"]
+    if not all(isinstance(agent_id, str) for agent_id in agents) or len(set(agents)) != len(agents):
+        raise ValueError(f"{manifest_path}: possible_agents must be distinct strings, got {agents!r}")
+    if sorted(files) != sorted(agents):
+        raise ValueError(f"{manifest_path}: agent_files must name one file per agent of {agents}, got {sorted(files)}")
+    folder = os.path.realpath(path)
+    for agent_id, name in files.items():
+        inside = isinstance(name, str) and os.path.dirname(os.path.realpath(os.path.join(folder, name))) == folder
+        if not (inside and name.endswith(".zip") and os.path.basename(name) == name and not name.startswith(".")):
+            raise ValueError(
+                f"{manifest_path}: agent_files[{agent_id!r}] = {name!r} is not allowed: it must be a plain '<name>.zip' "
+                "inside the team folder"
+            )
     return manifest
+
+
+MANIFEST_FIELDS: tuple[tuple[str, type | tuple[type, ...], str], ...] = (
+    ("policy", str, "a policy name"),
+    ("possible_agents", list, "a list of agent ids"),
+    ("agent_files", dict, "a dict agent id -> file name"),
+    ("comm_dim", int, "an integer >= 0"),
+    ("window", int, "an integer >= 1"),
+    ("n_envs", int, "an integer >= 1"),
+    ("num_timesteps", int, "an integer >= 0"),
+    ("seed", (int, type(None)), "an integer or null"),
+)
+MANIFEST_MINIMUMS = {"comm_dim": 0, "window": 1, "n_envs": 1, "num_timesteps": 0}
+
+
+def _has_type(key: str, value: Any, expected: type | tuple[type, ...]) -> bool:
+    if isinstance(value, bool) or not isinstance(value, expected):
+        return False
+    return key not in MANIFEST_MINIMUMS or value >= MANIFEST_MINIMUMS[key]
 
 
 def load_agents(
@@ -66,8 +131,9 @@ def load_agents(
     device: th.device | str,
     tensorboard_log: str | None,
     verbose: int,
+    trusted: bool = False,
 ) -> dict[str, CommA2C]:
-    """Load every agent's zip onto the spaces ``team``'s env gives that agent."""
+    """Load every agent's zip onto the spaces ``team``'s env gives that agent (``trusted``: see ``CommA2C.load``)."""
     if team.possible_agents != manifest["possible_agents"]:
         raise ValueError(
             f"the env's agents {team.possible_agents} do not match the saved team's agents {manifest['possible_agents']}"
@@ -82,7 +148,8 @@ def load_agents(
                 device=device,
                 tensorboard_log=tensorboard_log,
                 verbose=verbose,
+                trusted=trusted,
             )
         except ValueError as error:
-            raise ValueError(f"cannot load agent {agent_id!r} onto this env: {error}") from error
+            raise type(error)(f"cannot load agent {agent_id!r} onto this env: {error}") from error
     return agents

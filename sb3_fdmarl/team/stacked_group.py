@@ -19,7 +19,8 @@ from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
-from sb3_fdmarl.comm_a2c import CommA2C, MocStats
+from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.comm_batches import MocStats, flatten_steps
 from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
@@ -107,10 +108,6 @@ def stack_key(agent: CommA2C) -> tuple | None:
         str(agent.device),
         tuple(getattr(agent, name) for name in TRAINING_SETTINGS),
     )
-
-
-def _flatten_steps(array: np.ndarray) -> np.ndarray:
-    return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
 
 
 def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
@@ -301,7 +298,7 @@ class StackedGroup:
         """
         buffers = [agent.rollout_buffer for agent in self.agents]
         data = {
-            "x": self.features([{key: _flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]),
+            "x": self.features([{key: flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]),
             **{field: _stack_array([getattr(buffer, field) for buffer in buffers]) for field in LOSS_FIELDS},
         }
         data["actions"] = data["actions"].long().squeeze(-1)

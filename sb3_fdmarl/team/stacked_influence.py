@@ -5,7 +5,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch as th
 
-from sb3_fdmarl.comm_a2c import InfluenceBatch
+from sb3_fdmarl.comm_batches import InfluenceBatch
 from sb3_fdmarl.influence import influence_from_predictions
 from sb3_fdmarl.moc import moc_gaussian
 from sb3_fdmarl.team.row_buckets import RowBucket, bucket_weights, gather_rows, row_buckets

@@ -262,11 +262,25 @@ class FDMARL(TeamRollout):
         tensorboard_log: str | None = None,
         verbose: int = 0,
         engine: str = "stacked",
+        trusted: bool = False,
     ) -> "FDMARL":
         """
         Load a team saved by :meth:`save` onto ``env_fn``'s environment.
 
-        :raises ValueError: when the env's agents or spaces do not match the saved ones
+        By default nothing in the folder is unpickled: the manifest is plain JSON, validated, and each agent file is
+        loaded by :meth:`CommA2C.load` with ``trusted=False``, so a team folder someone else wrote cannot run code.
+
+        :param path: the team folder
+        :param env_fn: builds the PettingZoo ``ParallelEnv`` the team plays
+        :param n_envs: env copies (default: as saved)
+        :param device: torch device of the agents
+        :param tensorboard_log: TensorBoard folder of further training
+        :param verbose: verbosity of the agents
+        :param engine: ``"stacked"`` or ``"loop"``, as in the constructor
+        :param trusted: ``True`` lets SB3 unpickle the agent files' ``:serialized:`` entries (custom policies or
+            classes, files of older versions); only for folders whose origin you trust
+        :raises ValueError: when the manifest is malformed, the env's agents or spaces do not match the saved ones,
+            or (``trusted=False``) an agent file holds an entry only unpickling could restore
         """
         manifest = persistence.read_manifest(path)
         team = cls(
@@ -282,7 +296,7 @@ class FDMARL(TeamRollout):
             engine=engine,
             _init_setup_model=False,
         )
-        team.agents = persistence.load_agents(team, path, manifest, device, tensorboard_log, verbose)
+        team.agents = persistence.load_agents(team, path, manifest, device, tensorboard_log, verbose, trusted)
         team._setup_agents()
         team.influence_coef = team.agents[team.possible_agents[0]].influence_coef  # each agent keeps its own settings
         team.num_timesteps = manifest["num_timesteps"]
