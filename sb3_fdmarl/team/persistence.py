@@ -121,7 +121,8 @@ MANIFEST_MINIMUMS = {"comm_dim": 0, "window": 1, "n_envs": 1, "num_timesteps": 0
 def _has_type(key: str, value: Any, expected: type | tuple[type, ...]) -> bool:
     if isinstance(value, bool) or not isinstance(value, expected):
         return False
-    return key not in MANIFEST_MINIMUMS or int(value) >= MANIFEST_MINIMUMS[key]
+    minimum = MANIFEST_MINIMUMS.get(key)
+    return minimum is None or value >= minimum
 
 
 def load_agents(
