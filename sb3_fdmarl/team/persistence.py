@@ -121,8 +121,7 @@ MANIFEST_MINIMUMS = {"comm_dim": 0, "window": 1, "n_envs": 1, "num_timesteps": 0
 def _has_type(key: str, value: Any, expected: type | tuple[type, ...]) -> bool:
     if isinstance(value, bool) or not isinstance(value, expected):
         return False
-    minimum = MANIFEST_MINIMUMS.get(key)
-    return minimum is None or value >= minimum
+    return not isinstance(value, int) or value >= MANIFEST_MINIMUMS.get(key, value)
 
 
 def load_agents(
