@@ -16,15 +16,19 @@ Hyperparameter optimisation writes ``logs/<algo>/report_<study>.csv`` and ``logs
 
 import argparse
 import os
+import random
+import socket
 import time
+import warnings
 from typing import Any
 
 import numpy as np
 import optuna
+import sqlalchemy
 import yaml
 from optuna.pruners import BasePruner, MedianPruner, NopPruner, SuccessiveHalvingPruner
 from optuna.samplers import BaseSampler, RandomSampler, TPESampler
-from optuna.storages import BaseStorage, JournalStorage
+from optuna.storages import BaseStorage, JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages.journal import JournalFileBackend
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
@@ -40,17 +44,58 @@ from zoo.utils import ZooError, get_latest_run_id
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation layouts differ from the training envs' first layouts
 JOURNAL_SUFFIXES = (".log", ".journal")
+DEFAULT_HEARTBEAT_S, MAX_TRIAL_RETRIES, STORAGE_ATTEMPTS = 60, 1, 5
 TEAM_FOLDER, BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, AGENTS_FOLDER = "team", "best_team", "checkpoints", "agents"
 
 
-def make_storage(storage: str) -> str | BaseStorage:
+def make_storage(storage: str, heartbeat_interval: int = DEFAULT_HEARTBEAT_S) -> BaseStorage:
     """
     An Optuna storage from ``--storage``: a journal file (``*.log`` / ``*.journal``, ``JournalFileBackend``) or
-    an RDB URL (``sqlite:///path.db``, ``postgresql://user:password@host/db``) passed to Optuna as it is.
+    an RDB URL (``sqlite:///path.db``, ``postgresql://user:password@host/db``, ``postgresql+psycopg2://...``).
+
+    An RDB storage gets Optuna's heartbeat (``heartbeat_interval`` seconds, 0: off): a trial whose worker died
+    (killed, machine lost) is marked FAIL once its heartbeat is ``2 * heartbeat_interval`` old, when another worker
+    starts a trial, and ``RetryFailedTrialCallback`` queues it again with the same parameters, so no trial is lost.
+
+    :raises ZooError: a URL Optuna cannot open (unknown dialect, missing driver, server unreachable), password hidden
     """
     if storage.endswith(JOURNAL_SUFFIXES):
         return JournalStorage(JournalFileBackend(storage))
-    return storage
+    heartbeat = (
+        dict(
+            heartbeat_interval=heartbeat_interval,
+            grace_period=2 * heartbeat_interval,
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_TRIAL_RETRIES),
+        )
+        if heartbeat_interval > 0
+        else {}
+    )
+    for attempt in range(STORAGE_ATTEMPTS):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return RDBStorage(storage, engine_kwargs={"pool_pre_ping": True}, **heartbeat)  # type: ignore[arg-type]
+        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
+            # Workers that start together on an empty database race to create Optuna's tables; the loser retries.
+            if attempt == STORAGE_ATTEMPTS - 1:
+                raise
+            time.sleep(0.5 + random.random())
+        except (ImportError, ValueError, sqlalchemy.exc.SQLAlchemyError) as error:
+            raise ZooError(_storage_error(storage, error)) from None
+    raise AssertionError("unreachable")
+
+
+def _storage_error(storage: str, error: Exception) -> str:
+    try:
+        shown = sqlalchemy.engine.make_url(storage).render_as_string(hide_password=True)
+    except sqlalchemy.exc.ArgumentError:
+        shown = storage.split("@")[-1]
+    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return (
+        f"--storage {shown!r}: cannot open the study storage ({type(error).__name__}: {reason}); expected a journal "
+        "file (*.log, *.journal) or a reachable RDB URL such as postgresql+psycopg2://user:password@host/db "
+        "(pip install psycopg2-binary)"
+    )
 
 
 def _dump_yaml(path: str, content: Any, header: str = "") -> None:
@@ -259,12 +304,13 @@ class ExperimentManager:
             return MedianPruner(n_startup_trials=self.args.n_startup_trials, n_warmup_steps=self.args.n_evaluations // 3)
         return NopPruner()
 
-    def storage(self) -> str | BaseStorage:
+    def storage(self) -> BaseStorage:
         """The study storage of ``--storage`` (see :func:`make_storage`), by default ``sqlite:///logs/<algo>/optuna.db``."""
-        if self.args.storage is None:
+        storage = self.args.storage
+        if storage is None:
             os.makedirs(self.log_path, exist_ok=True)
-            return f"sqlite:///{os.path.abspath(os.path.join(self.log_path, 'optuna.db'))}"
-        return make_storage(self.args.storage)
+            storage = f"sqlite:///{os.path.abspath(os.path.join(self.log_path, 'optuna.db'))}"
+        return make_storage(storage, getattr(self.args, "heartbeat_interval", DEFAULT_HEARTBEAT_S))
 
     @property
     def study_name(self) -> str:
@@ -274,6 +320,7 @@ class ExperimentManager:
         """Train a team with sampled hyperparameters and return its last mean evaluation team return."""
         sampled = HYPERPARAMS_SAMPLER[self.algo](trial)
         trial.set_user_attr("hyperparams", sampled)
+        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
         hyperparams = {**self.hyperparams, **sampled}
         validate(hyperparams, self.algo, f"trial {trial.number}")
         arguments = team_arguments(hyperparams, self.algo)

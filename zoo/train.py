@@ -21,7 +21,7 @@ import sys
 
 import torch as th
 
-from zoo.exp_manager import ExperimentManager
+from zoo.exp_manager import DEFAULT_HEARTBEAT_S, ExperimentManager
 from zoo.hyperparams import ALGOS
 from zoo.utils import ArgumentParser, StoreDict, ZooError
 
@@ -56,6 +56,12 @@ def parse_args(argv: list[str] | None = None):
     parser.add_argument("--n-evaluations", type=int, default=4, help="evaluations (pruning points) per trial")
     parser.add_argument("--storage", default=None, help="RDB URL (sqlite:///..., postgresql://...) or journal file (*.log)")
     parser.add_argument("--study-name", default=None, help="study name (default: <algo>_<env>)")
+    parser.add_argument(
+        "--heartbeat-interval",
+        type=int,
+        default=DEFAULT_HEARTBEAT_S,
+        help="seconds between trial heartbeats in an RDB storage; a dead worker's trial is failed and retried (0: off)",
+    )
     args = parser.parse_args(argv)
     if args.resume is None and (args.algo is None or args.env is None):
         parser.error("--algo and --env are required (unless --resume)")
@@ -64,6 +70,8 @@ def parse_args(argv: list[str] | None = None):
     for name in ("eval_episodes", "n_trials", "n_jobs", "n_evaluations"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    if args.heartbeat_interval < 0:
+        parser.error(f"--heartbeat-interval must be >= 0 (0: off), got {args.heartbeat_interval}")
     return args
 
 
