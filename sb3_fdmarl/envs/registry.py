@@ -15,12 +15,15 @@ env's module nor its optional dependencies (``mpe2``).
 from __future__ import annotations
 
 import difflib
+import importlib
 from collections.abc import Callable
 from typing import Any
 
 import pettingzoo
 from pettingzoo import ParallelEnv
 from pettingzoo.env_registry.exceptions import FailedToImport
+
+from sb3_fdmarl.envs.kwargs_check import check_env_kwargs
 
 NAMESPACE = "sb3_fdmarl"
 
@@ -71,7 +74,8 @@ def make(env_id: str, **kwargs: Any) -> ParallelEnv:
     Raises
     ------
     ValueError
-        If ``env_id`` is not registered; the message suggests the closest ids.
+        If ``env_id`` is not registered (the message suggests the closest ids), or a keyword argument is unknown
+        to the env or of the wrong type (checked against the entry point's signature and type hints).
     ImportError
         If the environment's package (e.g. ``mpe2``) is not installed.
     """
@@ -79,6 +83,15 @@ def make(env_id: str, **kwargs: Any) -> ParallelEnv:
         close = difflib.get_close_matches(env_id, _ids, n=3)
         hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
         raise ValueError(f"Unknown environment id {env_id!r}.{hint} Registered ids: {registered_ids()}.")
+    try:
+        entry_point, raw_env = pettingzoo.spec("parallel", _ids[env_id]).entry_point, None
+        if isinstance(entry_point, str):
+            module_name, function = entry_point.split(":")
+            module = importlib.import_module(module_name)
+            entry_point, raw_env = getattr(module, function), getattr(module, "raw_env", None)
+    except ImportError as error:
+        raise ImportError(f"Environment {env_id!r} could not be imported: {error}") from error
+    check_env_kwargs(env_id, entry_point, kwargs, raw_env)
     try:
         return pettingzoo.make("parallel", _ids[env_id], **kwargs)
     except FailedToImport as error:

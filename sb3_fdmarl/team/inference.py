@@ -3,6 +3,7 @@
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from gymnasium import spaces
 
 from sb3_fdmarl.envs.batched import env_action
 from sb3_fdmarl.input_window import InputWindow
@@ -11,6 +12,21 @@ from sb3_fdmarl.router import MessageRouter
 
 if TYPE_CHECKING:
     from sb3_fdmarl.team.trainer import FDMARL
+
+
+def _checked_array(value: Any, space: spaces.Space, what: str) -> np.ndarray:
+    """``value`` as an array, or a one-line ``ValueError`` when it does not fit the Box ``space`` (dtype kind, shape,
+    finite values)."""
+    array = np.asarray(value)
+    if not isinstance(space, spaces.Box):
+        return array
+    if not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_) or np.iscomplexobj(array):
+        raise ValueError(f"predict(): the {what} has dtype {array.dtype}; expected numbers for {space}")
+    if array.shape != space.shape:
+        raise ValueError(f"predict(): the {what} has shape {array.shape}; expected {space.shape} ({space}), one step")
+    if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
+        raise ValueError(f"predict(): the {what} holds NaN or inf at indices {np.flatnonzero(~np.isfinite(array)).tolist()}")
+    return array
 
 
 class TeamPredictor:
@@ -35,9 +51,17 @@ class TeamPredictor:
         team = self.team
         team._check_agent_ids(observations, "predict() observations")
         team._check_agent_ids(inbox or {}, "predict() inbox")
+        if inbox and team.comm_dim == 0:
+            raise ValueError(f"predict() inbox given for agents {sorted(inbox)}, but the team has no channel (comm_dim=0)")
+        observations = {
+            agent_id: _checked_array(observation, team.envs[0].observation_space(agent_id), f"observation of {agent_id!r}")
+            for agent_id, observation in observations.items()
+        }
         router = MessageRouter(team.possible_agents, team.comm_dim, 1)
+        message_space = spaces.Box(-1.0, 1.0, (team.comm_dim,), dtype=np.float32)
         for sender, received in (inbox or {}).items():
-            router.post(sender, np.asarray(received).reshape(1, -1), np.array([True]))
+            sent = _checked_array(received, message_space, f"inbox message from {sender!r}")
+            router.post(sender, sent.reshape(1, -1), np.array([True]))
         if episode_start:
             self.windows = {}
         for absent in set(self.windows) - set(observations):  # a returning agent starts a new life
