@@ -238,3 +238,53 @@ simple_reference_v3:
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
+
+# SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
+# UNTUNED: A2C defaults near the TJ entries, not searched; invalid actions are masked (infos["action_mask"]).
+smax-3m:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 5e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  policy_kwargs:
+    net_arch: [64, 64]
+
+smax-2s3z:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 5e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  policy_kwargs:
+    net_arch: [64, 64]
+
+smax-5m_vs_6m:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 5e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  policy_kwargs:
+    net_arch: [64, 64]
+
+smax-3s5z_vs_3s6z:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 5e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  policy_kwargs:
+    net_arch: [64, 64]

@@ -42,6 +42,7 @@ class Team(Protocol):
         inbox: dict[str, np.ndarray] | None = None,
         deterministic: bool = False,
         episode_start: bool = False,
+        action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]: ...
 
 
@@ -116,10 +117,13 @@ def _play_episode(
     length = 0
     while env.agents:
         acting = {a: observations[a] for a in env.agents if a in observations and infos.get(a, {}).get("alive", True)}
-        actions, messages = team.predict(acting, inbox, deterministic=deterministic, episode_start=length == 0)
+        masks = {a: infos[a]["action_mask"] for a in acting if "action_mask" in infos.get(a, {})}
+        actions, messages = team.predict(
+            acting, inbox, deterministic=deterministic, episode_start=length == 0, action_masks=masks or None
+        )
         for agent_id in env.agents:
             if agent_id not in actions:  # present in the env but not alive: its action is ignored
-                actions[agent_id] = env.action_space(agent_id).sample()
+                actions[agent_id] = env.action_space(agent_id).sample(mask=infos.get(agent_id, {}).get("action_mask"))
         observations, rewards, terminations, truncations, infos = env.step(actions)
         inbox = deliver(messages)
         for agent_id, reward in rewards.items():

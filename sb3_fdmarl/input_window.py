@@ -10,7 +10,7 @@ def windowed_space(space: spaces.Space, window: int) -> spaces.Box:
         raise ValueError(f"a window of past inputs needs Box observations, got {space}; flatten or one-hot it first")
     low = np.broadcast_to(space.low, space.shape)
     high = np.broadcast_to(space.high, space.shape)
-    return spaces.Box(np.stack([low] * window), np.stack([high] * window), dtype=space.dtype)
+    return spaces.Box(np.stack([low] * window), np.stack([high] * window), dtype=space.dtype)  # type: ignore[arg-type]
 
 
 class InputWindow:

@@ -5,7 +5,8 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.distributions import DiagGaussianDistribution
+from sb3_contrib.common.maskable.distributions import MaskableCategoricalDistribution
+from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim, preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, create_mlp
@@ -18,6 +19,8 @@ from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
 OBS_KEY = "obs"
 INBOX_KEY = "inbox"
+ACTION_MASK_KEY = "action_mask"
+"""Input key of an agent whose env reports ``infos[agent]["action_mask"]`` (1 = available); not a feature."""
 
 
 def check_comm_dim(comm_dim: object) -> int:
@@ -62,7 +65,10 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     chosen, a value head for the communication reward, and the agent's model of the others' communication
     (MOC) with its own optimizer.
 
-    :param observation_space: ``Dict(obs=<env observation space>, inbox=Box(-1, 1, (n_others * comm_dim,)))``
+    :param observation_space: ``Dict(obs=<env observation space>, inbox=Box(-1, 1, (n_others * comm_dim,)))``,
+        plus ``action_mask=Box(0, 1, (n_actions,))`` for an env with invalid-action masks (Discrete actions): the
+        action head then samples, scores and takes the entropy of sb3-contrib's ``MaskableCategoricalDistribution``
+        (the mask is not a feature)
     :param action_space: the env's action space for this agent
     :param lr_schedule: learning-rate schedule of the policy optimizer
     :param comm_dim: message length; 0 builds a plain actor-critic (no channel)
@@ -103,6 +109,14 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
+        mask_space = observation_space.spaces.get(ACTION_MASK_KEY)
+        if mask_space is not None and not (
+            isinstance(action_space, spaces.Discrete) and mask_space.shape == (int(action_space.n),)
+        ):
+            raise ValueError(
+                f"an {ACTION_MASK_KEY!r} input needs a Discrete action space with one mask entry per action, got "
+                f"{mask_space} for {action_space}"
+            )
         self.comm_dist = DiagGaussianDistribution(comm_dim) if comm_dim > 0 else None
         self.action_encoding_dim = get_flattened_obs_dim(action_space)
         super().__init__(
@@ -112,6 +126,32 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     @property
     def has_channel(self) -> bool:
         return self.comm_dim > 0
+
+    @property
+    def has_action_mask(self) -> bool:
+        return ACTION_MASK_KEY in self.observation_space.spaces  # type: ignore[attr-defined]
+
+    def make_features_extractor(self) -> BaseFeaturesExtractor:
+        """SB3's features extractor, built on the inputs without the action mask (the mask is not a feature)."""
+        if not self.has_action_mask:
+            return super().make_features_extractor()
+        inputs = {key: space for key, space in self.observation_space.spaces.items() if key != ACTION_MASK_KEY}  # type: ignore[attr-defined]
+        return self.features_extractor_class(spaces.Dict(inputs), **self.features_extractor_kwargs)
+
+    def _action_distribution(self, latent_pi: th.Tensor, obs: PyTorchObs) -> Distribution:
+        """The action distribution, masked by the input's action mask where the agent has one."""
+        if not self.has_action_mask:
+            return self._get_action_dist_from_latent(latent_pi)
+        assert isinstance(obs, dict)
+        masked = MaskableCategoricalDistribution(int(self.action_space.n))  # type: ignore[attr-defined]
+        masked.proba_distribution(self.action_net(latent_pi))
+        masked.apply_masking(obs[ACTION_MASK_KEY] > 0.5)
+        return masked
+
+    def get_distribution(self, obs: PyTorchObs) -> Distribution:
+        """SB3's ``get_distribution``, masked where the agent has an action mask."""
+        features = super(ActorCriticPolicy, self).extract_features(obs, self.pi_features_extractor)
+        return self._action_distribution(self.mlp_extractor.forward_actor(features), obs)
 
     @property
     def has_moc(self) -> bool:
@@ -198,7 +238,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         """
         latent_pi, latent_vf = self._latents(obs)
         values = self.value_net(latent_vf)
-        distribution = self._get_action_dist_from_latent(latent_pi)
+        distribution = self._action_distribution(latent_pi, obs)
         actions = distribution.get_actions(deterministic=deterministic)
         log_prob = distribution.log_prob(actions)
         messages = comm_values = comm_log_prob = None
@@ -219,7 +259,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         :return: values, action log-probs, action entropy, comm values, message log-probs, message entropy
         """
         latent_pi, latent_vf = self._latents(obs)
-        distribution = self._get_action_dist_from_latent(latent_pi)
+        distribution = self._action_distribution(latent_pi, obs)
         log_prob = distribution.log_prob(actions)
         values = self.value_net(latent_vf)
         entropy = distribution.entropy()

@@ -46,9 +46,10 @@ class _RecordingTeam:
         inbox: dict[str, np.ndarray] | None = None,
         deterministic: bool = False,
         episode_start: bool = False,
+        action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         self.episode += episode_start
-        actions, messages = self.team.predict(observations, inbox, deterministic=deterministic, episode_start=episode_start)
+        actions, messages = self.team.predict(observations, inbox, deterministic, episode_start, action_masks)
         for sender, message in messages.items():
             target = np.atleast_1d(np.asarray(self.private_fn(sender, observations[sender]), dtype=np.float64))
             self.records.setdefault(sender, []).append((np.asarray(message, dtype=np.float64).ravel(), target, self.episode))

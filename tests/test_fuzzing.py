@@ -4,6 +4,7 @@ wrong run. Inputs: YAML hyperparameter entries and ``-params`` strings, env kwar
 import argparse
 import inspect
 import math
+import os
 
 import numpy as np
 import pytest
@@ -17,7 +18,12 @@ from sb3_fdmarl.envs.registry import SHIPPED_IDS
 from zoo.hyperparams import allowed_keys, team_arguments, validate
 from zoo.utils import StoreDict, ZooError, parse_value
 
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=int(os.environ.get("SB3_FDMARL_FUZZ_EXAMPLES", 60)),
+    deadline=None,
+    derandomize=not os.environ.get("SB3_FDMARL_FUZZ_EXAMPLES"),  # CI: the same examples every run
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 SCALARS = st.one_of(
     st.none(),
@@ -69,7 +75,7 @@ def test_params_values(text):
 
 
 @FUZZ
-@given(pairs=st.lists(st.text(max_size=12), min_size=1, max_size=3))
+@given(pairs=st.lists(st.text(max_size=12).filter(lambda pair: not pair.startswith("-")), min_size=1, max_size=3))
 def test_params_pairs(pairs):
     parser = argparse.ArgumentParser(exit_on_error=False)
     parser.add_argument("-params", nargs="+", action=StoreDict, default={})

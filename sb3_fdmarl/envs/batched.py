@@ -29,6 +29,9 @@ class BatchedReset(NamedTuple):
     """per agent, ``(n_envs, *obs_shape)``; zeros where the agent is absent"""
     present: np.ndarray
     """``(n_agents, n_envs)`` bool: the agent acts at this observation (in ``env.agents``, observed, alive)"""
+    action_masks: dict[str, np.ndarray] | None = None
+    """per agent whose env reports ``infos[agent]["action_mask"]``, ``(n_envs, n_actions)`` bool, 1 = available
+    (all ones where the agent is absent); ``None`` when no agent has masks"""
 
 
 class BatchedStep(NamedTuple):
@@ -57,6 +60,8 @@ class BatchedStep(NamedTuple):
     returned none"""
     episode_ended: np.ndarray
     """``(n_envs,)`` bool: copies whose episode ended at this step (no agent left) and that were reset"""
+    action_masks: dict[str, np.ndarray] | None = None
+    """as :attr:`BatchedReset.action_masks`, for ``observations`` (after the auto-reset where there was one)"""
 
 
 class BatchedParallelEnv(ABC):
@@ -118,6 +123,25 @@ class ParallelEnvCopies(BatchedParallelEnv):
         super().__init__(copies)
         self._obs_shape = {a: tuple(self.observation_space(a).shape or ()) for a in self.possible_agents}
         self._obs_dtype = {a: self.observation_space(a).dtype for a in self.possible_agents}
+        self._masks: dict[str, np.ndarray] | None = None
+
+    def _record_masks(self, index: int, infos: dict, present: np.ndarray) -> None:
+        """Keep copy ``index``'s ``infos[agent]["action_mask"]`` (all ones where absent or not reported)."""
+        if self._masks is None:
+            masked = [a for a in self.possible_agents if "action_mask" in infos.get(a, {})]
+            if not masked:
+                return
+            n_actions = {a: int(self.action_space(a).n) for a in masked}  # type: ignore[attr-defined]
+            self._masks = {a: np.ones((self.n_envs, n_actions[a]), dtype=bool) for a in masked}
+        for slot, agent_id in enumerate(self.possible_agents):
+            if agent_id in self._masks:
+                mask = infos.get(agent_id, {}).get("action_mask")
+                self._masks[agent_id][index] = (
+                    np.asarray(mask, dtype=bool) if present[slot, index] and mask is not None else True
+                )
+
+    def _current_masks(self) -> dict[str, np.ndarray] | None:
+        return None if self._masks is None else {a: mask.copy() for a, mask in self._masks.items()}
 
     def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
         check_agent_ids(agent_ids, self.possible_agents, where)
@@ -137,13 +161,14 @@ class ParallelEnvCopies(BatchedParallelEnv):
         for slot, agent_id in enumerate(self.possible_agents):
             present[slot, index] = self._present(env, agent_id, env_obs, infos)
             observations[agent_id][index] = env_obs[agent_id] if present[slot, index] else 0
+        self._record_masks(index, infos, present)
 
     def reset(self, seed: int | None = None) -> BatchedReset:
         observations = self._zeros()
         present = np.zeros((len(self.possible_agents), self.n_envs), dtype=bool)
         for index in range(self.n_envs):
             self._reset_copy(index, None if seed is None else seed + index, observations, present)
-        return BatchedReset(observations, present)
+        return BatchedReset(observations, present, self._current_masks())
 
     def step(self, actions: dict[str, np.ndarray]) -> BatchedStep:
         shape = (len(self.possible_agents), self.n_envs)
@@ -172,6 +197,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
                 if reported is not None:
                     success[slot, index] = float(reported)
             episode_ended[index] = not env.agents
+            self._record_masks(index, infos, step_present)
         observations = {
             a: np.where(self._broadcast(step_present[i], terminal[a]), terminal[a], 0)
             for i, a in enumerate(self.possible_agents)
@@ -192,6 +218,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
             success,
             terminal,
             episode_ended,
+            self._current_masks(),
         )
 
     @staticmethod

@@ -172,7 +172,9 @@ class CleanupEnv(ParallelEnv):
         self.observation_spaces = {
             agent: spaces.Box(low=0, high=255, shape=(side, side, 3), dtype=np.uint8) for agent in self.possible_agents
         }
-        self.action_spaces = {agent: spaces.Discrete(len(ACTION_NAMES)) for agent in self.possible_agents}
+        self.action_spaces: dict[str, spaces.Discrete] = {
+            agent: spaces.Discrete(len(ACTION_NAMES)) for agent in self.possible_agents
+        }
         self._rng = np.random.default_rng()
         self._reset_state()
 

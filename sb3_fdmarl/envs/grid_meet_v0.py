@@ -117,7 +117,7 @@ class GridMeetEnv(ParallelEnv):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self._observation_space = spaces.Box(0.0, 1.0, (11,), dtype=np.float32)
-        self._action_space = spaces.Discrete(len(MOVES))
+        self._action_space: spaces.Discrete = spaces.Discrete(len(MOVES))
         self._rng = np.random.default_rng()
         self.free = np.ones((size, size), dtype=bool)
         self.positions = np.zeros((2, 2), dtype=np.int64)

@@ -219,7 +219,7 @@ class TrafficJunctionEnv(ParallelEnv):
     """Traffic Junction with recycled car slots (see the module docstring for the rules).
 
     :param difficulty: ``"easy"``, ``"medium"`` or ``"hard"``.
-    :param vision: radius of the observed window around a car (0 sees only its own cell).
+    :param vision: radius of the observed window around a car (0 sees only its own cell; at most the grid size).
     :param p_arrive: ``(start, end)`` arrival probability per entry and step; ``None`` takes the level's default.
     :param curriculum_steps: ``(s0, s1)`` span, in this env copy's own ``step`` calls, over which the arrival rate
         rises from start to end (updated at every reset); ``None`` leaves the rate to ``set_training_progress``.
@@ -245,8 +245,9 @@ class TrafficJunctionEnv(ParallelEnv):
     ) -> None:
         if difficulty not in LAYOUTS:
             raise ValueError(f"Unknown difficulty {difficulty!r}: allowed values are {sorted(LAYOUTS)}.")
-        if not isinstance(vision, (int, np.integer)) or vision < 0:
-            raise ValueError(f"vision={vision!r} must be a non-negative integer.")
+        max_vision = LAYOUTS[difficulty].size  # a wider window sees nothing more, and its observation grows as vision**2
+        if isinstance(vision, bool) or not isinstance(vision, (int, np.integer)) or not 0 <= vision <= max_vision:
+            raise ValueError(f"vision={vision!r} must be an integer in [0, {max_vision}] (the grid size of {difficulty!r}).")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r} is not supported: use None or one of {self.metadata['render_modes']}."
@@ -291,7 +292,7 @@ class TrafficJunctionEnv(ParallelEnv):
         self.observation_spaces = {
             agent: spaces.Box(low=0.0, high=high, shape=(obs_dim,), dtype=np.float32) for agent in self.possible_agents
         }
-        self.action_spaces = {agent: spaces.Discrete(2) for agent in self.possible_agents}
+        self.action_spaces: dict[str, spaces.Discrete] = {agent: spaces.Discrete(2) for agent in self.possible_agents}
         self._rng = np.random.default_rng()
         self._reset_state()
 

@@ -7,7 +7,7 @@ from gymnasium import spaces
 
 from sb3_fdmarl.envs.batched import env_action
 from sb3_fdmarl.input_window import InputWindow
-from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY
+from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.router import MessageRouter
 
 if TYPE_CHECKING:
@@ -29,6 +29,15 @@ def _checked_array(value: Any, space: spaces.Space, what: str) -> np.ndarray:
     return array
 
 
+def _checked_mask(mask: Any, n_actions: int, agent_id: str) -> np.ndarray:
+    array = np.asarray(mask)
+    if array.shape != (n_actions,) or not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_):
+        raise ValueError(f"predict(): the action mask of {agent_id!r} must be {n_actions} numbers, got {array!r}")
+    if not (array > 0).any():
+        raise ValueError(f"predict(): the action mask of {agent_id!r} allows no action: {array!r}")
+    return (array > 0).astype(np.float32)
+
+
 class TeamPredictor:
     """
     ``FDMARL.predict``: routes the given inbox, keeps each agent's window of past inputs (windowed-LSTM trunks)
@@ -47,8 +56,10 @@ class TeamPredictor:
         inbox: dict[str, np.ndarray] | None,
         deterministic: bool,
         episode_start: bool,
+        action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         team = self.team
+        masks = self._checked_masks(observations, action_masks or {})
         team._check_agent_ids(observations, "predict() observations")
         team._check_agent_ids(inbox or {}, "predict() inbox")
         if inbox and team.comm_dim == 0:
@@ -73,6 +84,8 @@ class TeamPredictor:
             inputs: dict[str, np.ndarray] = {OBS_KEY: team._agent_observations(agent_id, np.asarray(observation)[None])}
             if team.comm_dim > 0:
                 inputs[INBOX_KEY] = router.inbox(agent_id)
+            if agent_id in masks:
+                inputs[ACTION_MASK_KEY] = masks[agent_id][None]
             if team.window > 1:
                 if agent_id not in self.windows:
                     self.windows[agent_id] = InputWindow(team.agent_spaces(agent_id, window=1)[0], team.window, 1)
@@ -82,3 +95,20 @@ class TeamPredictor:
             if message is not None:
                 messages[agent_id] = message[0]
         return actions, messages
+
+    def _checked_masks(self, observations: dict[str, Any], action_masks: dict[str, Any]) -> dict[str, np.ndarray]:
+        """The action masks of the acting agents that have one (each required), checked."""
+        masked = self.team.masked_actions
+        unknown = sorted(set(action_masks) - set(masked))
+        if unknown:
+            raise ValueError(f"predict(): action masks given for {unknown}, whose env reports none (masked: {sorted(masked)})")
+        missing = sorted(agent_id for agent_id in observations if agent_id in masked and agent_id not in action_masks)
+        if missing:
+            raise ValueError(
+                f"predict(): agents {missing} act with action masks: pass action_masks={{agent: infos[agent]['action_mask']}}"
+            )
+        return {
+            agent_id: _checked_mask(action_masks[agent_id], masked[agent_id], agent_id)
+            for agent_id in observations
+            if agent_id in masked
+        }

@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep, check_agent_ids
 from sb3_fdmarl.input_window import InputWindow
-from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY
+from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team.engines import AgentDecision, AgentInputs, LoopEngine, StackedEngine
 from sb3_fdmarl.team.episodes import EpisodeRecorder
@@ -42,6 +42,7 @@ class TeamRollout:
     seed: int | None
     num_timesteps: int
     ep_info_buffer: deque[dict[str, float]]
+    masked_actions: dict[str, int]
     _state_ready: bool
 
     def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
@@ -62,6 +63,7 @@ class TeamRollout:
             agent_id: self._agent_observations(agent_id, reset.observations[agent_id]) for agent_id in self.possible_agents
         }
         self._active = reset.present.copy()
+        self._set_masks(reset.action_masks)
         self._episode_starts = np.ones(shape, dtype=np.float32)
         self._episodes = EpisodeRecorder(self.agents, self.n_envs)
         self._dropout_rng = np.random.default_rng(self.seed)
@@ -71,10 +73,18 @@ class TeamRollout:
                 self._windows[agent_id] = InputWindow(self.agent_spaces(agent_id, window=1)[0], self.window, self.n_envs)
         self._state_ready = True
 
+    def _set_masks(self, masks: dict[str, np.ndarray] | None) -> None:
+        missing = set(self.masked_actions) - set(masks or {})
+        if missing:
+            raise ValueError(f"the batched env returned no action masks for {sorted(missing)}, whose infos report one")
+        self._masks = {agent_id: (masks or {})[agent_id].astype(np.float32) for agent_id in self.masked_actions}
+
     def _latest_inputs(self, agent_id: str, observations: np.ndarray) -> AgentInputs:
         inputs = {OBS_KEY: observations}
         if self.comm_dim > 0:
             inputs[INBOX_KEY] = self.router.inbox(agent_id)
+        if agent_id in self._masks:
+            inputs[ACTION_MASK_KEY] = self._masks[agent_id]
         return inputs
 
     def _agent_inputs(self, slot: int, agent_id: str) -> tuple[AgentInputs, np.ndarray | None]:
@@ -221,6 +231,7 @@ class TeamRollout:
         }
         self._episode_starts = (ended | ~was_active).astype(np.float32)
         self._active = step.present.copy()
+        self._set_masks(step.action_masks)
         for env_index in np.flatnonzero(step.episode_ended):
             self._episodes.finish_team_episode(int(env_index), self.ep_info_buffer)
             self._episode_starts[:, env_index] = 1.0

@@ -10,7 +10,7 @@ from stable_baselines3.common.vec_env import VecTransposeImage
 
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.input_window import windowed_space
-from sb3_fdmarl.policies import INBOX_KEY, OBS_KEY, CommActorCriticPolicy
+from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY, CommActorCriticPolicy
 
 EnvFn = Callable[[], ParallelEnv]
 
@@ -20,9 +20,12 @@ def channels_last_image(space: spaces.Space) -> bool:
     return isinstance(space, spaces.Box) and is_image_space(space) and not is_image_space_channels_first(space)
 
 
-def agent_input_space(env_space: spaces.Space, n_other_agents: int, comm_dim: int, window: int) -> spaces.Dict:
+def agent_input_space(
+    env_space: spaces.Space, n_other_agents: int, comm_dim: int, window: int, n_masked_actions: int | None = None
+) -> spaces.Dict:
     """
-    What one agent sees: its own observation and, with a channel, its inbox (optionally windowed).
+    What one agent sees: its own observation and, with a channel, its inbox (optionally windowed), plus its
+    action mask (``n_masked_actions`` entries) when its env reports one.
 
     Channels-last images are transposed to channels-first, as SB3's ``VecTransposeImage`` does.
     """
@@ -34,7 +37,11 @@ def agent_input_space(env_space: spaces.Space, n_other_agents: int, comm_dim: in
     if comm_dim > 0:
         inputs[INBOX_KEY] = spaces.Box(-1.0, 1.0, (n_other_agents * comm_dim,), dtype=np.float32)
     if window > 1:
+        if n_masked_actions is not None:
+            raise ValueError("action masks with a windowed policy (LstmCommPolicy) are not supported yet; use MlpCommPolicy")
         inputs = {key: windowed_space(space, window) for key, space in inputs.items()}
+    if n_masked_actions is not None:
+        inputs[ACTION_MASK_KEY] = spaces.Box(0.0, 1.0, (n_masked_actions,), dtype=np.float32)
     return spaces.Dict(inputs)
 
 

@@ -90,10 +90,12 @@ def stack_key(agent: CommA2C) -> tuple | None:
     What agents must share to be stacked, or ``None`` when this agent runs on the loop engine.
 
     Stacked now: ``MlpCommPolicy`` (window 1) over flat ``Box`` inputs with a ``Discrete`` action space.
-    ``LstmCommPolicy``, CNN extractors and other action spaces use the loop engine.
+    ``LstmCommPolicy``, CNN extractors, action masks and other action spaces use the loop engine.
     """
     policy = agent.policy
     if type(policy) is not CommActorCriticPolicy or policy.window != 1 or not isinstance(agent.action_space, spaces.Discrete):
+        return None
+    if policy.has_action_mask:
         return None
     extractors = [policy.pi_features_extractor, policy.vf_features_extractor]
     if not all(_flattening_extractor(extractor) for extractor in extractors):

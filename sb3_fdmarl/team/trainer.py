@@ -90,6 +90,7 @@ class FDMARL(TeamRollout):
         self.window = int(self.policy_kwargs.get("window", self.policy_class.default_window))
         self.envs = [env_fn() for _ in range(n_envs)]
         self.possible_agents = self._check_env(self.envs[0])
+        self.masked_actions = self._masked_actions(self.envs[0])
         if self.comm_dim > 0 and len(self.possible_agents) < 2:
             raise ValueError(f"a message channel needs at least 2 agents, the env has {self.possible_agents}; use comm_dim=0")
         self.vec_env = batched_env(self.envs, native=native_env_batching)
@@ -115,11 +116,31 @@ class FDMARL(TeamRollout):
             raise ValueError(f"possible_agents must be a non-empty list of unique ids, got {possible_agents}")
         return possible_agents
 
+    def _masked_actions(self, env: ParallelEnv) -> dict[str, int]:
+        """``{agent: n_actions}`` of the agents whose first reset reports ``infos[agent]["action_mask"]``."""
+        _, infos = env.reset(seed=self.seed)
+        masked = {}
+        for agent_id in self.possible_agents:
+            if "action_mask" in (infos.get(agent_id) or {}):
+                action_space = env.action_space(agent_id)
+                if not isinstance(action_space, spaces.Discrete):
+                    raise ValueError(
+                        f"agent {agent_id!r} reports an action_mask but its action space is {action_space}, not Discrete"
+                    )
+                masked[agent_id] = int(action_space.n)
+        return masked
+
     def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
         """Input space (of ``window`` stacked inputs, default the policy's) and action space of one agent."""
         env = self.envs[0]
         window = self.window if window is None else window
-        input_space = agent_input_space(env.observation_space(agent_id), len(self.possible_agents) - 1, self.comm_dim, window)
+        input_space = agent_input_space(
+            env.observation_space(agent_id),
+            len(self.possible_agents) - 1,
+            self.comm_dim,
+            window,
+            self.masked_actions.get(agent_id),
+        )
         return input_space, env.action_space(agent_id)
 
     def _agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
@@ -234,6 +255,7 @@ class FDMARL(TeamRollout):
         inbox: dict[str, np.ndarray] | None = None,
         deterministic: bool = False,
         episode_start: bool = False,
+        action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """
         Actions and messages of the agents present in ``observations`` (one env, not batched).
@@ -243,9 +265,11 @@ class FDMARL(TeamRollout):
             ``None`` at the first step of an episode
         :param deterministic: use the modes of the action and message distributions
         :param episode_start: True at the first step of an episode (empties LSTM windows)
+        :param action_masks: ``{agent_id: infos[agent_id]["action_mask"]}``, required for every acting agent whose
+            env reports masks (only available actions are chosen)
         :return: ``({agent_id: env action}, {agent_id: message to deliver at the next step})``
         """
-        return self._predictor.predict(observations, inbox, deterministic, episode_start)
+        return self._predictor.predict(observations, inbox, deterministic, episode_start, action_masks)
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | os.PathLike) -> None:

@@ -1,0 +1,180 @@
+"""
+SMAC scenarios through JaxMARL's SMAX (issue 9): win rates of FD-MARL and independent A2C, and the adapter's speed.
+
+    python benchmarks/smax.py                                             # all four maps, 3 seeds (many hours here)
+    python benchmarks/smax.py --scenarios 3m 2s3z --timesteps 300000 --workers 2
+    python benchmarks/smax.py --speed-only                                # the adapter alone, 16 copies
+
+Methods: ``fdmarl`` (the zoo's ``smax-<map>`` entry of ``hyperparams/fdmarl.yml``, the current default configuration)
+and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus ``random`` (uniform over the available
+actions). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies), then plays
+``--eval-episodes`` deterministic episodes (episode ``i`` of seed ``s`` is reset with ``10**6 + 1000 * s + i``), with
+live messages and with shuffled content for FD-MARL (``channel_values``). The win rate is SMAX's ``won`` flag (every
+enemy dead), reported by the env as ``success``. The adapter speed is env steps/s of random masked actions over 16
+copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop. The JSON (``--out``,
+default ``benchmarks/results/smax.json``) is rewritten after every finished run.
+"""
+
+import argparse
+import json
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
+import provenance  # noqa: E402
+
+SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
+METHODS = ("fdmarl", "ia2c")
+EVAL_SEED_OFFSET = 10**6
+DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax.json"
+
+
+def adapter_speed(scenario: str, n_envs: int = 16, seconds: float = 5.0) -> dict[str, float]:
+    """Env steps/s (all copies) of random available actions: batched JAX call vs the per-copy loop."""
+    from sb3_fdmarl.envs import make
+    from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env
+
+    rng = np.random.default_rng(0)
+    speeds = {}
+    for name, env in (
+        ("per_copy_loop", ParallelEnvCopies([make(f"smax-{scenario}") for _ in range(n_envs)])),
+        ("batched", batched_env([make(f"smax-{scenario}") for _ in range(n_envs)])),
+    ):
+        masks = env.reset(seed=0).action_masks
+        for _ in range(3):  # compile
+            masks = env.step({a: np.argmax(m * rng.random(m.shape), axis=1) for a, m in masks.items()}).action_masks
+        steps, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            masks = env.step({a: np.argmax(m * rng.random(m.shape), axis=1) for a, m in masks.items()}).action_masks
+            steps += n_envs
+        speeds[name] = steps / (time.perf_counter() - start)
+    return speeds
+
+
+def random_win_rate(scenario: str, n_episodes: int, seed: int) -> float:
+    """Win rate of uniform random actions over the available ones."""
+    from sb3_fdmarl.envs import make
+
+    env, rng, wins = make(f"smax-{scenario}"), np.random.default_rng(seed), 0
+    for episode in range(n_episodes):
+        _, infos = env.reset(seed=EVAL_SEED_OFFSET + 1000 * seed + episode)
+        while env.agents:
+            actions = {a: int(rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in env.agents}
+            _, _, _, _, infos = env.step(actions)
+        wins += bool(infos[env.possible_agents[0]]["won"])
+    return wins / n_episodes
+
+
+def train_and_evaluate(scenario: str, method: str, seed: int, timesteps: int, eval_episodes: int) -> dict[str, Any]:
+    """One training run and its evaluation (runs in a worker process with one torch thread)."""
+    import torch as th
+
+    from sb3_fdmarl import FDMARL, channel_values
+    from sb3_fdmarl.envs import make
+    from zoo.hyperparams import load_hyperparams, team_arguments
+
+    th.set_num_threads(1)
+    env_id = f"smax-{scenario}"
+    arguments = team_arguments({**load_hyperparams(method, env_id), "n_timesteps": timesteps}, method)
+
+    def env_fn():
+        return make(env_id)
+
+    start, cpu_start = time.perf_counter(), time.process_time()
+    team = FDMARL(env_fn=env_fn, seed=seed, **arguments.team_kwargs)
+    team.learn(timesteps)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    values = channel_values(
+        team, env_fn, n_episodes=eval_episodes, seed=EVAL_SEED_OFFSET + 1000 * seed, metric="success", deterministic=True
+    )
+    return {
+        "scenario": scenario,
+        "method": method,
+        "seed": seed,
+        "env_steps": int(team.num_timesteps),
+        "train_wall_s": round(wall, 1),
+        "train_cpu_s": round(cpu, 1),
+        "win_rate": values["live"],
+        "win_rate_shuffled": values.get("shuffle"),
+        "content_value": values.get("content_value"),
+        "eval_episodes": eval_episodes,
+    }
+
+
+def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    table: dict[str, Any] = {}
+    for run in runs:
+        entry = table.setdefault(run["scenario"], {}).setdefault(run["method"], [])
+        entry.append(run["win_rate"])
+    return {
+        scenario: {method: {"mean": float(np.mean(v)), "std": float(np.std(v)), "n": len(v)} for method, v in methods.items()}
+        for scenario, methods in table.items()
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--timesteps", type=int, default=2_000_000)
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--speed-only", action="store_true")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT)
+    args = parser.parse_args()
+
+    report: dict[str, Any] = {
+        "benchmark": "smax",
+        "date": time.strftime("%Y-%m-%d"),
+        "commit": provenance.git_commit(),
+        "modified_tracked_files": provenance.git("status", "--porcelain", "--untracked-files=no").splitlines(),
+        "machine": provenance.machine_info(torch_threads_per_worker=1),
+        "command": " ".join(["benchmarks/smax.py", *sys.argv[1:]]),
+        "settings": {key: value for key, value in vars(args).items() if key != "out"} | {"out": str(args.out)},
+        "adapter_speed_16_copies": {},
+        "random_win_rate": {},
+        "runs": [],
+    }
+
+    def write() -> None:
+        report["summary"] = summary(report["runs"])
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+
+    for scenario in args.scenarios:
+        speed = adapter_speed(scenario)
+        report["adapter_speed_16_copies"][scenario] = speed
+        print(f"{scenario}: adapter {speed['batched']:.0f} env steps/s batched, {speed['per_copy_loop']:.0f} per-copy loop")
+        if not args.speed_only:
+            report["random_win_rate"][scenario] = random_win_rate(scenario, args.eval_episodes, 0)
+            print(f"{scenario}: random available actions win {report['random_win_rate'][scenario]:.3f}")
+        write()
+    if args.speed_only:
+        return
+    jobs = [(s, m, seed) for seed in args.seeds for s in args.scenarios for m in args.methods]
+    with ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(train_and_evaluate, *job, args.timesteps, args.eval_episodes) for job in jobs]
+        for future in as_completed(futures):
+            run = future.result()
+            report["runs"].append(run)
+            content = "" if run["content_value"] is None else f", content value {run['content_value']:+.3f}"
+            print(
+                f"{run['scenario']} {run['method']} seed {run['seed']}: win rate {run['win_rate']:.3f}{content}, "
+                f"{run['env_steps']} env steps in {run['train_wall_s']:.0f} s"
+            )
+            write()
+    for scenario, methods in report["summary"].items():
+        row = ", ".join(f"{m} {v['mean']:.3f} ± {v['std']:.3f} (n={v['n']})" for m, v in methods.items())
+        print(f"{scenario}: {row}; random {report['random_win_rate'][scenario]:.3f}")
+
+
+if __name__ == "__main__":
+    main()

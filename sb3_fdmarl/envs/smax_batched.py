@@ -1,0 +1,86 @@
+"""Native batched stepping of :class:`~sb3_fdmarl.envs.smax_v0.SmaxEnv` copies: one jitted, vmapped JAX call per
+step for every copy (auto-reset inside it), converted to NumPy once per step."""
+
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedReset, BatchedStep
+from sb3_fdmarl.envs.smax_v0 import SmaxEnv
+
+
+class SmaxBatched(BatchedParallelEnv):
+    """
+    ``n_envs`` SMAX copies of one scenario; gives the trajectories of
+    :class:`~sb3_fdmarl.envs.batched.ParallelEnvCopies` over the same copies and seeds (each copy keeps its own
+    PRNG key, split exactly as :meth:`SmaxEnv.reset` and :meth:`SmaxEnv.step` split it).
+
+    :param copies: SMAX envs of one scenario and ``max_steps``
+    """
+
+    def __init__(self, copies: Sequence[SmaxEnv]):
+        super().__init__(copies)
+        first = copies[0]
+        if any(
+            type(env) is not SmaxEnv or (env.scenario, env.max_steps) != (first.scenario, first.max_steps) for env in copies
+        ):
+            raise ValueError("batched SMAX copies must share one scenario and max_steps")
+        self.core, self.max_steps = first.core, first.max_steps
+        self.n_actions = int(first.action_space(first.possible_agents[0]).n)  # type: ignore[attr-defined]
+        self._keys: Any = None
+        self._states: Any = None
+
+    def reset(self, seed: int | None = None) -> BatchedReset:
+        seeds = [
+            int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else seed + index
+            for index in range(self.n_envs)
+        ]
+        keys = jnp.stack([jax.random.PRNGKey(copy_seed) for copy_seed in seeds])
+        self._keys, self._states, observations, masks, alive = self.core.batch_reset(keys)
+        observations, masks, alive = (np.asarray(array) for array in (observations, masks, alive))
+        return BatchedReset(self._per_agent(observations), alive.T.copy(), self._per_agent(masks.astype(bool)))
+
+    def step(self, actions: dict[str, np.ndarray]) -> BatchedStep:
+        chosen = np.stack([np.asarray(actions[agent]).reshape(self.n_envs) for agent in self.possible_agents], axis=1)
+        if ((chosen < 0) | (chosen >= self.n_actions)).any():
+            env_index, slot = np.argwhere((chosen < 0) | (chosen >= self.n_actions))[0]
+            raise ValueError(
+                f"action of {self.possible_agents[slot]!r} in env copy {env_index} must be in 0..{self.n_actions - 1}, "
+                f"got {chosen[env_index, slot]}"
+            )
+        outputs = self.core.batch_step(self._keys, self._states, jnp.asarray(chosen, dtype=jnp.int32), self.max_steps)
+        self._keys, self._states = outputs[0], outputs[1]
+        next_obs, next_masks, next_alive, step_obs, step_alive, rewards, decided, timed_out, won = (
+            np.asarray(array) for array in outputs[2:]
+        )
+        ended = decided | timed_out
+        shape = (len(self.possible_agents), self.n_envs)
+        success = np.full(shape, np.nan)
+        success[:, ended] = won[ended]
+        step_present = step_alive.T & ~ended
+        return BatchedStep(
+            observations=self._per_agent(np.where(ended[:, None, None], next_obs, step_obs * step_present.T[..., None])),
+            present=np.where(ended, next_alive.T, step_present),
+            rewards=rewards.T.astype(np.float32),
+            terminated=np.broadcast_to(decided, shape).copy(),
+            truncated=np.broadcast_to(timed_out, shape).copy(),
+            step_present=step_present,
+            observed_alive=step_alive.T.copy(),
+            new_life=np.zeros(shape, dtype=bool),
+            success=success,
+            terminal_observations=self._per_agent(step_obs),
+            episode_ended=ended,
+            action_masks=self._masks(next_masks, np.where(ended, next_alive.T, step_present)),
+        )
+
+    def _masks(self, masks: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
+        masks = masks.astype(bool)
+        masks[~present.T] = True  # as ParallelEnvCopies: all ones where the agent is absent
+        return self._per_agent(masks)
+
+    def _per_agent(self, stacked: np.ndarray) -> dict[str, np.ndarray]:
+        """``(n_envs, n_agents, ...)`` arrays as ``{agent: (n_envs, ...)}``."""
+        return {agent: np.ascontiguousarray(stacked[:, index]) for index, agent in enumerate(self.possible_agents)}

@@ -1,0 +1,183 @@
+"""
+SMAC scenarios through JaxMARL's SMAX (a JAX rewrite of the StarCraft Multi-Agent Challenge), as a PettingZoo
+``ParallelEnv``: the allies are the agents, ``HeuristicEnemySMAX``'s scripted enemy is part of the env.
+
+Scenarios: any SMAX map name (``map_name_to_scenario``); the paper's maps 3m, 2s3z, 5m_vs_6m and 3s5z_vs_3s6z are
+registered as ``smax-<map>``. The paper's fifth map, 2c_vs_64zg, has **no SMAX counterpart** (SMAX has no colossi).
+
+Per agent: the SMAX unit-list observation (``Box(-1, 1)``), ``Discrete`` actions (4 moves, stop, one attack per
+enemy), and ``infos[agent]["action_mask"]`` (int8, 1 = available). A dead ally stays in ``agents`` with
+``infos["alive"] = False``, a zero observation, reward 0 and only "stop" available, until the episode ends (the
+team trainer's convention for dead slots). The episode ends when one side is dead (``terminations``) or at
+``max_steps`` (``truncations``); the last infos give ``won`` (every enemy dead) and ``success`` (the same).
+Randomness: ``reset(seed)`` starts a ``jax.random.PRNGKey(seed)`` that each reset and step splits, so a copy's
+trajectory is a function of its seed. :meth:`SmaxEnv.batched` steps many copies in one jitted, vmapped call.
+
+Needs the optional extra ``smax`` (``pip install "sb3_fdmarl[smax]"``: jaxmarl, jax).
+"""
+
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+try:
+    import jax
+    import jax.numpy as jnp
+    from jaxmarl import make as make_jaxmarl
+    from jaxmarl.environments.smax import map_name_to_scenario
+    from jaxmarl.environments.smax.smax_env import MAP_NAME_TO_SCENARIO
+except ImportError as error:  # pragma: no cover - exercised by the missing-extra test in a subprocess
+    raise ImportError(f'the SMAX envs need jaxmarl ({error}); install the extra: pip install "sb3_fdmarl[smax]"') from error
+
+PAPER_SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
+NO_SMAX_COUNTERPART = ("2c_vs_64zg",)
+
+
+class SmaxCore:
+    """
+    The jitted SMAX functions one scenario needs, on arrays: ``reset(key)`` and ``step(key, state, actions,
+    max_steps)``, plus their vmapped, auto-resetting batch version ``batch_step``. Shared by the per-copy env and
+    the batch. The time limit is an argument (SMAX's own is set out of reach), so one compilation serves them all.
+
+    :param scenario: an SMAX map name
+    """
+
+    def __init__(self, scenario: str):
+        self.env = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario(scenario), max_steps=2**30)
+        self.agents: list[str] = list(self.env.agents)
+        self.n_allies = len(self.agents)
+        self.reset = jax.jit(self._reset)
+        self.step = jax.jit(self._step)
+        self.batch_reset = jax.jit(jax.vmap(self._reset))
+        self.batch_step = jax.jit(jax.vmap(self._step_auto_reset, in_axes=(0, 0, 0, None)))
+
+    def _arrays(self, state: Any, obs: dict[str, Any]) -> tuple[Any, Any, Any]:
+        alive = state.state.unit_alive[: self.n_allies]
+        observations = jnp.stack([obs[agent] for agent in self.agents]) * alive[:, None]
+        avail = self.env.get_avail_actions(state)
+        masks = jnp.stack([avail[agent] for agent in self.agents]).astype(jnp.uint8)
+        return observations, masks, alive
+
+    def _reset(self, key: Any) -> tuple[Any, ...]:
+        key, reset_key = jax.random.split(key)
+        obs, state = self.env.reset(reset_key)
+        observations, masks, alive = self._arrays(state, obs)
+        return key, state, observations, masks, alive
+
+    def _step(self, key: Any, state: Any, actions: Any, max_steps: Any) -> tuple[Any, ...]:
+        key, step_key = jax.random.split(key)
+        was_alive = state.state.unit_alive[: self.n_allies]
+        obs, state, rewards, _, _ = self.env.step_env(step_key, state, dict(zip(self.agents, actions, strict=True)))
+        observations, masks, alive = self._arrays(state, obs)
+        rewards = jnp.stack([rewards[agent] for agent in self.agents]) * was_alive
+        allies_dead = ~jnp.any(alive)
+        enemies_dead = ~jnp.any(state.state.unit_alive[self.n_allies :])
+        decided = allies_dead | enemies_dead
+        timed_out = (state.state.step >= max_steps) & ~decided
+        return key, state, observations, masks, alive, rewards, decided, timed_out, enemies_dead
+
+    def _step_auto_reset(self, key: Any, state: Any, actions: Any, max_steps: Any) -> tuple[Any, ...]:
+        key, state, observations, masks, alive, rewards, decided, timed_out, won = self._step(key, state, actions, max_steps)
+        done = decided | timed_out
+        reset_key, reset_state, reset_obs, reset_masks, reset_alive = self._reset(key)
+        pick = partial(jax.tree.map, lambda new, old: jax.lax.select(done, new, old))
+        next_key, next_state = pick(reset_key, key), pick(reset_state, state)
+        next_obs, next_masks, next_alive = pick(reset_obs, observations), pick(reset_masks, masks), pick(reset_alive, alive)
+        return (next_key, next_state, next_obs, next_masks, next_alive, observations, alive, rewards, decided, timed_out, won)
+
+
+_cores: dict[str, SmaxCore] = {}
+
+
+def smax_core(scenario: str) -> SmaxCore:
+    """One compiled :class:`SmaxCore` per scenario in this process."""
+    if scenario not in _cores:
+        _cores[scenario] = SmaxCore(scenario)
+    return _cores[scenario]
+
+
+class SmaxEnv(ParallelEnv):
+    """
+    One SMAX battle as a PettingZoo ``ParallelEnv`` (see the module docstring).
+
+    :param scenario: an SMAX map name, e.g. ``"3m"`` (the paper's: 3m, 2s3z, 5m_vs_6m, 3s5z_vs_3s6z)
+    :param max_steps: episode length limit (SMAX's default 100)
+    :param render_mode: not supported (``None``)
+    """
+
+    metadata = {"name": "smax_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(self, scenario: str = "3m", max_steps: int = 100, render_mode: str | None = None):
+        if scenario in NO_SMAX_COUNTERPART:
+            raise ValueError(
+                f"scenario {scenario!r} has no SMAX counterpart (SMAX has no colossi); allowed: {sorted(MAP_NAME_TO_SCENARIO)}"
+            )
+        if scenario not in MAP_NAME_TO_SCENARIO:
+            raise ValueError(f"unknown SMAX scenario {scenario!r}; allowed: {sorted(MAP_NAME_TO_SCENARIO)}")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        if render_mode is not None:
+            raise ValueError(f"render_mode={render_mode!r} is not supported by smax_v0: use None")
+        self.scenario, self.max_steps, self.render_mode = scenario, int(max_steps), render_mode
+        self.core = smax_core(scenario)
+        self.possible_agents = list(self.core.agents)
+        self.agents: list[str] = []
+        jax_space = self.core.env.observation_spaces[self.possible_agents[0]]
+        self._observation_space = spaces.Box(-1.0, 1.0, tuple(jax_space.shape), dtype=np.float32)
+        self._action_space: spaces.Discrete = spaces.Discrete(int(self.core.env.action_spaces[self.possible_agents[0]].n))
+        self._key: Any = None
+        self._state: Any = None
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._observation_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_space
+
+    def _outputs(self, observations: Any, masks: Any, alive: Any) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        observations, masks, alive = np.asarray(observations, dtype=np.float32), np.asarray(masks), np.asarray(alive)
+        obs = {agent: observations[i] for i, agent in enumerate(self.possible_agents)}
+        masks = masks.astype(np.int8)  # the dtype gymnasium's Discrete.sample(mask=...) takes
+        infos = {agent: {"alive": bool(alive[i]), "action_mask": masks[i]} for i, agent in enumerate(self.possible_agents)}
+        return obs, infos
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        if seed is not None or self._key is None:
+            seed = int(np.random.SeedSequence(seed).generate_state(1)[0]) if seed is None else int(seed)
+            self._key = jax.random.PRNGKey(seed)
+        self._key, self._state, observations, masks, alive = self.core.reset(self._key)
+        self.agents = list(self.possible_agents)
+        return self._outputs(observations, masks, alive)
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise ValueError("step() called after the episode ended; call reset() first")
+        stop = self.core.env.num_movement_actions - 1  # type: ignore[attr-defined]  # always available, also to the dead
+        chosen = np.array([int(actions.get(agent, stop)) for agent in self.agents])
+        self._key, self._state, observations, masks, alive, rewards, decided, timed_out, won = self.core.step(
+            self._key, self._state, jnp.asarray(chosen, dtype=jnp.int32), self.max_steps
+        )
+        obs, infos = self._outputs(observations, masks, alive)
+        rewards_np = np.asarray(rewards, dtype=np.float32)
+        reward = {agent: float(rewards_np[i]) for i, agent in enumerate(self.possible_agents)}
+        terminations = dict.fromkeys(self.possible_agents, bool(decided))
+        truncations = dict.fromkeys(self.possible_agents, bool(timed_out))
+        if decided or timed_out:
+            for info in infos.values():
+                info["won"] = info["success"] = bool(won)
+            self.agents = []
+        return obs, reward, terminations, truncations, infos
+
+    @classmethod
+    def batched(cls, copies: Sequence["SmaxEnv"]) -> "Any":
+        """All copies stepped in one jitted, vmapped call (:class:`~sb3_fdmarl.envs.smax_batched.SmaxBatched`)."""
+        from sb3_fdmarl.envs.smax_batched import SmaxBatched
+
+        return SmaxBatched(copies)
+
+
+parallel_env = SmaxEnv

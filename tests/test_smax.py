@@ -1,0 +1,192 @@
+"""SMAX (JaxMARL's SMAC rewrite) through smax_v0, and invalid-action masking in the agents."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch as th
+
+jax = pytest.importorskip("jax", reason="the smax extra is not installed: pip install 'sb3_fdmarl[smax]'")
+from jaxmarl import make as make_jaxmarl  # noqa: E402
+from jaxmarl.environments.smax import map_name_to_scenario  # noqa: E402
+from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
+
+from sb3_fdmarl import FDMARL, evaluate_team  # noqa: E402
+from sb3_fdmarl.envs import make  # noqa: E402
+from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env  # noqa: E402
+from sb3_fdmarl.policies import ACTION_MASK_KEY  # noqa: E402
+
+ENV_ID = "smax-3m"
+
+
+def env_fn():
+    return make(ENV_ID)
+
+
+def _random_available(rng: np.random.Generator, masks: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {agent: np.array([rng.choice(np.flatnonzero(row)) for row in mask]) for agent, mask in masks.items()}
+
+
+@pytest.fixture(scope="module")
+def team() -> FDMARL:
+    team = FDMARL("MlpCommPolicy", env_fn, n_envs=8, comm_dim=2, seed=0, agent_kwargs=dict(n_steps=16))
+    team.learn(8 * 16 * 4)
+    return team
+
+
+def test_pettingzoo_api_and_seeding():
+    parallel_api_test(env_fn(), num_cycles=200)
+    parallel_seed_test(env_fn)
+
+
+def test_registry_has_the_papers_maps_but_2c_vs_64zg():
+    for scenario, n_allies in (("3m", 3), ("2s3z", 5), ("5m_vs_6m", 5), ("3s5z_vs_3s6z", 8)):
+        assert len(make(f"smax-{scenario}").possible_agents) == n_allies
+    with pytest.raises(ValueError, match="'2c_vs_64zg' has no SMAX counterpart"):
+        make(ENV_ID, scenario="2c_vs_64zg")
+
+
+def test_trajectory_equals_jaxmarls_own_stepping():
+    env = env_fn()
+    reference = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario("3m"))
+    key = jax.random.PRNGKey(11)
+    key, reset_key = jax.random.split(key)
+    ref_obs, ref_state = reference.reset(reset_key)
+    observations, infos = env.reset(seed=11)
+    rng = np.random.default_rng(0)
+    for step in range(60):
+        alive = np.asarray(ref_state.state.unit_alive[:3])
+        for i, agent in enumerate(env.possible_agents):
+            np.testing.assert_allclose(observations[agent], np.asarray(ref_obs[agent]) * alive[i], err_msg=f"step {step}")
+        avail = reference.get_avail_actions(ref_state)
+        for agent in env.possible_agents:
+            np.testing.assert_array_equal(infos[agent]["action_mask"], np.asarray(avail[agent]))
+        actions = {agent: int(rng.choice(np.flatnonzero(infos[agent]["action_mask"]))) for agent in env.agents}
+        key, step_key = jax.random.split(key)
+        ref_obs, ref_state, ref_rewards, ref_dones, _ = reference.step_env(
+            step_key, ref_state, {agent: jax.numpy.int32(action) for agent, action in actions.items()}
+        )
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+        for i, agent in enumerate(env.possible_agents):
+            assert rewards[agent] == pytest.approx(float(ref_rewards[agent]) * alive[i])
+            assert infos[agent]["alive"] == bool(ref_state.state.unit_alive[i])
+        if bool(ref_dones["__all__"]):
+            assert not env.agents and all(terminations.values()) or all(truncations.values())
+            break
+
+
+def test_batched_stepping_equals_the_per_copy_loop():
+    n_envs = 4
+    loop = ParallelEnvCopies([env_fn() for _ in range(n_envs)])
+    native = batched_env([env_fn() for _ in range(n_envs)])
+    assert type(native).__name__ == "SmaxBatched"
+    first, second = loop.reset(seed=5), native.reset(seed=5)
+    masks, rng, ended = first.action_masks, np.random.default_rng(1), 0
+    for field in first._fields:
+        _assert_same(getattr(first, field), getattr(second, field), field)
+    for _ in range(300):
+        actions = _random_available(rng, masks)
+        expected, got = loop.step(actions), native.step(actions)
+        for field in expected._fields:
+            _assert_same(getattr(expected, field), getattr(got, field), field)
+        masks, ended = expected.action_masks, ended + int(expected.episode_ended.sum())
+    assert ended >= 4  # auto-resets happened
+
+
+def _assert_same(expected, got, field):
+    if isinstance(expected, dict):
+        assert expected.keys() == got.keys(), field
+        for key in expected:
+            np.testing.assert_array_equal(expected[key], got[key], err_msg=f"{field}[{key}]")
+    else:
+        np.testing.assert_array_equal(expected, got, err_msg=field)
+
+
+def test_masked_agents_run_on_the_loop_engine(team):
+    assert team.masked_actions == dict.fromkeys(team.possible_agents, 8)
+    assert team.engine.stacked_agents == []
+    assert all(agent.policy.has_action_mask for agent in team.agents.values())
+
+
+def test_rollouts_take_only_available_actions_and_skip_dead_allies(team):
+    dead_steps = 0
+    for _ in range(3):
+        team.learn(8 * 16, reset_num_timesteps=False)
+        for agent in team.agents.values():
+            buffer = agent.rollout_buffer
+            masks = buffer.observations[ACTION_MASK_KEY].reshape(-1, 8)
+            actions = buffer.actions.reshape(-1).astype(int)
+            assert (masks[np.arange(len(actions)), actions] > 0).all()
+            active = buffer.active.reshape(-1) > 0
+            observed = np.abs(buffer.observations["obs"].reshape(len(actions), -1)).sum(axis=1) > 0
+            assert (observed[active]).all()  # an active step is an alive ally (dead ones see zeros)
+            dead_steps += int((~active).sum())
+    assert dead_steps > 0  # allies died and their steps are masked out of the updates
+
+
+def test_sampled_and_deterministic_actions_respect_random_masks(team):
+    policy = team.agents["ally_0"].policy
+    rng = np.random.default_rng(0)
+    n = 4096
+    masks = (rng.random((n, 8)) < 0.4).astype(np.float32)
+    masks[np.arange(n), rng.integers(0, 8, n)] = 1.0
+    inputs = {
+        "obs": th.as_tensor(rng.uniform(-1, 1, (n, 75)).astype(np.float32)),
+        "inbox": th.as_tensor(rng.uniform(-1, 1, (n, 4)).astype(np.float32)),
+        ACTION_MASK_KEY: th.as_tensor(masks),
+    }
+    with th.no_grad():
+        for deterministic in (False, True):
+            actions = policy.forward_with_messages(inputs, deterministic=deterministic)[0].numpy().astype(int)
+            assert (masks[np.arange(n), actions] > 0).all()
+
+
+def test_masked_log_probs_and_entropy_match_the_masked_categorical(team):
+    policy = team.agents["ally_1"].policy
+    rng = np.random.default_rng(3)
+    n = 64
+    masks = (rng.random((n, 8)) < 0.5).astype(np.float32)
+    masks[:, 4] = 1.0
+    inputs = {
+        "obs": th.as_tensor(rng.uniform(-1, 1, (n, 75)).astype(np.float32)),
+        "inbox": th.as_tensor(rng.uniform(-1, 1, (n, 4)).astype(np.float32)),
+        ACTION_MASK_KEY: th.as_tensor(masks),
+    }
+    actions = th.full((n,), 4)
+    with th.no_grad():
+        _, log_prob, entropy, *_ = policy.evaluate_actions_and_messages(inputs, actions, th.zeros(n, 2))
+        latent_pi, _ = policy._latents(inputs)
+        logits = policy.action_net(latent_pi).masked_fill(th.as_tensor(masks) == 0, -th.inf)
+        log_probs = th.log_softmax(logits, dim=1)
+        probabilities = log_probs.exp()
+        expected_entropy = -(probabilities * log_probs.nan_to_num(neginf=0.0)).sum(dim=1)
+    th.testing.assert_close(log_prob, log_probs[:, 4])
+    th.testing.assert_close(entropy, expected_entropy)
+
+
+def test_predict_and_evaluation_use_the_masks(team):
+    env = env_fn()
+    observations, infos = env.reset(seed=0)
+    masks = {agent: info["action_mask"] for agent, info in infos.items()}
+    with pytest.raises(ValueError, match=r"act with action masks: pass action_masks="):
+        team.predict(observations)
+    with pytest.raises(ValueError, match="allows no action"):
+        team.predict(observations, action_masks={**masks, "ally_0": np.zeros(8)})
+    only_stop = {agent: np.eye(8, dtype=np.int8)[4] for agent in masks}
+    for deterministic in (False, True):
+        actions, _ = team.predict(observations, action_masks=only_stop, deterministic=deterministic)
+        assert set(actions.values()) == {4}
+    result = evaluate_team(team, env_fn, n_episodes=2, seed=0)
+    assert 0.0 <= result["metrics"]["success"]["mean"] <= 1.0  # SMAX's won flag, as the win rate
+
+
+def test_missing_jaxmarl_is_a_one_line_error_with_the_install_command():
+    code = (
+        "import sys; sys.modules['jaxmarl'] = None\n"
+        "from sb3_fdmarl.envs import make\n"
+        "try:\n    make('smax-3m')\nexcept ImportError as error:\n    print(error)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    message = result.stdout.strip()
+    assert len(message.splitlines()) == 1 and 'pip install "sb3_fdmarl[smax]"' in message, result
