@@ -118,8 +118,9 @@ def _play_episode(
     while env.agents:
         acting = {a: observations[a] for a in env.agents if a in observations and infos.get(a, {}).get("alive", True)}
         masks = {a: infos[a]["action_mask"] for a in acting if "action_mask" in infos.get(a, {})}
+        mask_argument = {"action_masks": masks} if masks else {}  # teams written before masks keep working
         actions, messages = team.predict(
-            acting, inbox, deterministic=deterministic, episode_start=length == 0, action_masks=masks or None
+            acting, inbox, deterministic=deterministic, episode_start=length == 0, **mask_argument
         )
         for agent_id in env.agents:
             if agent_id not in actions:  # present in the env but not alive: its action is ignored

@@ -9,7 +9,10 @@ adds the short-id API used across the package and helpful errors for unknown ids
     env = make("traffic_junction-hard", vision=1)
 
 Entry points are ``"module:function"`` strings, imported on first ``make``, so registering needs neither the
-env's module nor its optional dependencies (``mpe2``).
+env's module nor its optional dependencies (``mpe2``, ``jaxmarl``).
+
+SMAC: the paper's maps 3m, 2s3z, 5m_vs_6m and 3s5z_vs_3s6z are ``smax-<map>`` (JaxMARL's SMAX, extra ``smax``);
+its fifth map, 2c_vs_64zg, has no SMAX counterpart (SMAX has no colossi), so there is no id for it.
 """
 
 from __future__ import annotations
