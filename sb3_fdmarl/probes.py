@@ -49,7 +49,10 @@ class _RecordingTeam:
         action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         self.episode += episode_start
-        actions, messages = self.team.predict(observations, inbox, deterministic, episode_start, action_masks)
+        mask_argument = {"action_masks": action_masks} if action_masks else {}
+        actions, messages = self.team.predict(
+            observations, inbox, deterministic=deterministic, episode_start=episode_start, **mask_argument
+        )
         for sender, message in messages.items():
             target = np.atleast_1d(np.asarray(self.private_fn(sender, observations[sender]), dtype=np.float64))
             self.records.setdefault(sender, []).append((np.asarray(message, dtype=np.float64).ravel(), target, self.episode))

@@ -227,7 +227,7 @@ def test_non_finite_messages_are_rejected():
     policy.forward_with_messages = nan_speaking_forward
     with pytest.raises(ValueError, match=r"agent 'alpha' sent a non-finite message \(NaN or inf\) in env copies \[0\]"):
         team.learn(10)
-    with pytest.raises(ValueError, match="agent 'beta' sent a non-finite message"):
+    with pytest.raises(ValueError, match=r"the inbox message from 'beta' holds NaN or inf at indices \[0\]"):
         team.predict({"alpha": np.zeros(11, np.float32)}, inbox={"beta": np.array([np.nan, 0.0])})
 
 

@@ -223,7 +223,7 @@ def test_optimize_journal_storage(tmp_path: Path):
         (["--env", ENV_ID, "-params", "learning_rate:fast"], "learning_rate must be a number > 0.0 or a schedule"),
         (["--env", ENV_ID, "-params", "n_stepz:8"], "unknown key 'n_stepz' for fdmarl (did you mean 'n_steps'?)"),
         (["--env", ENV_ID, "-params", "n_steps"], "expects key:value pairs"),
-        (["--env", ENV_ID, "--env-kwargs", "sizee:8"], "unexpected keyword argument 'sizee'"),
+        (["--env", ENV_ID, "--env-kwargs", "sizee:8"], "unknown env keyword argument 'sizee'; allowed: ['distance_reward'"),
         (["--env", TJ_ID, "-params", "arrival_curriculum:{fraction: [0.6, 0.4]}"], "arrival_curriculum must be null or"),
         (["--env", TJ_ID, "-params", "arrival_curriculum:{fraction: [0, 1], timesteps: [0, 9]}"], "arrival_curriculum must"),
         (["--env", TJ_ID, "-params", "arrival_curriculum:{fractoin: [0, 1]}"], "arrival_curriculum must be null or"),
