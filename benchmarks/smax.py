@@ -119,12 +119,33 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def parse_budgets(values: list[str], scenarios: list[str]) -> dict[str, int]:
+    """``["N"]`` or ``["3m=N", ...]`` as ``{map: env steps}`` (a bare ``N`` sets every map not named)."""
+    default, named = None, {}
+    for value in values:
+        name, separator, number = value.rpartition("=")
+        if separator and name not in SCENARIOS:
+            raise SystemExit(f"--timesteps {value!r}: unknown map {name!r}; allowed: {list(SCENARIOS)}")
+        if not number.isdigit():
+            raise SystemExit(f"--timesteps {value!r}: expected an integer number of env steps")
+        if separator:
+            named[name] = int(number)
+        else:
+            default = int(number)
+    missing = [scenario for scenario in scenarios if scenario not in named and default is None]
+    if missing:
+        raise SystemExit(f"--timesteps gives no budget for {missing}")
+    return {scenario: named.get(scenario, default) for scenario in scenarios}  # type: ignore[misc]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--timesteps", type=int, default=2_000_000)
+    parser.add_argument(
+        "--timesteps", nargs="+", default=["2000000"], metavar="N|MAP=N", help="budget for every map, or per map as MAP=N"
+    )
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--speed-only", action="store_true")
@@ -159,9 +180,12 @@ def main() -> None:
         write()
     if args.speed_only:
         return
+    budgets = parse_budgets(args.timesteps, args.scenarios)
+    report["settings"]["timesteps"] = budgets
     jobs = [(s, m, seed) for seed in args.seeds for s in args.scenarios for m in args.methods]
+    jobs.sort(key=lambda job: -budgets[job[0]] * len(job[0]))  # long jobs first keeps the workers busy
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(train_and_evaluate, *job, args.timesteps, args.eval_episodes) for job in jobs]
+        futures = [pool.submit(train_and_evaluate, *job, budgets[job[0]], args.eval_episodes) for job in jobs]
         for future in as_completed(futures):
             run = future.result()
             report["runs"].append(run)
