@@ -134,6 +134,7 @@ class CommA2C(A2C):
         self.positive_listening_coef = float(positive_listening_coef)
         self.message_dropout = float(message_dropout)
         self.influence_warmup = float(influence_warmup)
+        self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim
         super().__init__(
@@ -206,7 +207,7 @@ class CommA2C(A2C):
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "influence_coef_schedule"]
+        return [*super()._excluded_save_params(), "influence_coef_schedule", "channel_diagnostics_due"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
@@ -387,13 +388,15 @@ class CommA2C(A2C):
         """Positive signalling and listening (their weighted loss; exactly 0 when off) and the channel diagnostics."""
         mask = data.active
         loss = th.zeros((), device=self.device)
-        with th.set_grad_enabled(self.positive_signalling_coef > 0):
-            message_distribution = self.policy.message_distribution(data.observations, actions).distribution
-            snr = message_snr(message_distribution.mean, message_distribution.stddev, mask)
-        terms["comm_snr"] = snr.mean().item()
+        if self.positive_signalling_coef > 0 or self.channel_diagnostics_due:
+            with th.set_grad_enabled(self.positive_signalling_coef > 0):
+                message_distribution = self.policy.message_distribution(data.observations, actions).distribution
+                snr = message_snr(message_distribution.mean, message_distribution.stddev, mask)
+            terms["comm_snr"] = snr.mean().item()
         if self.positive_signalling_coef > 0:
             loss = loss - self.positive_signalling_coef * channel_information(snr)
-        if self.policy.n_other_agents > 0 and isinstance(self.action_space, spaces.Discrete):
+        listening_needed = self.positive_listening_coef > 0 or self.channel_diagnostics_due
+        if listening_needed and self.policy.n_other_agents > 0 and isinstance(self.action_space, spaces.Discrete):
             with th.set_grad_enabled(self.positive_listening_coef > 0):
                 distance, heard = self.policy.listening(data.observations)
                 listening_mean = masked_mean(distance, mask * heard)

@@ -150,3 +150,18 @@ def test_comm_mean_gain_sets_the_message_spread_and_is_saved(tmp_path):
 def test_bad_aid_settings_are_rejected(option, value):
     with pytest.raises(ValueError, match=option):
         FDMARL("MlpCommPolicy", traffic_junction_env, agent_kwargs={option: value})
+
+
+@pytest.mark.parametrize("engine", ["loop", "stacked"])
+def test_channel_diagnostics_only_for_updates_whose_logs_are_dumped(engine):
+    team = make_team(traffic_junction_env, engine)
+    rollout = team.n_envs * team.n_steps
+    team.learn(2 * rollout, log_interval=1)  # every update is dumped: the second one's records wait for the next dump
+    assert all("train/listening" in agent.logger.name_to_value for agent in team.agents.values())
+    team.learn(2 * rollout, log_interval=2)  # the first update is dumped at the second rollout, the second never
+    for agent in team.agents.values():
+        assert {"train/comm_snr", "train/listening"}.isdisjoint(agent.logger.name_to_value)
+        assert "train/policy_loss" in agent.logger.name_to_value
+    with_aids = make_team(traffic_junction_env, engine, **AIDS)
+    with_aids.learn(2 * rollout, log_interval=2)  # the aids need them as losses: computed every update
+    assert all("train/listening" in agent.logger.name_to_value for agent in with_aids.agents.values())

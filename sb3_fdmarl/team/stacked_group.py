@@ -350,11 +350,12 @@ class StackedGroup:
             terms["comm_entropy_loss"] = -masked_mean(comm_entropy, mask)
             loss = loss + first.comm_coef * terms["comm_policy_loss"] + first.comm_ent_coef * terms["comm_entropy_loss"]
             loss = loss + first.comm_vf_coef * terms["comm_value_loss"]
-            snr = message_snr(message_mean, log_std.exp().expand_as(message_mean), mask)
-            terms["comm_snr"] = snr.mean(-1)
+            if first.positive_signalling_coef > 0 or first.channel_diagnostics_due:
+                snr = message_snr(message_mean, log_std.exp().expand_as(message_mean), mask)
+                terms["comm_snr"] = snr.mean(-1)
             if first.positive_signalling_coef > 0:
                 loss = loss - first.positive_signalling_coef * channel_information(snr)
-            if self.n_other_agents > 0:
+            if self.n_other_agents > 0 and (first.positive_listening_coef > 0 or first.channel_diagnostics_due):
                 zeroed = data["x"].clone()
                 zeroed[..., self._inbox_columns] = 0.0
                 with th.no_grad():

@@ -185,7 +185,7 @@ class FDMARL(TeamRollout):
         self,
         total_timesteps: int,
         callback: MaybeCallback = None,
-        log_interval: int = 1,
+        log_interval: int | None = 100,
         tb_log_name: str = "FDMARL",
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
@@ -194,7 +194,8 @@ class FDMARL(TeamRollout):
         Train every agent for ``total_timesteps`` env steps (summed over env copies, as in SB3).
 
         :param callback: team callback(s): SB3 ``BaseCallback`` objects whose ``model`` is this team
-        :param log_interval: dump every agent's logs every ``log_interval`` rollouts
+        :param log_interval: dump every agent's logs every ``log_interval`` rollouts (SB3 A2C's default 100;
+            ``None``: never); the channel diagnostics are computed only for the updates whose logs are dumped
         :param tb_log_name: TensorBoard run name; each agent logs to ``<tb_log_name>_<agent_id>``
         :param reset_num_timesteps: start counting from 0 (False continues a loaded or earlier run)
         :param progress_bar: show SB3's progress bar (tqdm + rich)
@@ -230,6 +231,9 @@ class FDMARL(TeamRollout):
                 agent._update_current_progress_remaining(agent.num_timesteps, total_timesteps)
                 if log_interval is not None and iteration % log_interval == 0:
                     agent.dump_logs(iteration)
+                # The channel diagnostics (message SNR, listening) cost extra passes: computed only for the update
+                # whose logs the next dump writes (the aids that use them as losses compute them every update).
+                agent.channel_diagnostics_due = log_interval is not None and (iteration + 1) % log_interval == 0
             self.engine.train()
 
         for agent_callback in agent_callbacks.values():
