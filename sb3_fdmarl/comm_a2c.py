@@ -1,10 +1,6 @@
 """CommA2C: SB3's A2C with a message head trained on its own communication reward."""
 
-import io
-import os
-import pathlib
-from collections.abc import Iterable
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -25,12 +21,10 @@ from sb3_fdmarl.policies import (
     check_agent_observation_space,
     check_comm_dim,
 )
-from sb3_fdmarl.safe_loading import safe_settings, untrusted_custom_objects
-
-SelfCommA2C = TypeVar("SelfCommA2C", bound="CommA2C")
+from sb3_fdmarl.safe_loading import SafeLoadingMixin
 
 
-class CommA2C(A2C):
+class CommA2C(SafeLoadingMixin, A2C):
     """
     A2C agent with a learned message channel (one agent of an FD-MARL team).
 
@@ -158,53 +152,6 @@ class CommA2C(A2C):
                 "positive_listening_coef needs a Discrete action space (a TV distance between categoricals), "
                 f"got {self.action_space}"
             )
-
-    def save(
-        self,
-        path: str | pathlib.Path | io.BufferedIOBase,
-        exclude: Iterable[str] | None = None,
-        include: Iterable[str] | None = None,
-    ) -> None:
-        """SB3's ``save``, plus a plain-JSON ``safe_settings`` entry that lets :meth:`load` skip every pickle."""
-        excluded = (set(self._excluded_save_params()) | set(exclude or ())) - set(include or ())
-        state_dicts, variables = self._get_torch_save_params()
-        excluded |= {name.split(".")[0] for name in (*state_dicts, *variables)}
-        attributes = {key: value for key, value in vars(self).items() if key not in excluded}
-        self.safe_settings = safe_settings(attributes, self.policy_aliases)
-        super().save(path, exclude, include)
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfCommA2C],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        trusted: bool = False,
-        **kwargs: Any,
-    ) -> SelfCommA2C:
-        """
-        Load an agent file. By default nothing in it is unpickled (see :mod:`sb3_fdmarl.safe_loading`).
-
-        Parameters are SB3's ``BaseAlgorithm.load``'s, plus:
-
-        :param trusted: ``True`` lets SB3 unpickle the file's ``:serialized:`` entries (custom policies, classes or
-            schedules outside the safe list, files of older versions); only for files whose origin you trust
-        :raises sb3_fdmarl.safe_loading.UnsafeFileError: (a ``ValueError``) when ``trusted=False`` and an entry
-            could only be restored by unpickling it; the message names the entry
-        """
-        if not trusted:
-            if isinstance(path, io.BufferedIOBase):
-                path = io.BytesIO(path.read())
-                replacements = untrusted_custom_objects(path, cls.policy_aliases)
-                path.seek(0)
-            else:
-                path = str(path) if os.path.exists(path) or str(path).endswith(".zip") else f"{path}.zip"
-                replacements = untrusted_custom_objects(path, cls.policy_aliases)
-            custom_objects = {**replacements, **(custom_objects or {})}
-        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "influence_coef_schedule", "channel_diagnostics_due"]

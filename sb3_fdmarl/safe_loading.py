@@ -11,15 +11,19 @@ from ``safe_settings`` or reset (training-state caches), so ``cloudpickle.loads`
 cannot be rebuilt that way is refused with an error naming it.
 """
 
+import io
 import json
+import os
+import pathlib
 import zipfile
-from collections.abc import Callable
-from typing import IO, Any
+from collections.abc import Callable, Iterable
+from typing import IO, Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 from torch import nn
 
@@ -250,3 +254,63 @@ def _replacement(key: str, attributes: dict[str, Any], policy_aliases: dict[str,
             )
         return policy_aliases[alias]
     return decode_value(attributes[key], f"entry {key!r}")
+
+
+SelfAlgorithm = TypeVar("SelfAlgorithm", bound="SafeLoadingMixin")
+
+
+class SafeLoadingMixin:
+    """
+    ``save`` and ``load`` of an SB3 algorithm (mixed in before it, e.g. ``class CommA2C(SafeLoadingMixin, A2C)``):
+    ``save`` also writes ``safe_settings``; ``load`` defaults to ``trusted=False``, unpickling nothing.
+    """
+
+    policy_aliases: ClassVar[dict[str, type]]
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, plus a plain-JSON ``safe_settings`` entry that lets :meth:`load` skip every pickle."""
+        algorithm: Any = self
+        excluded = (set(algorithm._excluded_save_params()) | set(exclude or ())) - set(include or ())
+        state_dicts, variables = algorithm._get_torch_save_params()
+        excluded |= {name.split(".")[0] for name in (*state_dicts, *variables)}
+        attributes = {key: value for key, value in vars(self).items() if key not in excluded}
+        self.safe_settings = safe_settings(attributes, self.policy_aliases)
+        super().save(path, exclude, include)  # type: ignore[misc]
+
+    @classmethod
+    def load(
+        cls: type[SelfAlgorithm],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        trusted: bool = False,
+        **kwargs: Any,
+    ) -> SelfAlgorithm:
+        """
+        Load an agent file. By default nothing in it is unpickled (see :mod:`sb3_fdmarl.safe_loading`).
+
+        Parameters are SB3's ``BaseAlgorithm.load``'s, plus:
+
+        :param trusted: ``True`` lets SB3 unpickle the file's ``:serialized:`` entries (custom policies, classes or
+            schedules outside the safe list, files of older versions); only for files whose origin you trust
+        :raises sb3_fdmarl.safe_loading.UnsafeFileError: (a ``ValueError``) when ``trusted=False`` and an entry
+            could only be restored by unpickling it; the message names the entry
+        """
+        if not trusted:
+            if isinstance(path, io.BufferedIOBase):
+                path = io.BytesIO(path.read())
+                replacements = untrusted_custom_objects(path, cls.policy_aliases)
+                path.seek(0)
+            else:
+                path = str(path) if os.path.exists(path) or str(path).endswith(".zip") else f"{path}.zip"
+                replacements = untrusted_custom_objects(path, cls.policy_aliases)
+            custom_objects = {**replacements, **(custom_objects or {})}
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)  # type: ignore[misc]
