@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 import uuid
+import warnings
 from pathlib import Path
 
 import optuna
@@ -89,7 +90,9 @@ def test_a_killed_worker_loses_no_trial(tmp_path, postgres_url):
     assert killed.state == TrialState.FAIL  # failed by the survivor once its heartbeat went stale
     survivor_trials = [t for t in trials.values() if t.user_attrs.get("worker") != killed.user_attrs["worker"]]
     assert len(survivor_trials) == TRIALS_PER_WORKER and all(t.state == TrialState.COMPLETE for t in survivor_trials)
-    retries = [t for t in survivor_trials if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == killed.number]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        retries = [t for t in survivor_trials if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == killed.number]
     assert len(retries) == 1 and retries[0].params == killed.params  # run again with the same parameters
     assert not [t for t in trials.values() if t.state in (TrialState.RUNNING, TrialState.WAITING)]
 
