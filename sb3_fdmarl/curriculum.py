@@ -34,25 +34,15 @@ class ArrivalCurriculumCallback(BaseCallback):
     follow, so the rate may change inside an episode. The span is given either as fractions of the
     ``total_timesteps`` of ``learn`` or as absolute timesteps.
 
-    Parameters
-    ----------
-    curriculum_fraction : tuple of float, default (0.0, 1.0)
-        ``(f0, f1)`` with ``0 <= f0 <= f1 <= 1``: the span is ``[f0, f1] * total_timesteps``. Ignored when
-        ``curriculum_timesteps`` is given.
-    curriculum_timesteps : tuple of int, optional
-        ``(s0, s1)`` with ``0 <= s0 <= s1``: the span in team timesteps, independent of ``total_timesteps``.
-    verbose : int, default 0
-        Verbosity; 1 prints the span at the start of training.
-
-    Raises
-    ------
-    ValueError
-        If a span is malformed; at the start of training, if the model is not a team (no ``envs`` list), or an
-        env has no ``set_training_progress`` or drives its own curriculum (Traffic Junction built with
+    :param curriculum_fraction: ``(f0, f1)`` with ``0 <= f0 <= f1 <= 1``: the span is ``[f0, f1] *
+        total_timesteps``. Ignored when ``curriculum_timesteps`` is given.
+    :param curriculum_timesteps: ``(s0, s1)`` with ``0 <= s0 <= s1``: the span in team timesteps, independent of
+        ``total_timesteps``.
+    :param verbose: Verbosity; 1 prints the span at the start of training.
+    :raises ValueError: If a span is malformed; at the start of training, if the model is not a team (no ``envs``
+        list), or an env has no ``set_training_progress`` or drives its own curriculum (Traffic Junction built with
         ``curriculum_steps``).
 
-    Notes
-    -----
     The callback records ``curriculum/progress`` in the team's logger. With ``learn(...,
     reset_num_timesteps=False)`` fractions refer to the grand total, as SB3's own progress does.
     """

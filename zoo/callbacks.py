@@ -26,24 +26,15 @@ class TeamEvalCallback(BaseCallback):
     team returns and lengths, ``agents`` and ``agent_results`` (n_evals, n_agents, n_episodes), and, where the
     env reports them, ``successes`` and ``trajectory_differences`` (NaN for unsuccessful episodes).
 
-    Parameters
-    ----------
-    env_fn
-        Builds the evaluation env.
-    n_eval_episodes
-        Episodes per evaluation.
-    eval_freq
-        Env steps (summed over env copies, as ``team.num_timesteps``) between evaluations; <= 0 disables them.
-    log_path
-        Folder of ``evaluations.npz`` (``None``: not saved).
-    best_model_save_path
-        Folder the best team is saved to (``None``: not saved).
-    deterministic
-        Use the modes of the action and message distributions.
-    eval_seed
-        Seed of the first evaluation episode.
-    verbose
-        1 prints one line per evaluation.
+    :param env_fn: Builds the evaluation env.
+    :param n_eval_episodes: Episodes per evaluation.
+    :param eval_freq: Env steps (summed over env copies, as ``team.num_timesteps``) between evaluations; <= 0
+        disables them.
+    :param log_path: Folder of ``evaluations.npz`` (``None``: not saved).
+    :param best_model_save_path: Folder the best team is saved to (``None``: not saved).
+    :param deterministic: Use the modes of the action and message distributions.
+    :param eval_seed: Seed of the first evaluation episode.
+    :param verbose: 1 prints one line per evaluation.
     """
 
     model: FDMARL  # type: ignore[assignment]
@@ -154,12 +145,8 @@ class TrialEvalCallback(TeamEvalCallback):
     """
     :class:`TeamEvalCallback` that reports each mean team return to an Optuna trial and stops a pruned trial.
 
-    Parameters
-    ----------
-    trial
-        The running trial.
-    kwargs
-        Forwarded to :class:`TeamEvalCallback`.
+    :param trial: The running trial.
+    :param kwargs: Forwarded to :class:`TeamEvalCallback`.
     """
 
     def __init__(self, trial: optuna.Trial, env_fn: EnvFn, **kwargs):
@@ -181,14 +168,9 @@ class TeamCheckpointCallback(BaseCallback):
 
     A checkpoint is written to a temporary folder and renamed, so a killed run never leaves a partial one.
 
-    Parameters
-    ----------
-    save_freq
-        Env steps (as ``team.num_timesteps``) between checkpoints.
-    save_path
-        Folder of the checkpoints.
-    verbose
-        1 prints the path of every checkpoint.
+    :param save_freq: Env steps (as ``team.num_timesteps``) between checkpoints.
+    :param save_path: Folder of the checkpoints.
+    :param verbose: 1 prints the path of every checkpoint.
     """
 
     model: FDMARL  # type: ignore[assignment]

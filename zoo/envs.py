@@ -15,19 +15,11 @@ def make_env_fn(env_id: str, env_kwargs: dict[str, Any] | None = None, **extra_k
     """
     A factory of ``env_id`` environments, after building one to check the id and the kwargs.
 
-    Parameters
-    ----------
-    env_id
-        A registered id (``grid_meet-8x8``, ``traffic_junction-easy``, ...).
-    env_kwargs
-        Keyword arguments of the env (``--env-kwargs`` / YAML ``env_kwargs``).
-    extra_kwargs
-        More keyword arguments, e.g. ``render_mode="rgb_array"``.
-
-    Raises
-    ------
-    ZooError
-        For an unknown id (the message names the closest ids), bad kwargs or a missing optional package.
+    :param env_id: A registered id (``grid_meet-8x8``, ``traffic_junction-easy``, ...).
+    :param env_kwargs: Keyword arguments of the env (``--env-kwargs`` / YAML ``env_kwargs``).
+    :param extra_kwargs: More keyword arguments, e.g. ``render_mode="rgb_array"``.
+    :raises ZooError: For an unknown id (the message names the closest ids), bad kwargs or a missing optional
+        package.
     """
     kwargs = {**(env_kwargs or {}), **extra_kwargs}
     try:

@@ -108,16 +108,10 @@ class ExperimentManager:
     """
     Build, train, save or tune a team from the arguments of ``python -m zoo.train``.
 
-    Parameters
-    ----------
-    args
-        Parsed arguments (see :func:`zoo.train.parse_args`).
-    command
-        The command line, appended to ``command.txt``.
-    hyperparams
-        Use this entry instead of reading the YAML file (a resumed run uses its own ``config.yml``).
-    save_path
-        Continue in this run folder instead of creating ``<env>_<N+1>``.
+    :param args: Parsed arguments (see :func:`zoo.train.parse_args`).
+    :param command: The command line, appended to ``command.txt``.
+    :param hyperparams: Use this entry instead of reading the YAML file (a resumed run uses its own ``config.yml``).
+    :param save_path: Continue in this run folder instead of creating ``<env>_<N+1>``.
     """
 
     def __init__(

@@ -180,19 +180,10 @@ def validate(hyperparams: dict[str, Any], algo: str, source: str) -> None:
     """
     Check every key and value of one entry.
 
-    Parameters
-    ----------
-    hyperparams
-        The entry (raw YAML values).
-    algo
-        One of :data:`ALGOS`.
-    source
-        Where the entry comes from, for the error message (``"hyperparams/fdmarl.yml [grid_meet-8x8]"``).
-
-    Raises
-    ------
-    ZooError
-        On an unknown key (naming the allowed ones) or a bad value.
+    :param hyperparams: The entry (raw YAML values).
+    :param algo: One of :data:`ALGOS`.
+    :param source: Where the entry comes from, for the error message (``"hyperparams/fdmarl.yml [grid_meet-8x8]"``).
+    :raises ZooError: On an unknown key (naming the allowed ones) or a bad value.
     """
     allowed = allowed_keys(algo)
     for key, value in hyperparams.items():
@@ -216,21 +207,12 @@ def load_hyperparams(
     """
     The validated hyperparameters of ``algo`` on ``env_id``: the env's YAML entry (or ``default``) plus ``overrides``.
 
-    Parameters
-    ----------
-    algo
-        One of :data:`ALGOS`.
-    env_id
-        Env id, the key looked up in the YAML file.
-    conf_file
-        YAML file to read instead of ``hyperparams/<algo>.yml``.
-    overrides
-        ``-params`` values; they replace the entry's (a ``policy_kwargs`` or ``env_kwargs`` override is merged key by key).
-
-    Returns
-    -------
-    dict
-        Raw values, sorted by key.
+    :param algo: One of :data:`ALGOS`.
+    :param env_id: Env id, the key looked up in the YAML file.
+    :param conf_file: YAML file to read instead of ``hyperparams/<algo>.yml``.
+    :param overrides: ``-params`` values; they replace the entry's (a ``policy_kwargs`` or ``env_kwargs`` override
+        is merged key by key).
+    :return: Raw values, sorted by key.
     """
     path = conf_file or hyperparams_file(algo)
     try:

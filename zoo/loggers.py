@@ -16,12 +16,8 @@ class ResumableCSVOutputFormat(CSVOutputFormat):
     SB3's CSV writer that continues an existing file: rows logged after ``keep_until`` timesteps are dropped
     (they belong to the part of a killed run that its last checkpoint does not contain) and new rows are appended.
 
-    Parameters
-    ----------
-    filename
-        The CSV file.
-    keep_until
-        Keep the rows whose ``time/total_timesteps`` is at most this; ``None`` starts a new file.
+    :param filename: The CSV file.
+    :param keep_until: Keep the rows whose ``time/total_timesteps`` is at most this; ``None`` starts a new file.
     """
 
     def __init__(self, filename: str, keep_until: int | None = None):
@@ -51,21 +47,11 @@ def run_logger(
     """
     A logger writing ``<folder>/progress.csv``, optionally TensorBoard events and the console.
 
-    Parameters
-    ----------
-    folder
-        Folder of ``progress.csv``.
-    tensorboard_folder
-        Folder of the TensorBoard event files (``None``: no TensorBoard).
-    stdout
-        Also print the logged values.
-    keep_until
-        When resuming: keep the CSV rows up to this many timesteps and append after them.
-
-    Raises
-    ------
-    ZooError
-        When TensorBoard output is asked for but the ``tensorboard`` package is missing.
+    :param folder: Folder of ``progress.csv``.
+    :param tensorboard_folder: Folder of the TensorBoard event files (``None``: no TensorBoard).
+    :param stdout: Also print the logged values.
+    :param keep_until: When resuming: keep the CSV rows up to this many timesteps and append after them.
+    :raises ZooError: When TensorBoard output is asked for but the ``tensorboard`` package is missing.
     """
     os.makedirs(folder, exist_ok=True)
     formats: list[KVWriter] = [ResumableCSVOutputFormat(os.path.join(folder, "progress.csv"), keep_until)]

@@ -28,12 +28,9 @@ def find_runs(log_folders: list[str] | str, algo: str | None = None, env_id: str
     """
     Every run under the log folders (optionally of one algo and env), found through their ``<env>/args.yml``.
 
-    Parameters
-    ----------
-    log_folders
-        One or more ``-f`` folders of ``zoo.train``.
-    algo, env_id
-        Keep only runs of this algo / env id.
+    :param log_folders: One or more ``-f`` folders of ``zoo.train``.
+    :param algo: Keep only runs of this algo.
+    :param env_id: Keep only runs of this env id.
     """
     runs = []
     for log_folder in [log_folders] if isinstance(log_folders, str) else log_folders:
@@ -84,10 +81,7 @@ def mean_std_over_seeds(frames: list[pd.DataFrame], column: str, n_points: int =
     Mean and standard deviation of ``column`` over runs, each run linearly interpolated on a common grid of
     ``timesteps`` (the range all runs cover).
 
-    Returns
-    -------
-    pandas.DataFrame
-        Columns ``timesteps``, ``mean``, ``std``, ``n`` (number of runs).
+    :return: Columns ``timesteps``, ``mean``, ``std``, ``n`` (number of runs).
     """
     curves = [frame[[TIMESTEPS, column]].dropna() for frame in frames]
     curves = [curve for curve in curves if len(curve)]

@@ -36,19 +36,10 @@ _ids: dict[str, str] = {}  # our id -> id in pettingzoo.parallel_registry
 def register(env_id: str, entry_point: str | Callable[..., ParallelEnv], **default_kwargs: Any) -> None:
     """Register a parallel environment under ``env_id``.
 
-    Parameters
-    ----------
-    env_id : str
-        The new id, e.g. ``"traffic_junction-easy"``.
-    entry_point : str or callable
-        ``"module:function"`` (imported lazily) or a callable returning a ``ParallelEnv``.
-    **default_kwargs
-        Keyword arguments passed to the entry point; ``make`` may override them.
-
-    Raises
-    ------
-    ValueError
-        If ``env_id`` is already registered or ``entry_point`` is a malformed string.
+    :param env_id: The new id, e.g. ``"traffic_junction-easy"``.
+    :param entry_point: ``"module:function"`` (imported lazily) or a callable returning a ``ParallelEnv``.
+    :param default_kwargs: Keyword arguments passed to the entry point; ``make`` may override them.
+    :raises ValueError: If ``env_id`` is already registered or ``entry_point`` is a malformed string.
     """
     if env_id in _ids:
         raise ValueError(f"Environment id {env_id!r} is already registered.")
@@ -62,25 +53,13 @@ def register(env_id: str, entry_point: str | Callable[..., ParallelEnv], **defau
 def make(env_id: str, **kwargs: Any) -> ParallelEnv:
     """Create the parallel environment registered under ``env_id``.
 
-    Parameters
-    ----------
-    env_id : str
-        A registered id (see :func:`registered_ids`).
-    **kwargs
-        Overrides of the registered keyword arguments.
-
-    Returns
-    -------
-    ParallelEnv
-        A new environment instance.
-
-    Raises
-    ------
-    ValueError
-        If ``env_id`` is not registered (the message suggests the closest ids), or a keyword argument is unknown
-        to the env or of the wrong type (checked against the entry point's signature and type hints).
-    ImportError
-        If the environment's package (e.g. ``mpe2``) is not installed.
+    :param env_id: A registered id (see :func:`registered_ids`).
+    :param kwargs: Overrides of the registered keyword arguments.
+    :return: A new environment instance.
+    :raises ValueError: If ``env_id`` is not registered (the message suggests the closest ids), or a keyword
+        argument is unknown to the env or of the wrong type (checked against the entry point's signature and type
+        hints).
+    :raises ImportError: If the environment's package (e.g. ``mpe2``) is not installed.
     """
     if env_id not in _ids:
         close = difflib.get_close_matches(env_id, _ids, n=3)

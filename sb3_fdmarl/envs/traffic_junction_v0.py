@@ -174,17 +174,9 @@ def _trace_route(
 def build_routes(layout: Layout) -> tuple[list[np.ndarray], list[int]]:
     """Generate the routes of a layout by rule.
 
-    Parameters
-    ----------
-    layout : Layout
-        The difficulty level.
-
-    Returns
-    -------
-    routes : list of np.ndarray
-        One ``(length, 2)`` int array of (row, col) cells per route, grouped by entry.
-    route_entry : list of int
-        Index of the entry point of each route.
+    :param layout: The difficulty level.
+    :return: ``routes``: One ``(length, 2)`` int array of (row, col) cells per route, grouped by entry;
+        ``route_entry``: Index of the entry point of each route.
     """
     junction = np.zeros((layout.size, layout.size), dtype=bool)
     for top, left, side in layout.junction_blocks:
@@ -335,20 +327,14 @@ class TrafficJunctionEnv(ParallelEnv):
     def set_arrival_rate(self, p: float) -> None:
         """Set the arrival probability per entry and step.
 
-        Parameters
-        ----------
-        p : float
-            New probability, in [0, 1].
+        :param p: New probability, in [0, 1].
         """
         self.arrival_rate = _validate_rate(p, "p")
 
     def set_training_progress(self, fraction: float) -> None:
         """Move the arrival rate along the curriculum: ``start + (end - start) * clip(fraction, 0, 1)``.
 
-        Parameters
-        ----------
-        fraction : float
-            Share of training done (0 at the start, 1 at the end).
+        :param fraction: Share of training done (0 at the start, 1 at the end).
         """
         self.arrival_rate = self.p_start + (self.p_end - self.p_start) * float(np.clip(fraction, 0.0, 1.0))
 
