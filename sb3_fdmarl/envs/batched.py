@@ -124,15 +124,19 @@ class ParallelEnvCopies(BatchedParallelEnv):
         self._obs_shape = {a: tuple(self.observation_space(a).shape or ()) for a in self.possible_agents}
         self._obs_dtype = {a: self.observation_space(a).dtype for a in self.possible_agents}
         self._masks: dict[str, np.ndarray] | None = None
+        self._masks_detected = False
 
     def _record_masks(self, index: int, infos: dict, present: np.ndarray) -> None:
         """Keep copy ``index``'s ``infos[agent]["action_mask"]`` (all ones where absent or not reported)."""
-        if self._masks is None:
+        if not self._masks_detected:  # masks are an env property: looked for in the first reset's infos only
+            self._masks_detected = True
             masked = [a for a in self.possible_agents if "action_mask" in infos.get(a, {})]
             if not masked:
                 return
             n_actions = {a: int(self.action_space(a).n) for a in masked}  # type: ignore[attr-defined]
             self._masks = {a: np.ones((self.n_envs, n_actions[a]), dtype=bool) for a in masked}
+        if self._masks is None:
+            return
         for slot, agent_id in enumerate(self.possible_agents):
             if agent_id in self._masks:
                 mask = infos.get(agent_id, {}).get("action_mask")
