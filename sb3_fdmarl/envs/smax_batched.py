@@ -4,12 +4,11 @@ step for every copy (auto-reset inside it), converted to NumPy once per step."""
 from collections.abc import Sequence
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedReset, BatchedStep
-from sb3_fdmarl.envs.smax_v0 import SmaxEnv
+from sb3_fdmarl.envs.smax_v0 import SmaxEnv, prng_key
 
 
 class SmaxBatched(BatchedParallelEnv):
@@ -34,11 +33,7 @@ class SmaxBatched(BatchedParallelEnv):
         self._states: Any = None
 
     def reset(self, seed: int | None = None) -> BatchedReset:
-        seeds = [
-            int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else seed + index
-            for index in range(self.n_envs)
-        ]
-        keys = jnp.stack([jax.random.PRNGKey(copy_seed) for copy_seed in seeds])
+        keys = jnp.stack([prng_key(None if seed is None else seed + index) for index in range(self.n_envs)])
         self._keys, self._states, observations, masks, alive = self.core.batch_reset(keys)
         observations, masks, alive = (np.asarray(array) for array in (observations, masks, alive))
         return BatchedReset(self._per_agent(observations), alive.T.copy(), self._per_agent(masks.astype(bool)))

@@ -90,6 +90,11 @@ class SmaxCore:
         return (next_key, next_state, next_obs, next_masks, next_alive, observations, alive, rewards, decided, timed_out, won)
 
 
+def prng_key(seed: int | None) -> Any:
+    """The PRNG key an episode stream starts from: ``PRNGKey(seed)``, from fresh OS entropy when ``seed`` is None."""
+    return jax.random.PRNGKey(int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed))
+
+
 _cores: dict[str, SmaxCore] = {}
 
 
@@ -147,8 +152,7 @@ class SmaxEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         if seed is not None or self._key is None:
-            seed = int(np.random.SeedSequence(seed).generate_state(1)[0]) if seed is None else int(seed)
-            self._key = jax.random.PRNGKey(seed)
+            self._key = prng_key(seed)
         self._key, self._state, observations, masks, alive = self.core.reset(self._key)
         self.agents = list(self.possible_agents)
         return self._outputs(observations, masks, alive)
