@@ -15,6 +15,7 @@ start_postgres() {
         id postgres >/dev/null 2>&1 || useradd --system --no-create-home postgres
         run_as=(runuser -u postgres --)
     fi
+    pushd / >/dev/null  # the postgres user may not enter the caller's folder
     PG_ROOT=$(mktemp -d /tmp/sb3_fdmarl_pg.XXXXXX)
     [ "$(id -u)" = 0 ] && chown postgres "$PG_ROOT"
     "${run_as[@]}" "$bin_dir/initdb" -D "$PG_ROOT/data" -A trust -U postgres --no-sync >/dev/null
@@ -23,13 +24,14 @@ start_postgres() {
     "${run_as[@]}" "$bin_dir/createdb" -h "$PG_ROOT" -p 5439 -U postgres optuna_ci
     PG_BIN_DIR=$bin_dir
     PG_RUN_AS=("${run_as[@]}")
+    popd >/dev/null
     export SB3_FDMARL_TEST_POSTGRES_URL="postgresql+psycopg2://postgres@/optuna_ci?host=$PG_ROOT&port=5439"
     echo "PostgreSQL $("$bin_dir/postgres" --version | awk '{print $3}') running for the tests: $SB3_FDMARL_TEST_POSTGRES_URL"
 }
 
 stop_postgres() {
     if [ -n "${PG_ROOT:-}" ] && [ -d "$PG_ROOT/data" ]; then
-        "${PG_RUN_AS[@]}" "$PG_BIN_DIR/pg_ctl" -D "$PG_ROOT/data" -m immediate stop >/dev/null || true
+        (cd / && "${PG_RUN_AS[@]}" "$PG_BIN_DIR/pg_ctl" -D "$PG_ROOT/data" -m immediate stop >/dev/null) || true
         rm -rf "$PG_ROOT"
     fi
 }
