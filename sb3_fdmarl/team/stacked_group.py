@@ -6,7 +6,8 @@ rollout decision of every agent, one the values, one the counterfactual influenc
 message losses and one the MOC losses. What stays per agent: the parameters themselves (in the agent's own
 policy, so ``team.agents[id]`` always holds its current weights), its optimizers and their state, its
 gradient-norm clip (over its own parameters only), its learning-rate and influence-coefficient schedules,
-its buffer and its logger.
+its buffer and its logger. The clips and optimizer steps themselves run as a few multi-tensor calls for the
+whole group (:mod:`~sb3_fdmarl.team.group_optim`), with each agent's state kept in its own optimizer.
 """
 
 import math
@@ -25,6 +26,7 @@ from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
 from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy
+from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_influence import group_influence
 from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
@@ -147,6 +149,11 @@ class StackedGroup:
             name: StackedSequential([_stackable_modules(policy)[name] for policy in policies])
             for name in _stackable_modules(first.policy)
         }
+        self._policy_parameters = [policy.policy_parameters() for policy in policies]
+        self._policy_optimizers = GroupOptimizerStep([policy.optimizer for policy in policies])
+        self._moc_optimizers = (
+            GroupOptimizerStep([policy.moc_optimizer for policy in policies]) if self.has_moc else None  # type: ignore[misc]
+        )
         self._rollout_weights: dict[str, StackedWeights] = {}
         self._rollout_log_std: th.Tensor | None = None
 
@@ -266,28 +273,23 @@ class StackedGroup:
             for parameter in self.nets["moc"].parameters():
                 parameter.grad = None
             total.backward()
-            for bucket in buckets:
-                for k in bucket.members.tolist():
-                    optimizer = self.agents[k].policy.moc_optimizer
-                    assert optimizer is not None
-                    optimizer.step()
-        marginal = [
-            None if batch is None else marginal_gaussian_nll(batch.targets, batch.target_mask).item() for batch in batches
-        ]
+            assert self._moc_optimizers is not None
+            self._moc_optimizers.step([k for bucket in buckets for k in bucket.members.tolist()])
+        marginal = marginal_gaussian_nll(fields[2], fields[3], batch_dims=1).tolist()
         return [
-            None if loss is None or base is None else MocStats(loss, base) for loss, base in zip(losses, marginal, strict=True)
+            None if loss is None or batch is None else MocStats(loss, base)
+            for loss, base, batch in zip(losses, marginal, batches, strict=True)
         ]
 
     def _train_policies(self) -> list[dict[str, float]]:
         losses, terms, active_steps = self.policy_losses()
-        for agent in self.agents:
-            agent.policy.optimizer.zero_grad()
+        for parameter in (p for parameters in self._policy_parameters for p in parameters):
+            parameter.grad = None  # optimizer.zero_grad() of every agent
         if losses.requires_grad:  # False when no agent acted in this rollout
             losses.sum().backward()
-        for agent, n_active in zip(self.agents, active_steps.tolist(), strict=True):
-            if n_active > 0:
-                th.nn.utils.clip_grad_norm_(agent.policy.policy_parameters(), agent.max_grad_norm)
-                agent.policy.optimizer.step()
+        acted = [k for k, n_active in enumerate(active_steps.tolist()) if n_active > 0]
+        clip_grad_norms_([self._policy_parameters[k] for k in acted], [self.agents[k].max_grad_norm for k in acted])
+        self._policy_optimizers.step(acted)
         table = th.stack([term.detach() for term in terms.values()], dim=1).tolist()
         return [dict(zip(terms, row, strict=True)) for row in table]
 
