@@ -103,10 +103,26 @@ def _assert_same(expected, got, field):
         np.testing.assert_array_equal(expected, got, err_msg=field)
 
 
-def test_masked_agents_run_on_the_loop_engine(team):
+def test_masked_agents_are_stacked(team):
+    # Stacked vs loop on masked agents (decisions, log-probs, three updates): tests/test_stacked_engine.py.
     assert team.masked_actions == dict.fromkeys(team.possible_agents, 8)
-    assert team.engine.stacked_agents == []
+    assert sorted(team.engine.stacked_agents) == sorted(team.possible_agents)
     assert all(agent.policy.has_action_mask for agent in team.agents.values())
+
+
+def test_stacked_sampling_respects_random_masks(team):
+    (_, group), n = team.engine.groups[0], 4096
+    rng = np.random.default_rng(1)
+    masks = rng.random((group.n_agents, n, 8)) < 0.3
+    masks[np.arange(group.n_agents)[:, None], np.arange(n), rng.integers(0, 8, (group.n_agents, n))] = True
+    masks[:, :64] = False
+    masks[:, :64, 7] = True  # only the last action: the inverse-CDF draw's edge
+    x = th.as_tensor(rng.uniform(-1, 1, (group.n_agents, n, 79)).astype(np.float32))
+    team.engine.start_rollout()
+    for deterministic in (False, True):
+        actions = group.decide(x, deterministic, th.as_tensor(masks)).actions.numpy()
+        assert np.take_along_axis(masks, actions[..., None], -1).all()
+        assert (actions[:, :64] == 7).all()
 
 
 def test_rollouts_take_only_available_actions_and_skip_dead_allies(team):

@@ -28,7 +28,23 @@ def speaker_listener_env():
     return simple_speaker_listener_v4.parallel_env(continuous_actions=False, max_cycles=25)
 
 
-ENVS = [traffic_junction_env, speaker_listener_env]
+def smax_env():
+    from sb3_fdmarl.envs import make
+
+    return make("smax-3m")  # agents with action masks
+
+
+try:
+    import jaxmarl  # noqa: F401
+
+    HAVE_JAXMARL = True
+except ImportError:
+    HAVE_JAXMARL = False
+ENVS = [
+    traffic_junction_env,
+    speaker_listener_env,
+    pytest.param(smax_env, marks=pytest.mark.skipif(not HAVE_JAXMARL, reason="needs the smax extra (jaxmarl)")),
+]
 
 
 def make_team(env_fn, engine, **overrides):
@@ -72,7 +88,11 @@ def test_groups_follow_architectures(env_fn):
     assert isinstance(team.engine, StackedEngine)
     assert sorted(team.engine.stacked_agents) == sorted(team.possible_agents)
     sizes = sorted(len(ids) for ids, _ in team.engine.groups)
-    assert sizes == ([5] if env_fn is traffic_junction_env else [1, 1])  # speaker and listener differ in spaces
+    expected = {traffic_junction_env: [5], speaker_listener_env: [1, 1], smax_env: [3]}  # speaker, listener differ
+    assert sizes == expected[env_fn]
+    if env_fn is smax_env:
+        assert all(group.has_action_mask for _, group in team.engine.groups)
+        return  # windowed LSTM policies with action masks are refused
     lstm = FDMARL("LstmCommPolicy", env_fn, engine="stacked", **SETTINGS)
     assert lstm.engine.groups == [] and sorted(lstm.engine.loop.agents) == sorted(lstm.possible_agents)
 

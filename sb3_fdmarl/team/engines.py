@@ -123,7 +123,8 @@ class StackedEngine:
     def decide(self, inputs: Mapping[str, AgentInputs], deterministic: bool = False) -> dict[str, AgentDecision]:
         decisions = self.loop.decide(inputs, deterministic)
         for ids, group in self.groups:
-            decision = group.decide(group.features([inputs[agent_id] for agent_id in ids]), deterministic)
+            group_inputs = [inputs[agent_id] for agent_id in ids]
+            decision = group.decide(group.features(group_inputs), deterministic, group.action_masks(group_inputs))
             actions, values, log_probs = (tensor.numpy() for tensor in decision[:3])
             messages, comm_values, comm_log_probs = (_numpy(tensor, flat=False) for tensor in decision[3:])
             sent = None if decision.messages is None else th.tanh(decision.messages).numpy()

@@ -25,13 +25,15 @@ from sb3_fdmarl.comm_batches import MocStats, flatten_steps
 from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, masked_mean, message_snr
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
-from sb3_fdmarl.policies import INBOX_KEY, CommActorCriticPolicy
+from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, CommActorCriticPolicy
 from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_influence import group_influence
 from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
 
 GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
+MASKED_LOGIT = -1e8
+"""Logit of an unavailable action, as sb3-contrib's ``MaskableCategorical`` sets it."""
 TRAINING_SETTINGS = (
     "gamma",
     "gae_lambda",
@@ -91,13 +93,11 @@ def stack_key(agent: CommA2C) -> tuple | None:
     """
     What agents must share to be stacked, or ``None`` when this agent runs on the loop engine.
 
-    Stacked now: ``MlpCommPolicy`` (window 1) over flat ``Box`` inputs with a ``Discrete`` action space.
-    ``LstmCommPolicy``, CNN extractors, action masks and other action spaces use the loop engine.
+    Stacked now: ``MlpCommPolicy`` (window 1) over flat ``Box`` inputs with a ``Discrete`` action space, with or
+    without action masks. ``LstmCommPolicy``, CNN extractors and other action spaces use the loop engine.
     """
     policy = agent.policy
     if type(policy) is not CommActorCriticPolicy or policy.window != 1 or not isinstance(agent.action_space, spaces.Discrete):
-        return None
-    if policy.has_action_mask:
         return None
     extractors = [policy.pi_features_extractor, policy.vf_features_extractor]
     if not all(_flattening_extractor(extractor) for extractor in extractors):
@@ -135,7 +135,9 @@ class StackedGroup:
         first = agents[0]
         self.n_agents = len(agents)
         assert isinstance(first.observation_space, spaces.Dict)
-        self.obs_keys = list(first.observation_space.spaces)  # the order CombinedExtractor concatenates them in
+        self.has_action_mask = first.policy.has_action_mask
+        # The order CombinedExtractor concatenates the inputs in; the action mask is not a feature.
+        self.obs_keys = [key for key in first.observation_space.spaces if key != ACTION_MASK_KEY]
         widths = [get_flattened_obs_dim(first.observation_space.spaces[key]) for key in self.obs_keys]
         offsets = dict(zip(self.obs_keys, np.cumsum([0, *widths]).tolist(), strict=False))
         inbox_width = widths[self.obs_keys.index(INBOX_KEY)] if INBOX_KEY in self.obs_keys else 0
@@ -179,6 +181,22 @@ class StackedGroup:
             parts.append(th.stack([value.reshape(len(value), -1) for value in values]).float())
         return th.cat(parts, dim=-1)
 
+    def action_masks(self, inputs: list[Any]) -> th.Tensor | None:
+        """``(N, batch, n_actions)`` bool, True where an action is available; ``None`` for agents without masks."""
+        if not self.has_action_mask:
+            return None
+        masks = [th.as_tensor(agent_inputs[ACTION_MASK_KEY]).reshape(-1, self.n_actions) for agent_inputs in inputs]
+        return th.stack(masks) > 0.5
+
+    def _action_log_probs(
+        self, latent_pi: th.Tensor, weights: dict[str, StackedWeights], masks: th.Tensor | None
+    ) -> th.Tensor:
+        """Log-probabilities of every action, masked as sb3-contrib's ``MaskableCategoricalDistribution``."""
+        logits = self.nets["action"](latent_pi, weights["action"])
+        if masks is not None:
+            logits = th.where(masks, logits, th.tensor(MASKED_LOGIT, dtype=logits.dtype))
+        return logits.log_softmax(-1)
+
     def _latents(self, x: th.Tensor, weights: dict[str, StackedWeights]) -> tuple[th.Tensor, th.Tensor]:
         return self.nets["pi"](x, weights["pi"]), self.nets["vf"](x, weights["vf"])
 
@@ -187,17 +205,26 @@ class StackedGroup:
         comm_latent = self.nets["comm_latent"](th.cat([latent_pi, encoded], dim=-1), weights["comm_latent"])
         return self.nets["comm"](comm_latent, weights["comm"])
 
-    def decide(self, x: th.Tensor, deterministic: bool = False) -> GroupDecision:
-        """Actions, then messages given the actions, and both values of every agent (no gradient)."""
+    def decide(self, x: th.Tensor, deterministic: bool = False, masks: th.Tensor | None = None) -> GroupDecision:
+        """
+        Actions, then messages given the actions, and both values of every agent (no gradient).
+
+        :param x: ``(N, batch, features_dim)`` from :meth:`features`
+        :param deterministic: the policies' modes instead of samples
+        :param masks: from :meth:`action_masks` (required when the agents have action masks)
+        """
         weights = self._rollout_weights
         with th.inference_mode():
             latent_pi, latent_vf = self._latents(x, weights)
-            log_p = self.nets["action"](latent_pi, weights["action"]).log_softmax(-1)
+            log_p = self._action_log_probs(latent_pi, weights, masks)
             if deterministic:
                 actions = log_p.argmax(-1)
             else:  # inverse-CDF sampling: cheaper than building a torch.distributions object
                 uniform = th.rand(*log_p.shape[:-1], 1)
                 actions = (uniform > log_p.exp().cumsum(-1)).sum(-1).clamp_(max=self.n_actions - 1)
+                if masks is not None:  # a uniform draw above the rounded total must not pick an unavailable last action
+                    available = masks.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+                    actions = th.where(available, actions, log_p.argmax(-1))
             log_probs = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
             values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
             messages = comm_values = comm_log_probs = None
@@ -306,6 +333,9 @@ class StackedGroup:
             **{field: _stack_array([getattr(buffer, field) for buffer in buffers]) for field in LOSS_FIELDS},
         }
         data["actions"] = data["actions"].long().squeeze(-1)
+        if self.has_action_mask:
+            observations = [buffer.observations[ACTION_MASK_KEY] for buffer in buffers]
+            data["action_masks"] = _stack_array(observations).reshape(self.n_agents, -1, self.n_actions) > 0.5
         counts = data["active"].sum(1)
         weights = self._stack(list(self.nets))
         log_std = self._comm_log_std() if self.comm_dim > 0 else th.zeros(self.n_agents, 1, 1)
@@ -327,7 +357,7 @@ class StackedGroup:
         first = self.agents[0]
         mask, advantages, actions = data["active"], data["advantages"], data["actions"]
         latent_pi, latent_vf = self._latents(data["x"], weights)
-        log_p = self.nets["action"](latent_pi, weights["action"]).log_softmax(-1)
+        log_p = self._action_log_probs(latent_pi, weights, data.get("action_masks"))
         log_prob = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
         entropy = -(log_p.exp() * log_p).sum(-1)
         values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
@@ -361,9 +391,9 @@ class StackedGroup:
                 zeroed = data["x"].clone()
                 zeroed[..., self._inbox_columns] = 0.0
                 with th.no_grad():
-                    zero_inbox_log_p = self.nets["action"](
-                        self.nets["pi"](zeroed, weights["pi"]), weights["action"]
-                    ).log_softmax(-1)
+                    zero_inbox_log_p = self._action_log_probs(
+                        self.nets["pi"](zeroed, weights["pi"]), weights, data.get("action_masks")
+                    )
                 heard = (data["x"][..., self._inbox_columns] != 0).any(-1).float()
                 terms["listening"] = masked_mean(listening(log_p.exp(), zero_inbox_log_p.exp()), mask * heard)
                 if first.positive_listening_coef > 0:
