@@ -4,6 +4,7 @@ SMAC scenarios through JaxMARL's SMAX (issue 9): win rates of FD-MARL and indepe
     python benchmarks/smax.py                                             # all four maps, 3 seeds (many hours here)
     python benchmarks/smax.py --scenarios 3m 2s3z --timesteps 300000 --workers 2
     python benchmarks/smax.py --speed-only                                # the adapter alone, 16 copies
+    python benchmarks/smax.py --scenarios 3m --methods ia2c --seeds 0 -params n_steps:32 learning_rate:0.001
 
 Methods: ``fdmarl`` (the zoo's ``smax-<map>`` entry of ``hyperparams/fdmarl.yml``, the current default configuration)
 and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus ``random`` (uniform over the available
@@ -29,6 +30,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
 import provenance  # noqa: E402
+
+from zoo.utils import StoreDict  # noqa: E402
 
 SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
 METHODS = ("fdmarl", "ia2c")
@@ -72,8 +75,10 @@ def random_win_rate(scenario: str, n_episodes: int, seed: int) -> float:
     return wins / n_episodes
 
 
-def train_and_evaluate(scenario: str, method: str, seed: int, timesteps: int, eval_episodes: int) -> dict[str, Any]:
-    """One training run and its evaluation (runs in a worker process with one torch thread)."""
+def train_and_evaluate(
+    scenario: str, method: str, seed: int, timesteps: int, eval_episodes: int, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """One training run and its evaluation (runs in a worker process with one torch thread); ``overrides`` as ``-params``."""
     import torch as th
 
     from sb3_fdmarl import FDMARL, channel_values
@@ -82,7 +87,8 @@ def train_and_evaluate(scenario: str, method: str, seed: int, timesteps: int, ev
 
     th.set_num_threads(1)
     env_id = f"smax-{scenario}"
-    arguments = team_arguments({**load_hyperparams(method, env_id), "n_timesteps": timesteps}, method)
+    hyperparams = load_hyperparams(method, env_id, overrides=overrides)
+    arguments = team_arguments({**hyperparams, "n_timesteps": timesteps}, method)
 
     def env_fn():
         return make(env_id)
@@ -105,6 +111,7 @@ def train_and_evaluate(scenario: str, method: str, seed: int, timesteps: int, ev
         "win_rate_shuffled": values.get("shuffle"),
         "content_value": values.get("content_value"),
         "eval_episodes": eval_episodes,
+        "hyperparams": {key: str(value) for key, value in hyperparams.items()},
     }
 
 
@@ -149,6 +156,9 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--speed-only", action="store_true")
+    parser.add_argument(
+        "-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="override the YAML entries: k:v ..."
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args()
 
@@ -185,7 +195,9 @@ def main() -> None:
     jobs = [(s, m, seed) for seed in args.seeds for s in args.scenarios for m in args.methods]
     jobs.sort(key=lambda job: -budgets[job[0]] * len(job[0]))  # long jobs first keeps the workers busy
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(train_and_evaluate, *job, budgets[job[0]], args.eval_episodes) for job in jobs]
+        futures = [
+            pool.submit(train_and_evaluate, *job, budgets[job[0]], args.eval_episodes, args.hyperparams) for job in jobs
+        ]
         for future in as_completed(futures):
             run = future.result()
             report["runs"].append(run)
