@@ -7,10 +7,10 @@ message losses and one the MOC losses. What stays per agent: the parameters them
 policy, so ``team.agents[id]`` always holds its current weights), its optimizers and their state, its
 gradient-norm clip (over its own parameters only), its learning-rate and influence-coefficient schedules,
 its buffer and its logger. The clips and optimizer steps themselves run as a few multi-tensor calls for the
-whole group (:mod:`~sb3_fdmarl.team.group_optim`), with each agent's state kept in its own optimizer.
+whole group (:mod:`~sb3_fdmarl.team.group_optim`), with each agent's state kept in its own optimizer. The losses
+are in :mod:`~sb3_fdmarl.team.stacked_losses`, the influence estimate in :mod:`~sb3_fdmarl.team.stacked_influence`.
 """
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -21,17 +21,17 @@ from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.comm_batches import MocStats, flatten_steps
+from sb3_fdmarl.comm_batches import MocStats
 from sb3_fdmarl.influence import diag_gaussian_log_prob
-from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, masked_mean, message_snr
+from sb3_fdmarl.learning_aids import marginal_gaussian_nll
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
 from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, CommActorCriticPolicy
 from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_influence import group_influence
 from sb3_fdmarl.team.stacked_layers import StackedSequential, StackedWeights, is_stackable, linear_signature
+from sb3_fdmarl.team.stacked_losses import group_policy_losses
 
-GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
 MASKED_LOGIT = -1e8
 """Logit of an unavailable action, as sb3-contrib's ``MaskableCategorical`` sets it."""
 TRAINING_SETTINGS = (
@@ -55,7 +55,6 @@ TRAINING_SETTINGS = (
     "positive_listening_coef",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
-LOSS_FIELDS = ("actions", "active", "advantages", "returns", "messages", "comm_advantages", "comm_returns")
 
 
 class GroupDecision(NamedTuple):
@@ -112,12 +111,6 @@ def stack_key(agent: CommA2C) -> tuple | None:
         str(agent.device),
         tuple(getattr(agent, name) for name in TRAINING_SETTINGS),
     )
-
-
-def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
-    """Per-agent ``(n_steps, n_envs, ...)`` arrays as one ``(N, n_steps * n_envs, ...)`` tensor."""
-    stacked = np.stack(arrays)
-    return th.as_tensor(stacked.reshape(stacked.shape[0], stacked.shape[1] * stacked.shape[2], *stacked.shape[3:]))
 
 
 class StackedGroup:
@@ -322,80 +315,9 @@ class StackedGroup:
 
     def policy_losses(self) -> tuple[th.Tensor, dict[str, th.Tensor], th.Tensor]:
         """
-        Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`; only
-        active steps enter the batched calls.
+        Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`
+        (:func:`~sb3_fdmarl.team.stacked_losses.group_policy_losses`).
 
         :return: the losses ``(N,)``, their terms (each ``(N,)``) and the number of active steps ``(N,)``
         """
-        buffers = [agent.rollout_buffer for agent in self.agents]
-        data = {
-            "x": self.features([{key: flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]),
-            **{field: _stack_array([getattr(buffer, field) for buffer in buffers]) for field in LOSS_FIELDS},
-        }
-        data["actions"] = data["actions"].long().squeeze(-1)
-        if self.has_action_mask:
-            observations = [buffer.observations[ACTION_MASK_KEY] for buffer in buffers]
-            data["action_masks"] = _stack_array(observations).reshape(self.n_agents, -1, self.n_actions) > 0.5
-        counts = data["active"].sum(1)
-        weights = self._stack(list(self.nets))
-        log_std = self._comm_log_std() if self.comm_dim > 0 else th.zeros(self.n_agents, 1, 1)
-        losses = th.zeros(self.n_agents)
-        terms: dict[str, th.Tensor] = {}
-        for bucket in row_buckets(data["active"].numpy() > 0):
-            rows = {name: gather_rows(tensor, bucket) for name, tensor in data.items()}
-            bucket_losses, bucket_terms = self._a2c_losses(rows, bucket_weights(weights, bucket), log_std[bucket.members])
-            losses = losses.index_add(0, bucket.members, bucket_losses)
-            for name, values in bucket_terms.items():
-                terms[name] = terms.get(name, th.zeros(self.n_agents)).index_add(0, bucket.members, values.detach())
-        terms["active_fraction"] = counts / data["active"].shape[1]
-        return losses, terms, counts
-
-    def _a2c_losses(
-        self, data: dict[str, th.Tensor], weights: dict[str, StackedWeights], log_std: th.Tensor
-    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """The masked losses ``(n,)`` and their terms of agents whose rows are ``data`` (each ``(n, width, ...)``)."""
-        first = self.agents[0]
-        mask, advantages, actions = data["active"], data["advantages"], data["actions"]
-        latent_pi, latent_vf = self._latents(data["x"], weights)
-        log_p = self._action_log_probs(latent_pi, weights, data.get("action_masks"))
-        log_prob = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
-        entropy = -(log_p.exp() * log_p).sum(-1)
-        values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
-        if first.normalize_advantage:
-            counts = mask.sum(1, keepdim=True)
-            mean = masked_mean(advantages, mask).unsqueeze(1)
-            std = (((advantages - mean) ** 2 * mask).sum(1, keepdim=True) / (counts - 1).clamp(min=1.0)).sqrt()
-            advantages = th.where(counts > 1, (advantages - mean) / (std + 1e-8), advantages)
-        terms = {
-            "policy_loss": -masked_mean(advantages * log_prob, mask),
-            "value_loss": masked_mean((data["returns"] - values) ** 2, mask),
-            "entropy_loss": -masked_mean(entropy, mask),
-        }
-        loss = terms["policy_loss"] + first.ent_coef * terms["entropy_loss"] + first.vf_coef * terms["value_loss"]
-        if self.comm_dim > 0:
-            message_mean = self._message_mean(latent_pi, actions, weights)
-            comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
-            comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
-            comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
-            terms["comm_policy_loss"] = -masked_mean(data["comm_advantages"] * comm_log_prob, mask)
-            terms["comm_value_loss"] = masked_mean((data["comm_returns"] - comm_values) ** 2, mask)
-            terms["comm_entropy_loss"] = -masked_mean(comm_entropy, mask)
-            loss = loss + first.comm_coef * terms["comm_policy_loss"] + first.comm_ent_coef * terms["comm_entropy_loss"]
-            loss = loss + first.comm_vf_coef * terms["comm_value_loss"]
-            if first.positive_signalling_coef > 0 or first.channel_diagnostics_due:
-                snr = message_snr(message_mean, log_std.exp().expand_as(message_mean), mask)
-                terms["comm_snr"] = snr.mean(-1)
-            if first.positive_signalling_coef > 0:
-                loss = loss - first.positive_signalling_coef * channel_information(snr)
-            if self.n_other_agents > 0 and (first.positive_listening_coef > 0 or first.channel_diagnostics_due):
-                zeroed = data["x"].clone()
-                zeroed[..., self._inbox_columns] = 0.0
-                with th.no_grad():
-                    zero_inbox_log_p = self._action_log_probs(
-                        self.nets["pi"](zeroed, weights["pi"]), weights, data.get("action_masks")
-                    )
-                heard = (data["x"][..., self._inbox_columns] != 0).any(-1).float()
-                terms["listening"] = masked_mean(listening(log_p.exp(), zero_inbox_log_p.exp()), mask * heard)
-                if first.positive_listening_coef > 0:
-                    loss = loss - first.positive_listening_coef * terms["listening"]
-        return loss, terms
+        return group_policy_losses(self)

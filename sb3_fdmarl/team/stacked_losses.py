@@ -1,0 +1,108 @@
+"""Every agent's A2C and message losses of a stacked group, in batched calls over the active steps."""
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch as th
+
+from sb3_fdmarl.comm_batches import flatten_steps
+from sb3_fdmarl.influence import diag_gaussian_log_prob
+from sb3_fdmarl.learning_aids import channel_information, listening, masked_mean, message_snr
+from sb3_fdmarl.policies import ACTION_MASK_KEY
+from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
+from sb3_fdmarl.team.stacked_layers import StackedWeights
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.team.stacked_group import StackedGroup
+
+GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
+LOSS_FIELDS = ("actions", "active", "advantages", "returns", "messages", "comm_advantages", "comm_returns")
+
+
+def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
+    """Per-agent ``(n_steps, n_envs, ...)`` arrays as one ``(N, n_steps * n_envs, ...)`` tensor."""
+    stacked = np.stack(arrays)
+    return th.as_tensor(stacked.reshape(stacked.shape[0], stacked.shape[1] * stacked.shape[2], *stacked.shape[3:]))
+
+
+def group_policy_losses(group: "StackedGroup") -> tuple[th.Tensor, dict[str, th.Tensor], th.Tensor]:
+    """
+    Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`; only
+    active steps enter the batched calls.
+
+    :return: the losses ``(N,)``, their terms (each ``(N,)``) and the number of active steps ``(N,)``
+    """
+    buffers = [agent.rollout_buffer for agent in group.agents]
+    data = {
+        "x": group.features([{key: flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]),
+        **{field: _stack_array([getattr(buffer, field) for buffer in buffers]) for field in LOSS_FIELDS},
+    }
+    data["actions"] = data["actions"].long().squeeze(-1)
+    if group.has_action_mask:
+        observations = [buffer.observations[ACTION_MASK_KEY] for buffer in buffers]
+        data["action_masks"] = _stack_array(observations).reshape(group.n_agents, -1, group.n_actions) > 0.5
+    counts = data["active"].sum(1)
+    weights = group._stack(list(group.nets))
+    log_std = group._comm_log_std() if group.comm_dim > 0 else th.zeros(group.n_agents, 1, 1)
+    losses = th.zeros(group.n_agents)
+    terms: dict[str, th.Tensor] = {}
+    for bucket in row_buckets(data["active"].numpy() > 0):
+        rows = {name: gather_rows(tensor, bucket) for name, tensor in data.items()}
+        bucket_losses, bucket_terms = _a2c_losses(group, rows, bucket_weights(weights, bucket), log_std[bucket.members])
+        losses = losses.index_add(0, bucket.members, bucket_losses)
+        for name, values in bucket_terms.items():
+            terms[name] = terms.get(name, th.zeros(group.n_agents)).index_add(0, bucket.members, values.detach())
+    terms["active_fraction"] = counts / data["active"].shape[1]
+    return losses, terms, counts
+
+
+def _a2c_losses(
+    group: "StackedGroup", data: dict[str, th.Tensor], weights: dict[str, StackedWeights], log_std: th.Tensor
+) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    """The masked losses ``(n,)`` and their terms of agents whose rows are ``data`` (each ``(n, width, ...)``)."""
+    first = group.agents[0]
+    mask, advantages, actions = data["active"], data["advantages"], data["actions"]
+    latent_pi, latent_vf = group._latents(data["x"], weights)
+    log_p = group._action_log_probs(latent_pi, weights, data.get("action_masks"))
+    log_prob = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+    entropy = -(log_p.exp() * log_p).sum(-1)
+    values = group.nets["value"](latent_vf, weights["value"]).squeeze(-1)
+    if first.normalize_advantage:
+        counts = mask.sum(1, keepdim=True)
+        mean = masked_mean(advantages, mask).unsqueeze(1)
+        std = (((advantages - mean) ** 2 * mask).sum(1, keepdim=True) / (counts - 1).clamp(min=1.0)).sqrt()
+        advantages = th.where(counts > 1, (advantages - mean) / (std + 1e-8), advantages)
+    terms = {
+        "policy_loss": -masked_mean(advantages * log_prob, mask),
+        "value_loss": masked_mean((data["returns"] - values) ** 2, mask),
+        "entropy_loss": -masked_mean(entropy, mask),
+    }
+    loss = terms["policy_loss"] + first.ent_coef * terms["entropy_loss"] + first.vf_coef * terms["value_loss"]
+    if group.comm_dim > 0:
+        message_mean = group._message_mean(latent_pi, actions, weights)
+        comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
+        comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
+        comm_values = group.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
+        terms["comm_policy_loss"] = -masked_mean(data["comm_advantages"] * comm_log_prob, mask)
+        terms["comm_value_loss"] = masked_mean((data["comm_returns"] - comm_values) ** 2, mask)
+        terms["comm_entropy_loss"] = -masked_mean(comm_entropy, mask)
+        loss = loss + first.comm_coef * terms["comm_policy_loss"] + first.comm_ent_coef * terms["comm_entropy_loss"]
+        loss = loss + first.comm_vf_coef * terms["comm_value_loss"]
+        if first.positive_signalling_coef > 0 or first.channel_diagnostics_due:
+            snr = message_snr(message_mean, log_std.exp().expand_as(message_mean), mask)
+            terms["comm_snr"] = snr.mean(-1)
+        if first.positive_signalling_coef > 0:
+            loss = loss - first.positive_signalling_coef * channel_information(snr)
+        if group.n_other_agents > 0 and (first.positive_listening_coef > 0 or first.channel_diagnostics_due):
+            zeroed = data["x"].clone()
+            zeroed[..., group._inbox_columns] = 0.0
+            with th.no_grad():
+                zero_inbox_log_p = group._action_log_probs(
+                    group.nets["pi"](zeroed, weights["pi"]), weights, data.get("action_masks")
+                )
+            heard = (data["x"][..., group._inbox_columns] != 0).any(-1).float()
+            terms["listening"] = masked_mean(listening(log_p.exp(), zero_inbox_log_p.exp()), mask * heard)
+            if first.positive_listening_coef > 0:
+                loss = loss - first.positive_listening_coef * terms["listening"]
+    return loss, terms
