@@ -85,3 +85,45 @@ def test_optimizer_with_a_step_hook_is_stepped_on_its_own():
     GroupOptimizerStep(optimizers).step([0, 1, 2, 3])
     assert calls == [optimizers[2]]
     assert all(len(optimizer.state) == 4 for optimizer in optimizers)
+
+
+def test_a_learning_rate_schedule_reuses_one_optimizer_and_follows_every_rate():
+    nets = networks()
+    reference = copy.deepcopy(nets)
+    optimizers = [th.optim.RMSprop(net.parameters(), lr=1e-2) for net in nets]
+    own = [th.optim.RMSprop(net.parameters(), lr=1e-2) for net in reference]
+    group = GroupOptimizerStep(optimizers)
+    for step in range(20):  # a linear schedule: a new rate at every update, agent 3 on its own schedule
+        for k, (optimizer, ref_optimizer) in enumerate(zip(optimizers, own, strict=True)):
+            lr = (1e-2 if k < 3 else 3e-3) * (1.0 - step / 20)
+            optimizer.param_groups[0]["lr"] = ref_optimizer.param_groups[0]["lr"] = lr
+        x = th.randn(5, 7)
+        set_gradients(nets, x)
+        set_gradients(reference, x)
+        group.step(range(4))
+        for optimizer in own:
+            optimizer.step()
+    assert len(group._fused) == 1
+    (fused,) = group._fused.values()
+    assert len(fused.param_groups) == 2  # agents 0-2 share a rate, agent 3 has its own
+    for net, ref in zip(nets, reference, strict=True):
+        for p, q in zip(net.parameters(), ref.parameters(), strict=True):
+            assert th.allclose(p, q, atol=1e-7, rtol=0)
+    assert len(fused.state) == sum(len(optimizer.state) for optimizer in optimizers) == 16  # all of it the agents'
+
+
+def test_tensor_hyperparameters_are_stepped_one_by_one():
+    nets = networks()
+    reference = copy.deepcopy(nets)
+    rates = [th.tensor(1.01e-3), th.tensor(1.04e-3), th.tensor(1.01e-3), th.tensor(1.04e-3)]  # equal reprs
+    optimizers = [th.optim.Adam(net.parameters(), lr=lr.clone()) for net, lr in zip(nets, rates, strict=True)]
+    own = [th.optim.Adam(net.parameters(), lr=lr.clone()) for net, lr in zip(reference, rates, strict=True)]
+    x = th.randn(5, 7)
+    set_gradients(nets, x)
+    set_gradients(reference, x)
+    GroupOptimizerStep(optimizers).step(range(4))
+    for optimizer in own:
+        optimizer.step()
+    for net, ref in zip(nets, reference, strict=True):
+        for p, q in zip(net.parameters(), ref.parameters(), strict=True):
+            assert th.equal(p, q)

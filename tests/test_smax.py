@@ -125,6 +125,19 @@ def test_stacked_sampling_respects_random_masks(team):
         assert (actions[:, :64] == 7).all()
 
 
+@pytest.mark.parametrize("uniform", [0.0, 1.0 - 2.0**-24], ids=["lowest", "highest"])
+def test_stacked_sampling_never_picks_a_masked_action_at_the_edges_of_the_draw(team, monkeypatch, uniform):
+    (_, group), n = team.engine.groups[0], 512
+    masks = np.ones((group.n_agents, n, 8), dtype=bool)
+    masks[:, : n // 2, 0] = False  # the first action masked: what a draw of 0 would pick
+    masks[:, n // 2 :, 7] = False  # the last action masked: what a draw above the rounded total would pick
+    x = th.as_tensor(np.random.default_rng(2).uniform(-1, 1, (group.n_agents, n, 79)).astype(np.float32))
+    monkeypatch.setattr(th, "rand", lambda *shape, **kwargs: th.full(shape, uniform))
+    team.engine.start_rollout()
+    actions = group.decide(x, False, th.as_tensor(masks)).actions.numpy()
+    assert np.take_along_axis(masks, actions[..., None], -1).all()
+
+
 def test_rollouts_take_only_available_actions_and_skip_dead_allies(team):
     dead_steps = 0
     for _ in range(3):

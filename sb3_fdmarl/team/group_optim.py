@@ -9,7 +9,7 @@ clip coefficient comes from that agent's gradients only, each parameter's update
 state, and the update equals a separate ``step()`` per agent (up to float rounding).
 """
 
-from collections.abc import Sequence
+from collections.abc import Iterator, MutableMapping, Sequence
 from typing import Any
 
 import torch as th
@@ -39,33 +39,68 @@ def clip_grad_norms_(parameter_lists: Sequence[Sequence[th.Tensor]], max_norms: 
             th._foreach_mul_(agent_grads, th.clamp(max_norm / (total_norm + 1e-6), max=1.0))
 
 
-class _RoutedState(dict):
-    """An optimizer's ``state`` whose entry for parameter ``p`` is the entry in the optimizer that owns ``p``."""
+class _RoutedState(MutableMapping):
+    """
+    An optimizer's ``state`` that holds nothing itself: every access to parameter ``p``'s entry (read, write,
+    membership, deletion) goes to the state of the optimizer that owns ``p``.
+    """
 
     def __init__(self, owners: dict[th.Tensor, Optimizer]):
-        super().__init__()
         self.owners = owners
 
     def __getitem__(self, parameter: th.Tensor) -> dict[str, Any]:
-        return self.owners[parameter].state[parameter]
+        return self.owners[parameter].state[parameter]  # the owner's defaultdict creates a missing entry there
+
+    def __setitem__(self, parameter: th.Tensor, value: dict[str, Any]) -> None:
+        self.owners[parameter].state[parameter] = value
+
+    def __delitem__(self, parameter: th.Tensor) -> None:
+        del self.owners[parameter].state[parameter]
+
+    def __contains__(self, parameter: object) -> bool:
+        owner = self.owners.get(parameter)  # type: ignore[call-overload]
+        return owner is not None and parameter in owner.state
+
+    def __iter__(self) -> Iterator[th.Tensor]:
+        return (parameter for parameter, owner in self.owners.items() if parameter in owner.state)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
 
 
 def _settings(group: dict[str, Any]) -> tuple:
-    return tuple(sorted((name, repr(value)) for name, value in group.items() if name != "params"))
+    """A group's hyperparameters: param groups with equal settings are stepped as one."""
+    return tuple(
+        sorted(
+            (name, repr(value) if isinstance(value, list | dict) else value)
+            for name, value in group.items()
+            if name != "params"
+        )
+    )
+
+
+def _holds_tensor(value: Any) -> bool:
+    return isinstance(value, th.Tensor) or (isinstance(value, tuple | list) and any(map(_holds_tensor, value)))
 
 
 def _fusable(optimizer: Optimizer) -> bool:
     hooks = optimizer._optimizer_step_pre_hooks or optimizer._optimizer_step_post_hooks
     if type(optimizer) not in FUSABLE_OPTIMIZERS or hooks:
         return False
-    return not any(group.get(flag) for group in optimizer.param_groups for flag in _UNFUSABLE_FLAGS)
+    for group in optimizer.param_groups:  # tensor hyperparameters (torch's option) are stepped one by one
+        if any(group.get(flag) for flag in _UNFUSABLE_FLAGS):
+            return False
+        if any(_holds_tensor(value) for name, value in group.items() if name != "params"):
+            return False
+    return True
 
 
 class GroupOptimizerStep:
     """
-    ``optimizers[k].step()`` for the chosen agents ``k`` in one multi-tensor step per optimizer class and
-    settings (learning rate included, read at every step, so per-agent schedules keep working). Optimizers of
-    other classes, or with step hooks, step one by one.
+    ``optimizers[k].step()`` for the chosen agents ``k`` in one multi-tensor step per optimizer class: one torch
+    optimizer of that class whose param groups are the agents' groups merged by equal settings (learning rate
+    included, read at every step, so per-agent schedules keep working). Optimizers of other classes, with step
+    hooks or with tensor hyperparameters step one by one.
 
     :param optimizers: each agent's own optimizer (the state stays there: saving an agent saves its state)
     """
@@ -75,7 +110,7 @@ class GroupOptimizerStep:
         self._owners = {
             p: optimizer for optimizer in self.optimizers for group in optimizer.param_groups for p in group["params"]
         }
-        self._fused: dict[tuple, Optimizer] = {}
+        self._fused: dict[type, Optimizer] = {}
 
     def step(self, members: Sequence[int]) -> None:
         """
@@ -83,20 +118,24 @@ class GroupOptimizerStep:
 
         :param members: the agents to step
         """
-        by_settings: dict[tuple, tuple[type, dict[str, Any], list[th.Tensor]]] = {}
+        merged: dict[type, dict[tuple, dict[str, Any]]] = {}
         for k in members:
             optimizer = self.optimizers[k]
             if not _fusable(optimizer):
                 optimizer.step()
                 continue
+            groups = merged.setdefault(type(optimizer), {})
             for group in optimizer.param_groups:
-                key = (type(optimizer), _settings(group))
-                by_settings.setdefault(key, (type(optimizer), group, []))[2].extend(group["params"])
-        for key, (optimizer_class, settings, parameters) in by_settings.items():
-            fused = self._fused.get(key)
+                key = _settings(group)
+                if key not in groups:
+                    groups[key] = dict(group, params=[], foreach=True)
+                groups[key]["params"].extend(group["params"])
+        for optimizer_class, groups in merged.items():
+            fused = self._fused.get(optimizer_class)
             if fused is None:
-                fused = optimizer_class(parameters, lr=settings["lr"])
+                first = next(iter(groups.values()))
+                fused = optimizer_class(first["params"], lr=first["lr"])
                 fused.state = _RoutedState(self._owners)  # type: ignore[assignment]
-                self._fused[key] = fused
-            fused.param_groups[0].update(settings, params=parameters, foreach=True)
+                self._fused[optimizer_class] = fused
+            fused.param_groups = list(groups.values())
             fused.step()

@@ -213,11 +213,11 @@ class StackedGroup:
             if deterministic:
                 actions = log_p.argmax(-1)
             else:  # inverse-CDF sampling: cheaper than building a torch.distributions object
-                uniform = th.rand(*log_p.shape[:-1], 1)
-                actions = (uniform > log_p.exp().cumsum(-1)).sum(-1).clamp_(max=self.n_actions - 1)
-                if masks is not None:  # a uniform draw above the rounded total must not pick an unavailable last action
-                    available = masks.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
-                    actions = th.where(available, actions, log_p.argmax(-1))
+                cumulative = log_p.exp().cumsum(-1)
+                # A draw in (0, total] picks the first action whose cumulative probability reaches it: one with
+                # probability > 0, so never a masked one, whatever the rounding of the total.
+                draw = (1.0 - th.rand(*log_p.shape[:-1], 1)) * cumulative[..., -1:]
+                actions = (cumulative < draw).sum(-1)
             log_probs = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
             values = self.nets["value"](latent_vf, weights["value"]).squeeze(-1)
             messages = comm_values = comm_log_probs = None
