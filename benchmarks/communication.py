@@ -24,6 +24,7 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 - ``fdmarl_paper``: ``comm_dim=8``, ``influence_coef=0.1``, the paper's configuration (the library defaults);
 - ``fdmarl_aids``: the same plus the decentralized learning aids of ``LEARNING_AIDS`` (placeholder values, to tune);
 - ``fdmarl_noinf``: ``influence_coef=0`` (the channel is trained by the env reward only);
+- ``fdmarl_wide``: the paper's configuration with a [128, 128] network (a capacity ablation);
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``
@@ -97,6 +98,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "fdmarl_paper": dict(PAPER),
     "fdmarl_aids": {**PAPER, **LEARNING_AIDS},
     "fdmarl_noinf": {**PAPER, "influence_coef": 0.0},
+    "fdmarl_wide": {**PAPER, "net_arch": [128, 128]},  # capacity ablation: twice the default width
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
 POLICY_OPTIONS = ("comm_mean_gain", "comm_log_std_init", "comm_net_arch", "moc_net_arch", "moc_learning_rate", "net_arch")
