@@ -257,3 +257,14 @@ def test_saved_agent_files_hold_only_their_own_weights(tmp_path):
 def test_unknown_engine_is_rejected():
     with pytest.raises(ValueError, match=r"unknown engine 'fast'; allowed: \('stacked', 'loop'\)"):
         FDMARL("MlpCommPolicy", traffic_junction_env, engine="fast")
+
+
+def test_an_optimizer_replaced_by_the_user_is_the_one_stepped():
+    team = make_team(traffic_junction_env, "stacked")
+    team.learn(team.n_envs * team.n_steps, reset_num_timesteps=False)
+    agent = team.agents[team.possible_agents[0]]
+    old = agent.policy.optimizer
+    agent.policy.optimizer = th.optim.SGD(agent.policy.policy_parameters(), lr=1e-3, momentum=0.9)
+    team.learn(team.n_envs * team.n_steps, reset_num_timesteps=False)
+    assert agent.policy.optimizer.state and all("momentum_buffer" in entry for entry in agent.policy.optimizer.state.values())
+    assert old.state and all(int(entry["step"]) == 1 for entry in old.state.values())  # not stepped after its replacement

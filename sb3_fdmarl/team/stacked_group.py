@@ -145,10 +145,7 @@ class StackedGroup:
             for name in _stackable_modules(first.policy)
         }
         self._policy_parameters = [policy.policy_parameters() for policy in policies]
-        self._policy_optimizers = GroupOptimizerStep([policy.optimizer for policy in policies])
-        self._moc_optimizers = (
-            GroupOptimizerStep([policy.moc_optimizer for policy in policies]) if self.has_moc else None  # type: ignore[misc]
-        )
+        self._optimizer_steps: dict[str, GroupOptimizerStep] = {}
         self._rollout_weights: dict[str, StackedWeights] = {}
         self._rollout_log_std: th.Tensor | None = None
 
@@ -164,6 +161,14 @@ class StackedGroup:
         with th.no_grad():
             self._rollout_weights = self._stack(list(self.nets))
             self._rollout_log_std = self._comm_log_std() if self.comm_dim > 0 else None
+
+    def _optimizer_step(self, attribute: str) -> GroupOptimizerStep:
+        """The group step over the agents' current ``policy.<attribute>`` optimizers (rebuilt if one was replaced)."""
+        optimizers = [getattr(agent.policy, attribute) for agent in self.agents]
+        step = self._optimizer_steps.get(attribute)
+        if step is None or any(mine is not theirs for mine, theirs in zip(step.optimizers, optimizers, strict=True)):
+            step = self._optimizer_steps[attribute] = GroupOptimizerStep(optimizers)
+        return step
 
     # ------------------------------------------------------------------ forward
     def features(self, inputs: list[Any]) -> th.Tensor:
@@ -293,8 +298,7 @@ class StackedGroup:
             for parameter in self.nets["moc"].parameters():
                 parameter.grad = None
             total.backward()
-            assert self._moc_optimizers is not None
-            self._moc_optimizers.step([k for bucket in buckets for k in bucket.members.tolist()])
+            self._optimizer_step("moc_optimizer").step([k for bucket in buckets for k in bucket.members.tolist()])
         marginal = marginal_gaussian_nll(fields[2], fields[3], batch_dims=1).tolist()
         return [
             None if loss is None or batch is None else MocStats(loss, base)
@@ -309,7 +313,7 @@ class StackedGroup:
             losses.sum().backward()
         acted = [k for k, n_active in enumerate(active_steps.tolist()) if n_active > 0]
         clip_grad_norms_([self._policy_parameters[k] for k in acted], [self.agents[k].max_grad_norm for k in acted])
-        self._policy_optimizers.step(acted)
+        self._optimizer_step("optimizer").step(acted)
         table = th.stack([term.detach() for term in terms.values()], dim=1).tolist()
         return [dict(zip(terms, row, strict=True)) for row in table]
 
