@@ -192,7 +192,7 @@ class StackedGroup:
         """Log-probabilities of every action, masked as sb3-contrib's ``MaskableCategoricalDistribution``."""
         logits = self.nets["action"](latent_pi, weights["action"])
         if masks is not None:
-            logits = th.where(masks, logits, th.tensor(MASKED_LOGIT, dtype=logits.dtype))
+            logits = logits.masked_fill(~masks, MASKED_LOGIT)
         return logits.log_softmax(-1)
 
     def _latents(self, x: th.Tensor, weights: dict[str, StackedWeights]) -> tuple[th.Tensor, th.Tensor]:

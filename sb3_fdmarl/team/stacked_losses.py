@@ -9,7 +9,6 @@ import torch as th
 from sb3_fdmarl.comm_batches import flatten_steps
 from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import channel_information, listening, masked_mean, message_snr
-from sb3_fdmarl.policies import ACTION_MASK_KEY
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
 
@@ -34,14 +33,15 @@ def group_policy_losses(group: "StackedGroup") -> tuple[th.Tensor, dict[str, th.
     :return: the losses ``(N,)``, their terms (each ``(N,)``) and the number of active steps ``(N,)``
     """
     buffers = [agent.rollout_buffer for agent in group.agents]
+    inputs = [{key: flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]
     data = {
-        "x": group.features([{key: flatten_steps(obs) for key, obs in buffer.observations.items()} for buffer in buffers]),
+        "x": group.features(inputs),
         **{field: _stack_array([getattr(buffer, field) for buffer in buffers]) for field in LOSS_FIELDS},
     }
     data["actions"] = data["actions"].long().squeeze(-1)
-    if group.has_action_mask:
-        observations = [buffer.observations[ACTION_MASK_KEY] for buffer in buffers]
-        data["action_masks"] = _stack_array(observations).reshape(group.n_agents, -1, group.n_actions) > 0.5
+    masks = group.action_masks(inputs)
+    if masks is not None:
+        data["action_masks"] = masks
     counts = data["active"].sum(1)
     weights = group._stack(list(group.nets))
     log_std = group._comm_log_std() if group.comm_dim > 0 else th.zeros(group.n_agents, 1, 1)
