@@ -2,13 +2,16 @@
 
 Traffic Junction fills its lowest free car slots first, so some agents act in almost every step and others
 rarely. A stacked call pads every agent to the largest count; bucketing agents by count keeps the padding
-small. Padded rows are rows whose flag is False: they must contribute nothing (zero masks).
+small, and each bucket is one more call: :func:`row_buckets` weighs the two. Padded rows are rows whose flag is False: they must contribute nothing (zero masks).
 """
 
 from typing import NamedTuple
 
 import numpy as np
 import torch as th
+
+DEFAULT_CALL_COST_ROWS = 256.0
+"""Fixed cost of one batched call in padded rows (measured on Traffic Junction easy and hard, 64-64 MLPs, CPU)."""
 
 
 class RowBucket(NamedTuple):
@@ -20,22 +23,31 @@ class RowBucket(NamedTuple):
     """``(n, width)`` bool, False on padding"""
 
 
-def row_buckets(flags: np.ndarray, ratio: float = 0.6) -> list[RowBucket]:
+def row_buckets(flags: np.ndarray, call_cost_rows: float = DEFAULT_CALL_COST_ROWS) -> list[RowBucket]:
     """
-    Buckets of the agents with at least one flagged row, largest count first; within a bucket the smallest count
-    is at least ``ratio`` times the largest.
+    Buckets of the agents with at least one flagged row, largest count first, that minimise the modelled cost of
+    the batched calls: each bucket costs ``call_cost_rows`` (the fixed cost of one more call, in rows) plus its
+    padded rows (members times the largest count). Agents sorted by count, the best split into consecutive
+    buckets is found exactly by dynamic programming.
 
     :param flags: ``(N, B)`` bool, the rows of each agent that count
+    :param call_cost_rows: the fixed cost of one call, in padded rows
     """
     counts = flags.sum(1)
+    order = [int(index) for index in np.argsort(-counts, kind="stable") if counts[index] > 0]
+    sorted_counts = counts[order]
+    # best[i]: the cheapest split of the first i agents; start[i]: where its last bucket starts.
+    best = np.zeros(len(order) + 1)
+    start = np.zeros(len(order) + 1, dtype=int)
+    for end in range(1, len(order) + 1):
+        costs = [best[first] + call_cost_rows + (end - first) * sorted_counts[first] for first in range(end)]
+        start[end] = int(np.argmin(costs))
+        best[end] = costs[start[end]]
     groups: list[list[int]] = []
-    for index in np.argsort(-counts, kind="stable"):
-        if counts[index] == 0:
-            break
-        if groups and counts[index] >= ratio * counts[groups[-1][0]]:
-            groups[-1].append(int(index))
-        else:
-            groups.append([int(index)])
+    end = len(order)
+    while end > 0:
+        groups.insert(0, order[start[end] : end])
+        end = start[end]
     buckets = []
     for members in groups:
         width = int(counts[members[0]])
