@@ -2,7 +2,8 @@
 
 Traffic Junction fills its lowest free car slots first, so some agents act in almost every step and others
 rarely. A stacked call pads every agent to the largest count; bucketing agents by count keeps the padding
-small, and each bucket is one more call: :func:`row_buckets` weighs the two. Padded rows are rows whose flag is False: they must contribute nothing (zero masks).
+small, and each bucket is one more call: :func:`row_buckets` weighs the two. Padded rows are rows whose flag is
+False: they must contribute nothing (zero masks).
 """
 
 from typing import NamedTuple
