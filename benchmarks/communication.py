@@ -6,6 +6,7 @@ Communication benchmark (issue 8): does a learned channel carry information, and
     python benchmarks/communication.py --tasks grid_meet_v1-8x8 --methods fdmarl_paper ia2c --seeds 0 1 2 \\
         --timesteps 300000 --workers 2
     python benchmarks/communication.py --timesteps grid_meet_v1-8x8=500000 simple_reference_v3=1000000
+    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_paper -params comm_log_std_init:-1.0
 
 Every (task, method, seed) trains one team for the task's budget (``TASKS``; ``--timesteps`` overrides it, for
 all tasks with a number or per task with ``TASK=N``), then plays separate evaluation episodes (episode ``i`` of
@@ -83,6 +84,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import grid_meet_references  # noqa: E402  (benchmarks/ is not a package)
 import provenance  # noqa: E402
 import traffic_junction as tj_benchmark  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
+from zoo.utils import StoreDict  # noqa: E402
 
 # ---------------------------------------------------------------------------------------------------- methods
 PAPER: dict[str, Any] = dict(comm_dim=8, influence_coef=0.1)
@@ -321,8 +325,16 @@ def split_settings(settings: dict[str, Any]) -> tuple[dict[str, Any], dict[str, 
     return team, agent, policy
 
 
-def build_team(task: Task, method: str, seed: int, env_fn: Callable[[], ParallelEnv], n_envs: int | None = None) -> FDMARL:
-    team_kwargs, agent_kwargs, policy_kwargs = split_settings(METHODS[method])
+def build_team(
+    task: Task,
+    method: str,
+    seed: int,
+    env_fn: Callable[[], ParallelEnv],
+    n_envs: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> FDMARL:
+    """The method's team for ``task``; ``overrides`` (``-params``) replace the method's settings of the same name."""
+    team_kwargs, agent_kwargs, policy_kwargs = split_settings({**METHODS[method], **(overrides or {})})
     return FDMARL(
         "MlpCommPolicy",
         env_fn,
@@ -373,7 +385,7 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     th.set_num_threads(1)
     task = TASKS[job["task"]]
     train_env, eval_env = env_fns(task)
-    team = build_team(task, job["method"], job["seed"], train_env)
+    team = build_team(task, job["method"], job["seed"], train_env, overrides=job.get("overrides"))
     callback = None
     if task.curriculum_fraction is not None:
         callback = ArrivalCurriculumCallback(curriculum_fraction=task.curriculum_fraction)
@@ -623,6 +635,14 @@ def main() -> None:
     parser.add_argument("--references", action=argparse.BooleanOptionalAction, default=True, help="scripted references")
     parser.add_argument("--out", type=Path, default=None, help=f"JSON file (default {DEFAULT_OUTPUT.name})")
     parser.add_argument("--quick", action="store_true", help=f"smoke test: {QUICK} unless given")
+    parser.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        help="override every learning method's settings (FDMARL, CommA2C or policy options): k:v ...",
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     seeds = args.seeds if args.seeds is not None else (QUICK["seeds"] if args.quick else [0, 1, 2])
@@ -641,7 +661,10 @@ def main() -> None:
             common = dict(task=task_id, seed=seed, eval_episodes=eval_episodes)
             if args.references:
                 jobs += [dict(common, kind="reference", method=name) for name in REFERENCES[task_id]]
-            jobs += [dict(common, kind="learner", method=name, timesteps=budgets[task_id]) for name in methods]
+            jobs += [
+                dict(common, kind="learner", method=name, timesteps=budgets[task_id], overrides=args.hyperparams)
+                for name in methods
+            ]
     report: dict[str, Any] = {
         "benchmark": "communication",
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -657,7 +680,8 @@ def main() -> None:
             "workers": args.workers,
             "engine": ENGINE,
             "policy": "MlpCommPolicy",
-            "methods": {name: METHODS[name] for name in methods},
+            "methods": {name: {**METHODS[name], **args.hyperparams} for name in methods},
+            "overrides": args.hyperparams,
             "skipped_methods": skipped,
             "learning_aids": LEARNING_AIDS,
             "tasks": {
