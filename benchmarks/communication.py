@@ -26,6 +26,8 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 - ``fdmarl_aids``: the same plus the decentralized learning aids of ``LEARNING_AIDS`` (placeholder values, to tune);
 - ``fdmarl_noinf``: ``influence_coef=0`` (the channel is trained by the env reward only);
 - ``fdmarl_wide``: the paper's configuration with a [128, 128] network (a capacity ablation);
+- ``fdmarl_autoencoder``: the paper's configuration plus the message autoencoder (``message_autoencoder_coef=1``:
+  each agent's messages also learn to reconstruct its own observation through its own decoder, Lin et al. 2021);
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``
@@ -103,6 +105,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "fdmarl_aids": {**PAPER, **LEARNING_AIDS},
     "fdmarl_noinf": {**PAPER, "influence_coef": 0.0},
     "fdmarl_wide": {**PAPER, "net_arch": [128, 128]},  # capacity ablation: twice the default width
+    "fdmarl_autoencoder": {**PAPER, "message_autoencoder_coef": 1.0},  # Lin et al. 2021
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
 POLICY_OPTIONS = ("comm_mean_gain", "comm_log_std_init", "comm_net_arch", "moc_net_arch", "moc_learning_rate", "net_arch")

@@ -56,6 +56,10 @@ class CommA2C(SafeLoadingMixin, A2C):
         training step (Kim et al. 2019, "Message-Dropout"); never at evaluation
     :param influence_warmup: share of training (by progress) during which the influence coefficient is 0
         (Jaques et al.'s Cleanup runs keep it at 0 for the first 10M of 500M steps)
+    :param message_autoencoder_coef: weight of a loss that makes the agent's messages an autoencoding of its own
+        observation (Lin et al. 2021, "Learning to Ground Multi-Agent Communication with Autoencoders"): a decoder
+        of the agent's own (``policy_kwargs["message_decoder_net_arch"]``, default ``[64]``) reconstructs its own
+        observation from the message it sent, and the mean squared error trains decoder and message head; 0: off
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {  # type: ignore[assignment]
@@ -84,6 +88,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         positive_listening_coef: float = 0.0,
         message_dropout: float = 0.0,
         influence_warmup: float = 0.0,
+        message_autoencoder_coef: float = 0.0,
         policy_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -108,6 +113,7 @@ class CommA2C(SafeLoadingMixin, A2C):
             ("positive_listening_coef", positive_listening_coef, np.inf),
             ("message_dropout", message_dropout, 1.0),
             ("influence_warmup", influence_warmup, 1.0),
+            ("message_autoencoder_coef", message_autoencoder_coef, np.inf),
         ):
             if isinstance(number, bool) or not isinstance(number, (int, float, np.floating)) or not 0 <= number < upper:
                 raise ValueError(f"{option} must be a number in [0, {upper}), got {number!r}")
@@ -128,9 +134,12 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.positive_listening_coef = float(positive_listening_coef)
         self.message_dropout = float(message_dropout)
         self.influence_warmup = float(influence_warmup)
+        self.message_autoencoder_coef = float(message_autoencoder_coef)
         self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim
+        if self.message_autoencoder_coef > 0 and self.comm_dim > 0:
+            policy_kwargs.setdefault("message_decoder_net_arch", [64])
         super().__init__(
             policy,
             env,
@@ -147,6 +156,11 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.rollout_buffer_kwargs = dict(self.rollout_buffer_kwargs, comm_dim=self.comm_dim, n_other_agents=n_other_agents)
         super()._setup_model()
         self.influence_coef_schedule = FloatSchedule(self.influence_coef)
+        if self.message_autoencoder_coef > 0 and self.comm_dim > 0 and self.policy.message_decoder is None:
+            raise ValueError(
+                f"message_autoencoder_coef={self.message_autoencoder_coef} needs a message decoder: "
+                "policy_kwargs['message_decoder_net_arch'] must be a list of hidden sizes, not None"
+            )
         if self.positive_listening_coef > 0 and not isinstance(self.action_space, spaces.Discrete):
             raise ValueError(
                 "positive_listening_coef needs a Discrete action space (a TV distance between categoricals), "
@@ -329,6 +343,13 @@ class CommA2C(SafeLoadingMixin, A2C):
                 comm_entropy_loss=comm_entropy_loss.item(),
             )
             loss = loss + self._learning_aids(data, actions, terms)
+            if self.message_autoencoder_coef > 0:
+                assert messages is not None
+                reconstruction = masked_mean(
+                    self.policy.message_reconstruction_error(data.observations, actions, messages), mask
+                )
+                terms["message_reconstruction"] = reconstruction.item()
+                loss = loss + self.message_autoencoder_coef * reconstruction
         return loss, terms
 
     def _learning_aids(self, data: CommRolloutBufferSamples, actions: th.Tensor, terms: dict[str, float]) -> th.Tensor:

@@ -17,7 +17,10 @@ The aids built on them (options of ``CommA2C``):
   a speaker loss ``-0.5 * sum_d log(1 + snr_d)``, the mutual information between input and message of a Gaussian
   channel with that signal-to-noise ratio: messages that vary across inputs and are consistent for one input;
 - positive listening (Eccles et al. 2019): a listener loss ``-listening``, with the zero-inbox pass held fixed
-  (no gradient), over steps where something was heard.
+  (no gradient), over steps where something was heard;
+- the message autoencoder (Lin et al. 2021, "Learning to Ground Multi-Agent Communication with Autoencoders"): the
+  agent's own decoder reconstructs its own observation from the message it sent (:func:`resent_message`), and the
+  squared error trains the decoder, the message mean and the message noise level.
 """
 
 import torch as th
@@ -75,3 +78,17 @@ def marginal_gaussian_nll(targets: th.Tensor, target_mask: th.Tensor, batch_dims
     log_prob = th.distributions.Normal(centre, variance.sqrt()).log_prob(targets).sum(-1)
     reduce = tuple(range(batch_dims, log_prob.dim()))
     return -(log_prob * target_mask).sum(reduce) / target_mask.sum(reduce).clamp(min=1.0)
+
+
+def resent_message(messages: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
+    """
+    The squashed message the agent sent, ``tanh(u)``, as a differentiable function of the message head:
+    ``u = mean + std * noise`` with the noise recovered from the stored pre-squash sample ``u`` and held fixed
+    (the reparameterisation trick on a sample already drawn).
+
+    :param messages: ``(..., d)`` stored pre-squash messages ``u``
+    :param mean: their means under the current message head (with gradient)
+    :param std: their standard deviations (with gradient), broadcastable to ``mean``
+    """
+    noise = ((messages - mean) / std).detach()
+    return th.tanh(mean + std * noise)

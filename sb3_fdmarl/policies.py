@@ -13,7 +13,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_fdmarl.learning_aids import listening
+from sb3_fdmarl.learning_aids import listening, resent_message
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
@@ -78,6 +78,8 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         about 1: they vary with the input from the start, DESIGN.md §1.3)
     :param moc_net_arch: hidden layers of the MOC
     :param moc_learning_rate: Adam learning rate of the MOC
+    :param message_decoder_net_arch: hidden layers of a decoder from the agent's own sent message back to its own
+        observation (the message autoencoder of ``CommA2C(message_autoencoder_coef=...)``); ``None``: no decoder
     :param window: number of past inputs the features extractor sees (1 for MLP trunks)
     :param kwargs: forwarded to ``ActorCriticPolicy``
     """
@@ -95,6 +97,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         comm_mean_gain: float = 0.01,
         moc_net_arch: list[int] | None = None,
         moc_learning_rate: float = 1e-3,
+        message_decoder_net_arch: list[int] | None = None,
         window: int | None = None,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
         **kwargs: Any,
@@ -106,9 +109,17 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.comm_mean_gain = comm_mean_gain
         self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
         self.moc_learning_rate = moc_learning_rate
+        self.message_decoder_net_arch = None if message_decoder_net_arch is None else list(message_decoder_net_arch)
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
+        if self.message_decoder_net_arch is not None and (
+            self.window != 1 or isinstance(observation_space.spaces[OBS_KEY], (spaces.Dict, spaces.Tuple))
+        ):
+            raise ValueError(
+                "a message decoder (message autoencoder) needs a window-1 policy (MlpCommPolicy) and a non-Dict env "
+                f"observation, got window={self.window} and {observation_space.spaces[OBS_KEY]}"
+            )
         mask_space = observation_space.spaces.get(ACTION_MASK_KEY)
         if mask_space is not None and not (
             isinstance(action_space, spaces.Discrete) and mask_space.shape == (int(action_space.n),)
@@ -160,6 +171,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
         self.moc: ModelOfOtherCommunication | None = None
+        self.message_decoder: nn.Sequential | None = None
         if self.has_channel:
             assert self.comm_dist is not None
             latent_dim_pi = self.mlp_extractor.latent_dim_pi
@@ -171,6 +183,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 latent_dim=comm_latent_dim, log_std_init=self.comm_log_std_init
             )
             self.comm_value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
+            if self.message_decoder_net_arch is not None:
+                own_observation_dim = get_flattened_obs_dim(self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
+                self.message_decoder = nn.Sequential(
+                    *create_mlp(self.comm_dim, own_observation_dim, self.message_decoder_net_arch, self.activation_fn)
+                )
             if self.ortho_init:
                 self.comm_latent_net.apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
                 self.comm_net.apply(lambda module: self.init_weights(module, gain=self.comm_mean_gain))
@@ -207,6 +224,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 comm_mean_gain=self.comm_mean_gain,
                 moc_net_arch=self.moc_net_arch,
                 moc_learning_rate=self.moc_learning_rate,
+                message_decoder_net_arch=self.message_decoder_net_arch,
                 window=self.window,
             )
         )
@@ -276,6 +294,24 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         """Distribution of the pre-squash message given the inputs and the chosen action."""
         latent_pi, _ = self._latents(obs)
         return self._message_distribution_from_latent(latent_pi, actions)
+
+    def message_reconstruction_error(self, obs: PyTorchObs, actions: th.Tensor, messages: th.Tensor) -> th.Tensor:
+        """
+        How well the agent's own decoder recovers its own observation from the message it sent: the mean squared
+        error per step. The sent message is the stored pre-squash sample ``u``; the gradient reaches the message mean
+        and standard deviation as through ``u = mean + std * noise`` with the noise held fixed (:func:`resent_message`).
+
+        :param obs: the agent's inputs
+        :param actions: the actions taken
+        :param messages: the pre-squash messages sent
+        :return: ``(batch,)``
+        """
+        assert isinstance(obs, dict) and self.message_decoder is not None
+        distribution = self.message_distribution(obs, actions).distribution
+        sent = resent_message(messages, distribution.mean, distribution.stddev)
+        own_observation = preprocess_obs(obs[OBS_KEY], self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
+        assert isinstance(own_observation, th.Tensor)
+        return ((self.message_decoder(sent) - own_observation.float().flatten(1)) ** 2).mean(-1)
 
     def listening(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """

@@ -25,7 +25,7 @@ from sb3_fdmarl.comm_batches import MocStats
 from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import marginal_gaussian_nll
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
-from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, CommActorCriticPolicy
+from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY, CommActorCriticPolicy
 from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_influence import group_influence
@@ -53,6 +53,7 @@ TRAINING_SETTINGS = (
     "n_steps",
     "positive_signalling_coef",
     "positive_listening_coef",
+    "message_autoencoder_coef",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
 
@@ -79,6 +80,8 @@ def _stackable_modules(policy: CommActorCriticPolicy) -> dict[str, nn.Module]:
         modules.update(comm_latent=policy.comm_latent_net, comm=policy.comm_net, comm_value=policy.comm_value_net)
     if policy.moc is not None:
         modules["moc"] = policy.moc.net
+    if policy.message_decoder is not None:
+        modules["decoder"] = policy.message_decoder
     return modules
 
 
@@ -135,6 +138,8 @@ class StackedGroup:
         offsets = dict(zip(self.obs_keys, np.cumsum([0, *widths]).tolist(), strict=False))
         inbox_width = widths[self.obs_keys.index(INBOX_KEY)] if INBOX_KEY in self.obs_keys else 0
         self._inbox_columns = slice(offsets.get(INBOX_KEY, 0), offsets.get(INBOX_KEY, 0) + inbox_width)
+        own_width = widths[self.obs_keys.index(OBS_KEY)]
+        self._own_observation_columns = slice(offsets[OBS_KEY], offsets[OBS_KEY] + own_width)
         self.n_actions = int(first.action_space.n)  # type: ignore[attr-defined]
         self.comm_dim = first.comm_dim
         self.n_other_agents = first.policy.n_other_agents

@@ -8,7 +8,7 @@ import torch as th
 
 from sb3_fdmarl.comm_batches import flatten_steps
 from sb3_fdmarl.influence import diag_gaussian_log_prob
-from sb3_fdmarl.learning_aids import channel_information, listening, masked_mean, message_snr
+from sb3_fdmarl.learning_aids import channel_information, listening, masked_mean, message_snr, resent_message
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
 
@@ -94,6 +94,12 @@ def _a2c_losses(
             terms["comm_snr"] = snr.mean(-1)
         if first.positive_signalling_coef > 0:
             loss = loss - first.positive_signalling_coef * channel_information(snr)
+        if first.message_autoencoder_coef > 0:
+            sent = resent_message(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
+            own_observation = data["x"][..., group._own_observation_columns]
+            error = ((group.nets["decoder"](sent, weights["decoder"]) - own_observation) ** 2).mean(-1)
+            terms["message_reconstruction"] = masked_mean(error, mask)
+            loss = loss + first.message_autoencoder_coef * terms["message_reconstruction"]
         if group.n_other_agents > 0 and (first.positive_listening_coef > 0 or first.channel_diagnostics_due):
             zeroed = data["x"].clone()
             zeroed[..., group._inbox_columns] = 0.0
