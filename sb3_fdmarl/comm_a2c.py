@@ -393,16 +393,18 @@ class CommA2C(SafeLoadingMixin, A2C):
         active = buffer.active > 0
         self._n_updates += 1
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record(
-            "train/explained_variance", explained_variance_or_nan(buffer.values[active], buffer.returns[active])
-        )
         for name, value in terms.items():
             self.logger.record(f"train/{name}", value)
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        if self.channel_diagnostics_due:  # statistics of the whole buffer: only for updates whose logs are dumped
+            self.logger.record(
+                "train/explained_variance", explained_variance_or_nan(buffer.values[active], buffer.returns[active])
+            )
+            if self.comm_dim > 0:
+                comm_explained_var = explained_variance_or_nan(buffer.comm_values[active], buffer.comm_returns[active])
+                self.logger.record("train/comm_explained_variance", comm_explained_var)
         if self.comm_dim > 0:
-            comm_explained_var = explained_variance_or_nan(buffer.comm_values[active], buffer.comm_returns[active])
-            self.logger.record("train/comm_explained_variance", comm_explained_var)
             self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
         if moc is not None:
             self.logger.record("train/moc_loss", moc.loss)

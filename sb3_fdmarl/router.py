@@ -45,22 +45,31 @@ class MessageRouter:
         :param messages: ``(n_envs, comm_dim)`` values in [-1, 1]
         :param sent: ``(n_envs,)`` bool, False where the agent was absent (its slot becomes zero)
         """
-        messages = np.asarray(messages, dtype=np.float32).reshape(self.n_envs, self.comm_dim)
-        sent = np.asarray(sent, dtype=bool)
-        bad = sent & ~np.isfinite(messages).all(axis=1)
-        if bad.any():
-            raise ValueError(
-                f"agent {agent_id!r} sent a non-finite message (NaN or inf) in env copies {np.flatnonzero(bad).tolist()}; "
-                "messages must be finite values in [-1, 1]"
-            )
-        out_of_range = sent & (np.abs(messages) > 1.0).any(axis=1)
-        if out_of_range.any():
-            raise ValueError(
-                f"agent {agent_id!r} sent a message outside [-1, 1] in env copies {np.flatnonzero(out_of_range).tolist()}"
-            )
-        slot = self._slot[agent_id]
-        self.messages[:, slot] = np.where(sent[:, None], messages, 0.0)
-        self.present[:, slot] = sent
+        self.post_all([agent_id], np.asarray(messages)[None], np.asarray(sent)[None])
+
+    def post_all(self, senders: Sequence[str], messages: np.ndarray, sent: np.ndarray) -> None:
+        """
+        Record the messages several agents send this step, as :meth:`post` for each of them.
+
+        :param senders: the sending agents' ids
+        :param messages: ``(len(senders), n_envs, comm_dim)`` values in [-1, 1]
+        :param sent: ``(len(senders), n_envs)`` bool, False where a sender was absent (its slot becomes zero)
+        """
+        messages = np.asarray(messages, dtype=np.float32).reshape(len(senders), self.n_envs, self.comm_dim)
+        sent = np.asarray(sent, dtype=bool).reshape(len(senders), self.n_envs)
+        for bad, problem in (
+            (sent & ~np.isfinite(messages).all(axis=-1), "a non-finite message (NaN or inf)"),
+            (sent & (np.abs(messages) > 1.0).any(axis=-1), "a message outside [-1, 1]"),
+        ):
+            if bad.any():
+                sender = int(np.flatnonzero(bad.any(axis=1))[0])
+                raise ValueError(
+                    f"agent {senders[sender]!r} sent {problem} in env copies {np.flatnonzero(bad[sender]).tolist()}; "
+                    "messages must be finite values in [-1, 1]"
+                )
+        slots = [self._slot[agent_id] for agent_id in senders]
+        self.messages[:, slots] = np.where(sent[..., None], messages, 0.0).transpose(1, 0, 2)
+        self.present[:, slots] = sent.T
 
     def clear(self, env_index: int | slice) -> None:
         """Empty every inbox of one env copy, or of a slice of them (a new episode starts there)."""

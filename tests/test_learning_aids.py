@@ -165,7 +165,7 @@ def test_channel_diagnostics_only_for_updates_whose_logs_are_dumped(engine):
     assert all("train/listening" in agent.logger.name_to_value for agent in team.agents.values())
     team.learn(2 * rollout, log_interval=2)  # the first update is dumped at the second rollout, the second never
     for agent in team.agents.values():
-        assert {"train/comm_snr", "train/listening"}.isdisjoint(agent.logger.name_to_value)
+        assert {"train/comm_snr", "train/listening", "train/explained_variance"}.isdisjoint(agent.logger.name_to_value)
         assert "train/policy_loss" in agent.logger.name_to_value
     with_aids = make_team(traffic_junction_env, engine, **AIDS)
     with_aids.learn(2 * rollout, log_interval=2)  # the aids need them as losses: computed every update

@@ -87,15 +87,15 @@ def test_messages_arrive_one_step_late_and_absent_senders_are_silent():
 def _record_posts(team: FDMARL) -> list[dict[str, np.ndarray]]:
     """Log, per step, every agent's delivered message (zeros where it was absent)."""
     sent_log: list[dict[str, np.ndarray]] = []
-    original_post = team.router.post
+    original_post_all = team.router.post_all
 
-    def recording_post(agent_id, messages, sent):
-        if agent_id == team.possible_agents[0]:
-            sent_log.append({})
-        sent_log[-1][agent_id] = np.where(np.asarray(sent)[:, None], messages, 0.0)[0]
-        original_post(agent_id, messages, sent)
+    def recording_post_all(senders, messages, sent):
+        sent_log.append(
+            {agent_id: np.where(np.asarray(sent[k])[:, None], messages[k], 0.0)[0] for k, agent_id in enumerate(senders)}
+        )
+        original_post_all(senders, messages, sent)
 
-    team.router.post = recording_post
+    team.router.post_all = recording_post_all
     return sent_log
 
 

@@ -72,4 +72,7 @@ def bucket_weights(
 ) -> dict[str, list[tuple[th.Tensor, th.Tensor]]]:
     """The members' slices of stacked weights (differentiable)."""
     members = bucket.members
+    first_layer = next(iter(weights.values()))[0][0]
+    if len(members) == len(first_layer) and bool((members == th.arange(len(members))).all()):
+        return weights  # every agent in order: the stacked weights themselves
     return {name: [(weight[members], bias[members]) for weight, bias in layers] for name, layers in weights.items()}

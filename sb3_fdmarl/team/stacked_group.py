@@ -178,11 +178,11 @@ class StackedGroup:
     # ------------------------------------------------------------------ forward
     def features(self, inputs: list[Any]) -> th.Tensor:
         """``(N, batch, features_dim)``: each agent's flattened input keys, as its ``CombinedExtractor`` joins them."""
-        parts = []
-        for key in self.obs_keys:
-            values = [th.as_tensor(agent_inputs[key]) for agent_inputs in inputs]
-            parts.append(th.stack([value.reshape(len(value), -1) for value in values]).float())
-        return th.cat(parts, dim=-1)
+        parts = [
+            np.stack([np.asarray(agent_inputs[key]).reshape(len(agent_inputs[key]), -1) for agent_inputs in inputs])
+            for key in self.obs_keys
+        ]
+        return th.as_tensor(np.concatenate(parts, axis=-1, dtype=np.float32))
 
     def action_masks(self, inputs: list[Any]) -> th.Tensor | None:
         """``(N, batch, n_actions)`` bool, True where an action is available; ``None`` for agents without masks."""
