@@ -125,6 +125,8 @@ class ParallelEnvCopies(BatchedParallelEnv):
         self._obs_dtype = {a: self.observation_space(a).dtype for a in self.possible_agents}
         self._masks: dict[str, np.ndarray] | None = None
         self._masks_detected = False
+        # PettingZoo's API: action_space(agent) returns the same space on every call (its docs ask for a cached one).
+        self._action_spaces = [{a: env.action_space(a) for a in self.possible_agents} for env in copies]
 
     def _record_masks(self, index: int, infos: dict, present: np.ndarray) -> None:
         """Keep copy ``index``'s ``infos[agent]["action_mask"]`` (all ones where absent or not reported)."""
@@ -154,8 +156,8 @@ class ParallelEnvCopies(BatchedParallelEnv):
         return {a: np.zeros((self.n_envs, *self._obs_shape[a]), dtype=self._obs_dtype[a]) for a in self.possible_agents}
 
     @staticmethod
-    def _present(env: ParallelEnv, agent_id: str, observations: dict, infos: dict) -> bool:
-        return agent_id in env.agents and agent_id in observations and bool(infos.get(agent_id, {}).get("alive", True))
+    def _present(agents: Any, agent_id: str, observations: dict, infos: dict) -> bool:
+        return agent_id in agents and agent_id in observations and bool(infos.get(agent_id, {}).get("alive", True))
 
     def _reset_copy(self, index: int, seed: int | None, observations: dict[str, np.ndarray], present: np.ndarray) -> None:
         env = self.copies[index]
@@ -163,7 +165,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
         self._check_agent_ids(env_obs, "reset()")
         self._check_agent_ids(env.agents, "env.agents")
         for slot, agent_id in enumerate(self.possible_agents):
-            present[slot, index] = self._present(env, agent_id, env_obs, infos)
+            present[slot, index] = self._present(env.agents, agent_id, env_obs, infos)
             observations[agent_id][index] = env_obs[agent_id] if present[slot, index] else 0
         self._record_masks(index, infos, present)
 
@@ -182,10 +184,13 @@ class ParallelEnvCopies(BatchedParallelEnv):
         terminal = self._zeros()
         episode_ended = np.zeros(self.n_envs, dtype=bool)
         for index, env in enumerate(self.copies):
-            self._check_agent_ids(env.agents, "env.agents")
-            env_actions = {a: env_action(env.action_space(a), actions[a][index]) for a in env.agents}
+            acting = env.agents  # read once per step: through PettingZoo's wrappers every read is a chain of lookups
+            self._check_agent_ids(acting, "env.agents")
+            spaces_of_copy = self._action_spaces[index]
+            env_actions = {a: env_action(spaces_of_copy[a], actions[a][index]) for a in acting}
             env_obs, env_rewards, terminations, truncations, infos = env.step(env_actions)
             self._check_agent_ids(env_obs, "step()")
+            remaining = set(env.agents)
             for slot, agent_id in enumerate(self.possible_agents):
                 info = infos.get(agent_id, {})
                 observed = agent_id in env_obs
@@ -194,13 +199,13 @@ class ParallelEnvCopies(BatchedParallelEnv):
                 rewards[slot, index] = env_rewards.get(agent_id, 0.0)
                 terminated[slot, index] = bool(terminations.get(agent_id, False))
                 truncated[slot, index] = bool(truncations.get(agent_id, False))
-                step_present[slot, index] = self._present(env, agent_id, env_obs, infos)
+                step_present[slot, index] = self._present(remaining, agent_id, env_obs, infos)
                 observed_alive[slot, index] = observed and bool(info.get("alive", True))
                 new_life[slot, index] = bool(info.get("new_life", False))
                 reported = info.get("is_success", info.get("success"))
                 if reported is not None:
                     success[slot, index] = float(reported)
-            episode_ended[index] = not env.agents
+            episode_ended[index] = not remaining
             self._record_masks(index, infos, step_present)
         observations = {
             a: np.where(self._broadcast(step_present[i], terminal[a]), terminal[a], 0)
