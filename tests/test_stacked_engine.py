@@ -184,10 +184,10 @@ def test_influence_equals_each_agents_own_estimate():
 
 def test_learning_through_the_stacked_engine_logs_like_the_loop():
     team = FDMARL("MlpCommPolicy", traffic_junction_env, **SETTINGS)
-    team.learn(3 * team.n_envs * team.n_steps)
+    team.learn(3 * team.n_envs * team.n_steps, log_interval=1)
     for agent in team.agents.values():
         assert agent._n_updates == 3
-        logged = agent.logger.name_to_value  # the last update's records, not dumped yet
+        logged = agent.logger.name_to_value  # the last update's records, not dumped yet (due: every update is dumped)
         assert {"train/policy_loss", "train/comm_policy_loss", "train/moc_loss", "train/explained_variance"} <= set(logged)
 
 
