@@ -133,12 +133,12 @@ class TeamRollout:
                 inputs[agent_id], inbox_present[agent_id] = self._agent_inputs(slot, agent_id)
             decisions = self.engine.decide(inputs)
             step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
-            senders = [slot for slot, agent_id in enumerate(self.possible_agents) if decisions[agent_id].sent is not None]
-            if senders:
+            sent = {slot: decisions[agent_id].sent for slot, agent_id in enumerate(self.possible_agents)}
+            messages = {slot: message for slot, message in sent.items() if message is not None}
+            if messages:
+                senders = list(messages)
                 self.router.post_all(
-                    [self.possible_agents[slot] for slot in senders],
-                    np.stack([decisions[self.possible_agents[slot]].sent for slot in senders]),
-                    self._active[senders],
+                    [self.possible_agents[slot] for slot in senders], np.stack(list(messages.values())), self._active[senders]
                 )
             env_rewards = np.where(self._active, step.rewards, 0.0).astype(np.float32)
             rewards, comm_rewards = self._bootstrap_truncated(step, env_rewards)
