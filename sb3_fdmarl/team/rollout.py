@@ -133,8 +133,11 @@ class TeamRollout:
                 inputs[agent_id], inbox_present[agent_id] = self._agent_inputs(slot, agent_id)
             decisions = self.engine.decide(inputs)
             step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
-            sent = {slot: decisions[agent_id].sent for slot, agent_id in enumerate(self.possible_agents)}
-            messages = {slot: message for slot, message in sent.items() if message is not None}
+            messages = {
+                slot: message
+                for slot, agent_id in enumerate(self.possible_agents)
+                if (message := decisions[agent_id].sent) is not None
+            }
             if messages:
                 senders = list(messages)
                 self.router.post_all(
