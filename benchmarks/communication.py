@@ -53,6 +53,8 @@ The JSON (``--out``, default ``benchmarks/results/communication.json``) is rewri
 so a killed benchmark keeps what finished; it holds the settings, git commit (and modified tracked files), date,
 machine, every run, the summary (mean and std over seeds) and the targets of issue 8 with their check. At the end
 the script prints one table per task and an estimate of the default full run's wall time at the measured speeds.
+``--save-dir DIR`` keeps every trained team (``FDMARL.save``, as ``DIR/<task>_<method>_seed<seed>/``) for later
+analysis, e.g. by ``benchmarks/grid_meet_diagnosis.py``.
 ``--workers N`` trains in N processes (one torch thread each).
 """
 
@@ -403,6 +405,9 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
         "train_cpu_s": round(train_cpu, 2),
         "env_steps_per_s": team.num_timesteps / train_wall,
     }
+    if job.get("save_dir") is not None:
+        run["saved_team"] = str(Path(job["save_dir"]) / f"{job['task']}_{job['method']}_seed{job['seed']}")
+        team.save(run["saved_team"])
     if task.curriculum_fraction is not None:
         run["final_training_arrival_rate"] = float(team.envs[0].unwrapped.arrival_rate)
     start = time.perf_counter()
@@ -639,6 +644,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help=f"JSON file (default {DEFAULT_OUTPUT.name})")
     parser.add_argument("--quick", action="store_true", help=f"smoke test: {QUICK} unless given")
     parser.add_argument(
+        "--save-dir", type=Path, default=None, help="save each trained team there, as <task>_<method>_seed<seed>/"
+    )
+    parser.add_argument(
         "-params",
         "--hyperparams",
         nargs="+",
@@ -665,7 +673,14 @@ def main() -> None:
             if args.references:
                 jobs += [dict(common, kind="reference", method=name) for name in REFERENCES[task_id]]
             jobs += [
-                dict(common, kind="learner", method=name, timesteps=budgets[task_id], overrides=args.hyperparams)
+                dict(
+                    common,
+                    kind="learner",
+                    method=name,
+                    timesteps=budgets[task_id],
+                    overrides=args.hyperparams,
+                    save_dir=None if args.save_dir is None else str(args.save_dir),
+                )
                 for name in methods
             ]
     report: dict[str, Any] = {

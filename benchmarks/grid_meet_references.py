@@ -112,10 +112,14 @@ class InformedGreedy(Reference):
     def _move(self, agent: str, observation: np.ndarray, target: np.ndarray, rng: np.random.Generator) -> int:
         return greedy_step(observation, target, self.size, rng)
 
+    def _heard(self, partner_observation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The partner's cell as the channel delivers it (exact here)."""
+        return own_cell(partner_observation, self.size)
+
     def act(self, env: GridMeetV1Env, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
         actions = {}
         for agent, partner in zip(AGENTS, reversed(AGENTS), strict=True):
-            target = centre(self.size) if previous is None else own_cell(previous[partner], self.size)
+            target = centre(self.size) if previous is None else self._heard(previous[partner], rng)
             near = np.abs(target - own_cell(observations[agent], self.size)).sum() <= NEAR
             waits = agent == "beta" and previous is not None and near
             actions[agent] = STAY if waits else self._move(agent, observations[agent], target, rng)
@@ -194,13 +198,16 @@ REFERENCES: dict[str, type[Reference]] = {
 }
 
 
-def success_rate(policy: Reference, size: int, slack: int, episodes: int) -> dict[str, float]:
-    """Success rate of ``policy`` over the layouts of seeds ``0 .. episodes - 1``, with its standard error."""
-    env = parallel_env(size=size, slack=slack)
+def success_rate(policy: Reference, size: int, slack: int | None, episodes: int, first_seed: int = 0) -> dict[str, float]:
+    """
+    Success rate of ``policy`` over the layouts of seeds ``first_seed .. first_seed + episodes - 1``, with its
+    standard error (``slack=None``: grid_meet_v1's default).
+    """
+    env = parallel_env(size=size) if slack is None else parallel_env(size=size, slack=slack)
     rng = np.random.default_rng(12345)
     successes, optimal = [], []
     for episode in range(episodes):
-        observations, _ = env.reset(seed=episode)
+        observations, _ = env.reset(seed=first_seed + episode)
         policy.reset(size)
         previous, infos = None, {}
         while env.agents:
