@@ -1,7 +1,7 @@
 """
 Why FD-MARL plateaus on grid_meet_v1: how precise a channel the task needs, and how precise a trained team's is.
 
-    python benchmarks/grid_meet_diagnosis.py --size 16 [--sigmas 0 0.5 1 2 3] [--episodes 400]
+    python benchmarks/grid_meet_diagnosis.py --size 16 [--sigmas 0 0.5 1 2 3] [--noise-episodes 400] [--episodes 200]
         [--teams runs/grid_meet_v1-16x16_fdmarl_paper_seed0 ...] [--out benchmarks/results/grid_meet_diagnosis.json]
 
 Teams are folders written by ``FDMARL.save`` (``benchmarks/communication.py --save-dir DIR`` keeps every team it
@@ -17,8 +17,8 @@ trains). The episodes of a team trained with seed ``s`` are those of ``communica
    episode, on the message alone and on the message with its quadratic features). Its error in cells is the
    root mean square over the held-out steps, ``sqrt(1 - R2)`` times the spread of the cell around the train mean.
 3. **How the team fails**: deterministic success with live messages; for the failed episodes, the Manhattan
-   distance between the agents at the last step they act on before the deadline; and the share of moves that bring an agent closer to
-   the partner's previous cell (what the informed agents do), with live and with shuffled messages.
+   distance between the agents at the last step they act on before the deadline; and the share of moves that bring
+   an agent closer to the partner's previous cell (what the informed agents do), with live and shuffled messages.
 
 Reading: if the team's success sits near the noisy reference's at the sigma its probe error shows, the precision
 of the messages explains the plateau; if the messages are precise and the team still fails, the receivers' use of
@@ -150,7 +150,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument("--size", type=int, default=16)
     parser.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0])
-    parser.add_argument("--episodes", type=int, default=400, help="episodes per noisy reference and per team mode")
+    parser.add_argument("--noise-episodes", type=int, default=400, help="episodes per noisy reference")
+    parser.add_argument("--episodes", type=int, default=200, help="episodes per team and message mode")
     parser.add_argument("--teams", type=Path, nargs="*", default=[], help="team folders (FDMARL.save)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args()
@@ -161,12 +162,17 @@ def main() -> None:
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "commit": git_commit(),
         "machine": machine_info(torch_threads_per_worker=1),
-        "settings": {"size": args.size, "slack": "grid_meet_v1 default", "episodes": args.episodes},
+        "settings": {
+            "size": args.size,
+            "slack": "grid_meet_v1 default",
+            "noise_episodes": args.noise_episodes,
+            "episodes": args.episodes,
+        },
         "noisy_informed": {},
         "teams": [],
     }
     for sigma in args.sigmas:
-        rate = success_rate(NoisyInformed(sigma), args.size, None, args.episodes, first_seed=EVAL_SEED_OFFSET)
+        rate = success_rate(NoisyInformed(sigma), args.size, None, args.noise_episodes, first_seed=EVAL_SEED_OFFSET)
         report["noisy_informed"][str(sigma)] = rate
         print(f"informed, partner's cell with sigma {sigma:.1f} cells of noise: success {rate['success']:.3f}", flush=True)
     for path in args.teams:
