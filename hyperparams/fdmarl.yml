@@ -80,6 +80,9 @@ grid_meet_v1-8x8:
   env_kwargs:
     distance_reward: potential
 
+# influence_coef measured here (benchmarks/communication.py -params influence_coef:X, 1M env steps, success %):
+# 0: 42.0 (seed 0), 0.1: 53.0 / 53.0 / 39.0, 1.0: 57.5 / 57.5 / 57.0, 3.0: 61.5 / 52.5, 10: 25.5 (seed 0).
+# The paper configuration's 0.1 stays reachable: python -m zoo.train ... -params influence_coef:0.1
 grid_meet_v1-16x16:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -89,7 +92,7 @@ grid_meet_v1-16x16:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  influence_coef: 0.1
+  influence_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
   env_kwargs:
