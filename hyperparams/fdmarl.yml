@@ -65,6 +65,8 @@ grid_meet-32x32:
 
 # grid_meet_v1: episodes end at the shortest meeting time + slack (default 2), potential-based distance shaping;
 # same starting values as grid_meet (UNTUNED).
+# influence_coef measured here (benchmarks/communication.py, 1M env steps, success %, seeds 0 / 1 / 2):
+# 0.1: 78.0 / 89.0 / 86.0, 1.0: 86.0 / 91.0 / 92.5. Paper's 0.1: -params influence_coef:0.1
 grid_meet_v1-8x8:
   n_timesteps: !!float 2e5
   policy: MlpCommPolicy
@@ -74,7 +76,7 @@ grid_meet_v1-8x8:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  influence_coef: 0.1
+  influence_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
   env_kwargs:
