@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from communication import eval_seed
 from grid_meet_references import InformedGreedy, own_cell, success_rate
 from provenance import git_commit, machine_info
 
@@ -45,7 +46,6 @@ from sb3_fdmarl.envs.grid_meet_v1 import parallel_env
 from sb3_fdmarl.evaluation import evaluate_team
 from sb3_fdmarl.probes import collect_messages, signalling_probe
 
-EVAL_SEED_OFFSET = 100_000  # benchmarks/communication.py's evaluation episodes: 100000 + 1000 * seed + episode
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "grid_meet_diagnosis.json"
 
 
@@ -114,7 +114,7 @@ def probe_error_cells(messages: np.ndarray, cells: np.ndarray, episodes: np.ndar
 def diagnose_team(path: Path, size: int, episodes: int) -> dict[str, Any]:
     env_fn = lambda: parallel_env(size=size, distance_reward="potential")  # noqa: E731
     team = FDMARL.load(path, env_fn, n_envs=1)
-    seed = EVAL_SEED_OFFSET + 1000 * int(json.loads((path / "manifest.json").read_text())["seed"])
+    seed = eval_seed(int(json.loads((path / "manifest.json").read_text())["seed"]))
     report: dict[str, Any] = {"team": str(path), "num_timesteps": team.num_timesteps, "first_eval_seed": seed}
     for mode in ("live", "shuffle"):
         recorder = _StepRecorder(team)
@@ -172,7 +172,7 @@ def main() -> None:
         "teams": [],
     }
     for sigma in args.sigmas:
-        rate = success_rate(NoisyInformed(sigma), args.size, None, args.noise_episodes, first_seed=EVAL_SEED_OFFSET)
+        rate = success_rate(NoisyInformed(sigma), args.size, None, args.noise_episodes, first_seed=eval_seed(0))
         report["noisy_informed"][str(sigma)] = rate
         print(f"informed, partner's cell with sigma {sigma:.1f} cells of noise: success {rate['success']:.3f}", flush=True)
     for path in args.teams:
