@@ -149,7 +149,9 @@ def diagnose_team(path: Path, size: int, episodes: int) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument("--size", type=int, default=16)
-    parser.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0])
+    parser.add_argument(
+        "--sigmas", type=float, nargs="*", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0], help="none: teams only"
+    )
     parser.add_argument("--noise-episodes", type=int, default=400, help="episodes per noisy reference")
     parser.add_argument("--episodes", type=int, default=200, help="episodes per team and message mode")
     parser.add_argument("--teams", type=Path, nargs="*", default=[], help="team folders (FDMARL.save)")
