@@ -257,6 +257,8 @@ simple_reference_v3:
   gamma: 0.95
   ent_coef: 0.01
   comm_dim: 8
+  # benchmarks/communication.py, 2M env steps, seed 0: 0.1 -> return -36.15, 1.0 (grid_meet's value) -> -35.88,
+  # within seed noise, content value ~0 with both (independent A2C -36.50): the paper's 0.1 stays.
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
