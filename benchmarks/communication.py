@@ -338,10 +338,15 @@ def build_team(
     n_envs: int | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> FDMARL:
-    """The method's team for ``task``; ``overrides`` (``-params``) replace the method's settings of the same name."""
-    team_kwargs, agent_kwargs, policy_kwargs = split_settings({**METHODS[method], **(overrides or {})})
+    """
+    The method's team for ``task``; ``overrides`` (``-params``) replace the method's settings of the same name
+    (``policy:LstmCommPolicy`` replaces the policy, ``MlpCommPolicy`` by default).
+    """
+    settings = {**METHODS[method], **(overrides or {})}
+    policy = settings.pop("policy", "MlpCommPolicy")
+    team_kwargs, agent_kwargs, policy_kwargs = split_settings(settings)
     return FDMARL(
-        "MlpCommPolicy",
+        policy,
         env_fn,
         **{
             "n_envs": task.n_envs if n_envs is None else n_envs,

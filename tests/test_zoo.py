@@ -362,3 +362,13 @@ def test_engine_and_learning_aid_keys():
             validate(dict(entry, **{key: value}), "fdmarl", "test")
     with pytest.raises(ZooError, match="unknown key 'positive_listening_coef' for ia2c"):
         validate(dict(n_timesteps=64, positive_listening_coef=0.1), "ia2c", "test")
+
+
+def test_demo_trains_both_teams_on_the_demo_slack(tmp_path: Path):
+    result = run_zoo("demo", "-n", "1024", "--eval-episodes", "4", "-f", str(tmp_path), "--slack", "1")
+    check_ok(result)
+    assert "grid_meet_v1-8x8, slack 1, 4 evaluation episodes" in result.stdout
+    for algo in ("fdmarl", "ia2c"):
+        (run,) = (tmp_path / algo).glob("grid_meet_v1-8x8_*")
+        args = yaml.safe_load((run / "grid_meet_v1-8x8" / "args.yml").read_text())
+        assert args["env_kwargs"] == {"slack": 1}
