@@ -117,6 +117,7 @@ TEAM_OPTIONS = tuple(
     if name not in ("self", "policy", "env_fn", "_init_setup_model")
 )
 ENGINE = "stacked"
+DEFAULT_POLICY = "MlpCommPolicy"
 
 # ---------------------------------------------------------------------------------------------------- tasks
 GRID_AGENT_KWARGS = dict(n_steps=8, learning_rate=7e-4, gamma=0.99, ent_coef=0.01)  # hyperparams/fdmarl.yml
@@ -340,10 +341,10 @@ def build_team(
 ) -> FDMARL:
     """
     The method's team for ``task``; ``overrides`` (``-params``) replace the method's settings of the same name
-    (``policy:LstmCommPolicy`` replaces the policy, ``MlpCommPolicy`` by default).
+    (``policy:LstmCommPolicy`` replaces the policy, ``DEFAULT_POLICY`` otherwise).
     """
     settings = {**METHODS[method], **(overrides or {})}
-    policy = settings.pop("policy", "MlpCommPolicy")
+    policy = settings.pop("policy", DEFAULT_POLICY)
     team_kwargs, agent_kwargs, policy_kwargs = split_settings(settings)
     return FDMARL(
         policy,
@@ -701,8 +702,8 @@ def main() -> None:
             "eval_episodes": eval_episodes,
             "eval_seeds": f"{EVAL_SEED_OFFSET} + 1000 * seed + episode",
             "workers": args.workers,
-            "engine": ENGINE,
-            "policy": "MlpCommPolicy",
+            "engine": f"{ENGINE} (agents it cannot stack, e.g. LstmCommPolicy, run on the loop engine)",
+            "policy": args.hyperparams.get("policy", DEFAULT_POLICY),
             "methods": {name: {**METHODS[name], **args.hyperparams} for name in methods},
             "overrides": args.hyperparams,
             "skipped_methods": skipped,

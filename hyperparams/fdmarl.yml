@@ -177,8 +177,8 @@ traffic_junction_v1-easy:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  # benchmarks/communication.py, 5M env steps, seed 0: 0.1 -> 66.5 % success, 1.0 (grid_meet's value) -> 57.0 %
-  # with channel and content values of 0, so 0.1 stays here.
+  # benchmarks/communication.py, 5M env steps, seed 0: 0.1 -> 66.5 % success (channel value 14.5 points),
+  # 1.0 (grid_meet's value) -> 57.0 % with the channel unused (value 0), so 0.1 stays here.
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]

@@ -364,11 +364,11 @@ def test_engine_and_learning_aid_keys():
         validate(dict(n_timesteps=64, positive_listening_coef=0.1), "ia2c", "test")
 
 
-def test_demo_trains_both_teams_on_the_demo_slack(tmp_path: Path):
-    result = run_zoo("demo", "-n", "1024", "--eval-episodes", "4", "-f", str(tmp_path), "--slack", "1")
+def test_demo_trains_and_evaluates_both_teams_with_its_slack(tmp_path: Path):
+    result = run_zoo("demo", "-n", "1024", "--eval-episodes", "4", "-f", str(tmp_path), "--slack", "3")
     check_ok(result)
-    assert "grid_meet_v1-8x8, slack 1, 4 evaluation episodes" in result.stdout
+    assert "grid_meet_v1-8x8, slack 3, 4 evaluation episodes" in result.stdout
     for algo in ("fdmarl", "ia2c"):
         (run,) = (tmp_path / algo).glob("grid_meet_v1-8x8_*")
-        args = yaml.safe_load((run / "grid_meet_v1-8x8" / "args.yml").read_text())
-        assert args["env_kwargs"] == {"slack": 1}
+        config = yaml.safe_load((run / "grid_meet_v1-8x8" / "config.yml").read_text())
+        assert config["env_kwargs"] == {"distance_reward": "potential", "slack": 3}

@@ -1,9 +1,9 @@
 """
 ``make demo``: train an FD-MARL team and independent A2C learners on grid_meet_v1 8x8 with ``slack=1`` (episodes end
-one step after the shortest meeting time, so meeting by a fixed convention mostly fails: go-to-centre 51 %, the
-informed reference 88 %) with ``zoo.train``, then evaluate both final teams on the same 200 fresh layouts and print
-their success rates with the channel value (live - zeroed messages) and the content value (live - each message
-replaced by one its sender sent in another episode).
+one step after the shortest meeting time, so meeting by a fixed convention often fails: go-to-centre succeeds in 51 %
+of them, the memoryless informed reference in 87.5 %) with ``zoo.train``, then evaluate both final teams on the same
+200 fresh layouts and print their success rates with the channel value (live - zeroed messages) and the content value
+(live - each message replaced by one its sender sent in another episode).
 
     python -m zoo.demo [--n-timesteps 250000] [--slack 1] [--log-folder logs] [--seed 0]
 """
@@ -23,8 +23,8 @@ from zoo.hyperparams import load_hyperparams
 
 ENV_ID = "grid_meet_v1-8x8"
 DEMO_SLACK = 1
-"""Where the channel shows at the demo's budget: 250k env steps, seeds 0 / 1, FD-MARL 68.5 / 65.5 % against independent
-A2C's 52.5 / 54.0 % (with the entry's slack 2: 73.0 % against 77.0 %, seed 0)."""
+"""Where the channel shows at the demo's budget: 250k env steps, seeds 0 / 1 / 2, FD-MARL 68.5 / 65.5 / 64.5 % against
+independent A2C's 52.5 / 54.0 / 57.5 % (with grid_meet_v1's default slack 2: 73.0 % against 77.0 %, seed 0)."""
 ALGOS = {"fdmarl": "FD-MARL (comm 8, influence reward)", "ia2c": "independent A2C (no channel)"}
 
 
@@ -41,12 +41,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=200)
     parser.add_argument("--slack", type=int, default=DEMO_SLACK, help="steps allowed beyond the shortest meeting time")
     args = parser.parse_args(argv)
+    if args.slack < 0:
+        parser.error(f"--slack must be >= 0, got {args.slack}")
     th.set_num_threads(1)
     # The zoo entry's env kwargs (as training uses them) with the demo's slack.
     env_kwargs = {**load_hyperparams("fdmarl", ENV_ID).get("env_kwargs", {}), "slack": args.slack}
     results = {}
     for algo, title in ALGOS.items():
-        print(f"\n=== training {title} on {ENV_ID} for {args.n_timesteps} env steps", flush=True)
+        print(f"\n=== training {title} on {ENV_ID} (slack {args.slack}) for {args.n_timesteps} env steps", flush=True)
         train_args = ["--algo", algo, "--env", ENV_ID, "-n", str(args.n_timesteps), "-f", args.log_folder]
         train_args += ["--seed", str(args.seed), "--eval-freq", str(args.n_timesteps // 4), "-P", "--verbose", "0"]
         train_args += ["--env-kwargs", f"slack:{args.slack}"]
