@@ -68,6 +68,24 @@ def test_lstm_policy_runs_over_a_window():
     assert not th.allclose(policy.predict_values(batch), policy.predict_values(changed))
 
 
+@pytest.mark.parametrize("share", [None, True])
+def test_lstm_policy_gives_actor_and_critic_an_lstm_each_unless_shared(share: bool | None):
+    window_space = spaces.Dict(
+        {key: spaces.Box(-1, 1, (4, *space.shape), np.float32) for key, space in INPUT_SPACE.spaces.items()}
+    )
+    kwargs = {} if share is None else dict(share_features_extractor=share)
+    policy = LstmCommPolicy(window_space, spaces.Discrete(2), ConstantSchedule(1e-3), comm_dim=3, net_arch=[16], **kwargs)
+    assert policy.share_features_extractor is bool(share)
+    assert (policy.pi_features_extractor is policy.vf_features_extractor) is bool(share)
+    batch = {key: th.as_tensor(np.stack([window_space[key].sample() for _ in range(3)])) for key in window_space.spaces}
+    # The value loss reaches the actor's LSTM only when the two share it.
+    policy.predict_values(batch).sum().backward()
+    actor_grads = [p.grad for p in policy.pi_features_extractor.parameters()]
+    assert all(g is not None and g.abs().sum() > 0 for g in actor_grads) is bool(share)
+    loaded = LstmCommPolicy(**policy._get_constructor_parameters())  # as SB3 rebuilds a saved policy
+    assert loaded.share_features_extractor is bool(share)
+
+
 @pytest.mark.parametrize(
     "space, comm_dim, message",
     [
