@@ -16,10 +16,9 @@ import sys
 import torch as th
 
 from sb3_fdmarl import FDMARL
-from sb3_fdmarl.envs.registry import make
 from sb3_fdmarl.evaluation import channel_values
 from zoo import train
-from zoo.hyperparams import load_hyperparams
+from zoo.enjoy import evaluation_env, read_yaml
 
 ENV_ID = "grid_meet_v1-8x8"
 DEMO_SLACK = 1
@@ -44,8 +43,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.slack < 0:
         parser.error(f"--slack must be >= 0, got {args.slack}")
     th.set_num_threads(1)
-    # The zoo entry's env kwargs (as training uses them) with the demo's slack.
-    env_kwargs = {**load_hyperparams("fdmarl", ENV_ID).get("env_kwargs", {}), "slack": args.slack}
     results = {}
     for algo, title in ALGOS.items():
         print(f"\n=== training {title} on {ENV_ID} (slack {args.slack}) for {args.n_timesteps} env steps", flush=True)
@@ -56,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         if exit_code != 0:
             return exit_code
         run_folder = latest_run_folder(args.log_folder, algo)
-        env_fn = lambda: make(ENV_ID, **env_kwargs)  # noqa: E731
+        env_fn, _, _ = evaluation_env(ENV_ID, read_yaml(os.path.join(run_folder, ENV_ID, "config.yml")), {})
         team = FDMARL.load(os.path.join(run_folder, "team"), env_fn)
         results[algo] = (run_folder, channel_values(team, env_fn, n_episodes=args.eval_episodes, seed=1_000_000))
 
