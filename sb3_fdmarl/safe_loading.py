@@ -22,12 +22,14 @@ from typing import IO, Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.save_util import json_to_data
 from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 from torch import nn
 
 from sb3_fdmarl.buffers import CommRolloutBuffer
+from sb3_fdmarl.legacy_layouts import legacy_policy_kwargs, rewind
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
@@ -304,13 +306,21 @@ class SafeLoadingMixin:
         :raises sb3_fdmarl.safe_loading.UnsafeFileError: (a ``ValueError``) when ``trusted=False`` and an entry
             could only be restored by unpickling it; the message names the entry
         """
+        if isinstance(path, io.BufferedIOBase):
+            path = io.BytesIO(path.read())
+        else:
+            path = str(path) if os.path.exists(path) or str(path).endswith(".zip") else f"{path}.zip"
+        given = custom_objects or {}
         if not trusted:
-            if isinstance(path, io.BufferedIOBase):
-                path = io.BytesIO(path.read())
-                replacements = untrusted_custom_objects(path, cls.policy_aliases)
-                path.seek(0)
-            else:
-                path = str(path) if os.path.exists(path) or str(path).endswith(".zip") else f"{path}.zip"
-                replacements = untrusted_custom_objects(path, cls.policy_aliases)
-            custom_objects = {**replacements, **(custom_objects or {})}
+            replacements = untrusted_custom_objects(path, cls.policy_aliases)
+            rewind(path)
+            custom_objects = {**replacements, **given}
+        if "policy_kwargs" not in given:
+            stored = custom_objects["policy_kwargs"] if custom_objects and "policy_kwargs" in custom_objects else None
+            if stored is None and trusted:
+                stored = json_to_data(json.dumps(read_zip_data(path)), given).get("policy_kwargs")
+                rewind(path)
+            legacy = legacy_policy_kwargs(path, stored)
+            if legacy is not None:
+                custom_objects = {**(custom_objects or {}), "policy_kwargs": legacy}
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)  # type: ignore[misc]

@@ -3,6 +3,7 @@
 import base64
 import json
 import os
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from gymnasium import spaces
 from helpers import counting_team
 from toy_envs import CountingEnv
 
-from sb3_fdmarl import FDMARL, CommA2C
+from sb3_fdmarl import FDMARL, CommA2C, LstmCommPolicy
 from sb3_fdmarl.safe_loading import UnsafeFileError, decode_space, decode_value, encode_space, encode_value
 from zoo.callbacks import TeamCheckpointCallback, latest_checkpoint
 from zoo.utils import linear_schedule
@@ -256,3 +257,70 @@ def test_agent_file_object_loads_untrusted(tmp_path, no_unpickling):
     with open(folder / "short.zip", "rb") as file:
         agent = CommA2C.load(file)
     assert agent.num_timesteps == team.agents["short"].num_timesteps
+
+
+def _lstm_team(policy_kwargs: dict | None = None) -> FDMARL:
+    return FDMARL(
+        "LstmCommPolicy",
+        _env_fn,
+        n_envs=2,
+        comm_dim=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[8], **(policy_kwargs or {})),
+        agent_kwargs=dict(n_steps=4),
+    )
+
+
+@pytest.mark.parametrize("trusted", [False, True])
+def test_lstm_agent_saved_with_the_old_shared_default_loads_with_its_shared_lstm(tmp_path, monkeypatch, trusted):
+    # A file of the version whose LstmCommPolicy defaulted to one shared LSTM: its policy_kwargs lack the flag.
+    monkeypatch.setitem(LstmCommPolicy.__init__.__kwdefaults__, "share_features_extractor", True)
+    old = _lstm_team()
+    old.learn(16)
+    agent_id = old.possible_agents[0]
+    assert "share_features_extractor" not in old.agents[agent_id].policy_kwargs
+    assert old.agents[agent_id].policy.share_features_extractor
+    old.agents[agent_id].save(tmp_path / "old.zip")
+    monkeypatch.undo()
+
+    with pytest.warns(UserWarning, match="loaded with the shared LSTM it was trained with"):
+        loaded = CommA2C.load(tmp_path / "old.zip", trusted=trusted)
+    assert loaded.policy.pi_features_extractor is loaded.policy.vf_features_extractor
+    assert loaded.policy_kwargs["share_features_extractor"] is True
+    saved_optimizer = old.agents[agent_id].policy.optimizer.state_dict()["state"]
+    loaded_optimizer = loaded.policy.optimizer.state_dict()["state"]
+    assert saved_optimizer.keys() == loaded_optimizer.keys()
+    for index, state in saved_optimizer.items():
+        assert th.equal(state["square_avg"], loaded_optimizer[index]["square_avg"])
+    observation = loaded.observation_space.sample()
+    assert np.array_equal(
+        old.agents[agent_id].policy.predict_values(loaded.policy.obs_to_tensor(observation)[0]).detach(),
+        loaded.policy.predict_values(loaded.policy.obs_to_tensor(observation)[0]).detach(),
+    )
+    loaded.save(tmp_path / "resaved.zip")  # the flag is stored now: no guess, no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert CommA2C.load(tmp_path / "resaved.zip", trusted=trusted).policy.share_features_extractor
+
+
+def test_lstm_team_saved_before_the_default_change_resumes_training(tmp_path, monkeypatch):
+    monkeypatch.setitem(LstmCommPolicy.__init__.__kwdefaults__, "share_features_extractor", True)
+    old = _lstm_team()
+    old.learn(16)
+    old.save(tmp_path / "team")
+    monkeypatch.undo()
+    with pytest.warns(UserWarning, match="shared one LSTM"):
+        team = FDMARL.load(tmp_path / "team", env_fn=_env_fn)
+    team.learn(16, reset_num_timesteps=False)
+    assert team.num_timesteps == 32
+
+
+def test_lstm_agent_with_separate_lstms_loads_without_a_layout_guess(tmp_path):
+    team = _lstm_team()
+    team.learn(16)
+    agent = team.agents[team.possible_agents[0]]
+    agent.save(tmp_path / "new.zip")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = CommA2C.load(tmp_path / "new.zip")
+    assert loaded.policy.pi_features_extractor is not loaded.policy.vf_features_extractor
