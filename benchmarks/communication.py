@@ -110,7 +110,15 @@ METHODS: dict[str, dict[str, Any]] = {
     "fdmarl_autoencoder": {**PAPER, "message_autoencoder_coef": 1.0},  # Lin et al. 2021
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
-POLICY_OPTIONS = ("comm_mean_gain", "comm_log_std_init", "comm_net_arch", "moc_net_arch", "moc_learning_rate", "net_arch")
+POLICY_OPTIONS = (
+    "comm_mean_gain",
+    "comm_log_std_init",
+    "learn_comm_std",
+    "comm_net_arch",
+    "moc_net_arch",
+    "moc_learning_rate",
+    "net_arch",
+)
 TEAM_OPTIONS = tuple(
     name
     for name in inspect.signature(FDMARL.__init__).parameters

@@ -74,6 +74,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     :param comm_dim: message length; 0 builds a plain actor-critic (no channel)
     :param comm_net_arch: hidden layers of the message head
     :param comm_log_std_init: initial log standard deviation of the message distribution
+    :param learn_comm_std: whether the message log-std is trained; ``False`` keeps it at ``comm_log_std_init``, a
+        fixed-noise channel as in DIAL's training (Foerster et al. 2016, "Learning to Communicate with Deep
+        Multi-Agent Reinforcement Learning", Gaussian noise of fixed std on the messages). The influence reward pays
+        for spread in the partners' next messages, so a trained std can grow until the sampled messages are mostly
+        noise (measured: 1.8-2.4 on grid_meet_v1 16x16 at influence 1.0)
     :param comm_mean_gain: orthogonal-init gain of the message-mean layer (0.01: messages start almost constant;
         about 1: they vary with the input from the start, DESIGN.md §1.3)
     :param moc_net_arch: hidden layers of the MOC
@@ -94,6 +99,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         comm_dim: int = 8,
         comm_net_arch: list[int] | None = None,
         comm_log_std_init: float = 0.0,
+        learn_comm_std: bool = True,
         comm_mean_gain: float = 0.01,
         moc_net_arch: list[int] | None = None,
         moc_learning_rate: float = 1e-3,
@@ -106,6 +112,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.comm_dim = comm_dim
         self.comm_net_arch = [64] if comm_net_arch is None else list(comm_net_arch)
         self.comm_log_std_init = comm_log_std_init
+        if not isinstance(learn_comm_std, (bool, np.bool_)):
+            raise ValueError(f"learn_comm_std must be True or False, got {learn_comm_std!r}")
+        self.learn_comm_std = bool(learn_comm_std)
         self.comm_mean_gain = comm_mean_gain
         self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
         self.moc_learning_rate = moc_learning_rate
@@ -182,6 +191,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             self.comm_net, self.comm_log_std = self.comm_dist.proba_distribution_net(
                 latent_dim=comm_latent_dim, log_std_init=self.comm_log_std_init
             )
+            self.comm_log_std.requires_grad_(self.learn_comm_std)
             self.comm_value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
             if self.message_decoder_net_arch is not None:
                 own_observation_dim = get_flattened_obs_dim(self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
@@ -221,6 +231,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 comm_dim=self.comm_dim,
                 comm_net_arch=self.comm_net_arch,
                 comm_log_std_init=self.comm_log_std_init,
+                learn_comm_std=self.learn_comm_std,
                 comm_mean_gain=self.comm_mean_gain,
                 moc_net_arch=self.moc_net_arch,
                 moc_learning_rate=self.moc_learning_rate,

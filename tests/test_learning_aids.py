@@ -149,6 +149,32 @@ def test_comm_mean_gain_sets_the_message_spread_and_is_saved(tmp_path):
     assert gains[1.0] > 20 * gains[0.01]
 
 
+@pytest.mark.parametrize("engine", ["loop", "stacked"])
+def test_a_fixed_comm_std_stays_at_its_init_while_the_message_mean_trains(tmp_path, engine):
+    stds = {}
+    for learn in (True, False):
+        team = FDMARL(
+            "MlpCommPolicy",
+            traffic_junction_env,
+            n_envs=2,
+            comm_dim=4,
+            seed=0,
+            engine=engine,
+            influence_coef=1.0,
+            policy_kwargs=dict(comm_log_std_init=-0.5, learn_comm_std=learn),
+            agent_kwargs=dict(n_steps=5),
+        )
+        agent = next(iter(team.agents.values()))
+        mean_before = agent.policy.comm_net.weight.detach().clone()
+        team.learn(200)
+        assert not th.equal(agent.policy.comm_net.weight, mean_before)
+        stds[learn] = agent.policy.comm_log_std.detach().clone()
+        agent.save(tmp_path / f"agent_{learn}.zip")
+        assert CommA2C.load(tmp_path / f"agent_{learn}.zip").policy.comm_log_std.requires_grad is learn
+    assert th.equal(stds[False], th.full((4,), -0.5))
+    assert not th.equal(stds[True], th.full((4,), -0.5))
+
+
 @pytest.mark.parametrize(
     "option, value", [("positive_listening_coef", -1.0), ("message_dropout", 1.0), ("influence_warmup", "half")]
 )
@@ -170,3 +196,8 @@ def test_channel_diagnostics_only_for_updates_whose_logs_are_dumped(engine):
     with_aids = make_team(traffic_junction_env, engine, **AIDS)
     with_aids.learn(2 * rollout, log_interval=2)  # the aids need them as losses: computed every update
     assert all("train/listening" in agent.logger.name_to_value for agent in with_aids.agents.values())
+
+
+def test_a_non_boolean_learn_comm_std_is_rejected():
+    with pytest.raises(ValueError, match="learn_comm_std must be True or False, got 'no'"):
+        FDMARL("MlpCommPolicy", traffic_junction_env, policy_kwargs=dict(learn_comm_std="no"))
