@@ -1,0 +1,137 @@
+"""
+The scripted references of ``benchmarks/communication.py``: per task, teams that play the evaluation episodes by a
+fixed rule (what a perfect channel allows, what no channel allows, uniform random).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import grid_meet_references  # noqa: E402  (benchmarks/ is not a package)
+import traffic_junction as tj_benchmark  # noqa: E402
+
+Observations = dict[str, np.ndarray]
+
+
+class Scripted:
+    """A scripted team: ``reset`` at the start of each episode, then ``act`` on every step."""
+
+    def reset(self, env: ParallelEnv) -> None:
+        pass
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        raise NotImplementedError
+
+
+class GridMeetReference(Scripted):
+    """One of ``benchmarks/grid_meet_references.py``'s policies."""
+
+    def __init__(self, name: str):
+        self.reference = grid_meet_references.REFERENCES[name]()
+
+    def reset(self, env: ParallelEnv) -> None:
+        self.reference.reset(env.unwrapped.size)
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        return self.reference.act(env.unwrapped, observations, previous, rng)
+
+
+class TrafficJunctionReference(Scripted):
+    """One of ``benchmarks/traffic_junction.py``'s policies (they ignore observations)."""
+
+    def __init__(self, name: str):
+        self.policy = tj_benchmark.REFERENCES[name]
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        return self.policy(env, rng)
+
+
+# simple_reference_v3: observation [self_vel (2), landmark_rel_pos (3 x 2), partner's goal colour (3), partner's
+# say (10)]; discrete action = say * 5 + move, move 0: none, 1: -x, 2: +x, 3: -y, 4: +y (mpe2 simple_env). Landmark k
+# has colour 0.75 on channel k and 0.25 elsewhere, so argmax(colour) is the landmark's index. Agent i's reward is the
+# distance of its *partner* to the landmark told to i: agent i's own goal is in its partner's observation.
+MPE_MOVES = np.array([[0.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+MPE_N_MOVES = 5
+
+
+def mpe_landmarks(observation: np.ndarray) -> np.ndarray:
+    return observation[2:8].reshape(3, 2)
+
+
+def mpe_told_goal(observation: np.ndarray) -> int:
+    """The landmark this agent's partner must reach (the colour shown to this agent)."""
+    return int(np.argmax(observation[8:11]))
+
+
+def mpe_drive(observation: np.ndarray, target: np.ndarray) -> int:
+    """
+    The move whose resting point lands nearest ``target`` (relative position). mpe2's physics (dt 0.1, damping
+    0.25, force 5): the position moves by ``0.1 v`` at the next step and the new velocity is ``0.75 v + 0.5 move``,
+    after which coasting adds ``0.4 v'``; so the resting point is ``0.1 v + 0.4 (0.75 v + 0.5 move)``.
+    """
+    velocity = observation[:2]
+    resting = 0.1 * velocity + 0.4 * (0.75 * velocity + 0.5 * MPE_MOVES)
+    return int(np.argmin(np.linalg.norm(target - resting, axis=1)))
+
+
+def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """Weiszfeld's iterations from the centroid: the point with the smallest summed distance to ``points``."""
+    median = points.mean(axis=0)
+    for _ in range(iterations):
+        distances = np.maximum(np.linalg.norm(points - median, axis=1), 1e-9)
+        median = (points / distances[:, None]).sum(axis=0) / (1.0 / distances).sum()
+    return median
+
+
+def mpe_partner(agent: str, agents: list[str]) -> str:
+    return next(other for other in agents if other != agent)
+
+
+class MpeNoComm(Scripted):
+    """Drive to the geometric median of the landmarks (the goal is unknown, uniform over them); say nothing."""
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        return {agent: mpe_drive(obs, geometric_median(mpe_landmarks(obs))) for agent, obs in observations.items()}
+
+
+class MpeOracle(Scripted):
+    """Privileged: each agent gets its own goal (from its partner's observation) and drives to it; says nothing."""
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        actions = {}
+        for agent, obs in observations.items():
+            goal = mpe_told_goal(observations[mpe_partner(agent, list(observations))])
+            actions[agent] = mpe_drive(obs, mpe_landmarks(obs)[goal])
+        return actions
+
+
+class MpeEnvChannel(Scripted):
+    """Says the partner's goal with mpe2's ``say`` action; drives to the goal heard (the median before hearing)."""
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        actions = {}
+        for agent, obs in observations.items():
+            heard = obs[11:21]
+            target = mpe_landmarks(obs)[int(np.argmax(heard))] if heard.any() else geometric_median(mpe_landmarks(obs))
+            actions[agent] = mpe_told_goal(obs) * MPE_N_MOVES + mpe_drive(obs, target)
+        return actions
+
+
+class UniformRandom(Scripted):
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        return {agent: int(rng.integers(env.action_space(agent).n)) for agent in env.agents}
+
+
+REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
+    "grid_meet_v1-8x8": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
+    "grid_meet_v1-16x16": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
+    "traffic_junction_v1-easy": {name: functools.partial(TrafficJunctionReference, name) for name in ("always_gas", "random")},
+    "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
+}

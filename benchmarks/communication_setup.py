@@ -1,0 +1,186 @@
+"""
+What ``benchmarks/communication.py`` runs: the methods (flat settings dicts), the tasks (envs, training settings,
+issue 8's targets) and how a method's settings become an ``FDMARL`` team for a task.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pettingzoo import ParallelEnv
+
+from sb3_fdmarl import FDMARL
+from sb3_fdmarl.envs import make
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import traffic_junction as tj_benchmark  # noqa: E402  (benchmarks/ is not a package)
+
+# ---------------------------------------------------------------------------------------------------- methods
+PAPER: dict[str, Any] = dict(comm_dim=8, influence_coef=0.1)
+# The best of six aid combinations in a one-seed pilot on grid_meet_v1-8x8 at 300k env steps (success, live messages):
+# paper 69.3 %, +listening 0.1 & mean gain 1: 59.0 %, +signalling 0.01 & listening 0.1 & gain 1: 59.0 %, +signalling 0.01
+# & gain 1: 56.3 %, all four aids: 48.3 %, gain 1 & log-std -1: 42.0 % (independent A2C 70.7 %). None beat the paper's
+# configuration there; this benchmark measures the best of them at the full budget and over seeds.
+LEARNING_AIDS: dict[str, Any] = dict(
+    positive_listening_coef=0.1,  # CommA2C
+    comm_mean_gain=1.0,  # policy (POLICY_OPTIONS)
+)
+METHODS: dict[str, dict[str, Any]] = {
+    "fdmarl_paper": dict(PAPER),
+    "fdmarl_aids": {**PAPER, **LEARNING_AIDS},
+    "fdmarl_noinf": {**PAPER, "influence_coef": 0.0},
+    "fdmarl_wide": {**PAPER, "net_arch": [128, 128]},  # capacity ablation: twice the default width
+    "fdmarl_autoencoder": {**PAPER, "message_autoencoder_coef": 1.0},  # Lin et al. 2021
+    "ia2c": dict(comm_dim=0, influence_coef=0.0),
+}
+POLICY_OPTIONS = (
+    "comm_mean_gain",
+    "comm_log_std_init",
+    "learn_comm_std",
+    "comm_net_arch",
+    "moc_net_arch",
+    "moc_learning_rate",
+    "net_arch",
+)
+TEAM_OPTIONS = tuple(
+    name
+    for name in inspect.signature(FDMARL.__init__).parameters
+    if name not in ("self", "policy", "env_fn", "_init_setup_model")
+)
+ENGINE = "stacked"
+DEFAULT_POLICY = "MlpCommPolicy"
+
+# ---------------------------------------------------------------------------------------------------- tasks
+GRID_AGENT_KWARGS = dict(n_steps=8, learning_rate=7e-4, gamma=0.99, ent_coef=0.01)  # hyperparams/fdmarl.yml
+TJ_AGENT_KWARGS = dict(n_steps=10, learning_rate=7e-4, ent_coef=0.01, gamma=0.99, gae_lambda=1.0, vf_coef=0.5)  # as TJ bench
+MPE_AGENT_KWARGS = dict(n_steps=5, learning_rate=7e-4, gamma=0.95, ent_coef=0.01)  # hyperparams/fdmarl.yml
+TJ_EVAL_RATE = tj_benchmark.LAYOUTS["easy"].p_arrive[1]
+EVAL_SEED_OFFSET = 100_000
+QUICK = dict(timesteps=2_048, eval_episodes=4, seeds=[0, 1, 2])
+DEFAULT_OUTPUT = Path(__file__).parent / "results" / "communication.json"
+QUICK_OUTPUT = Path(__file__).parent / "results" / "communication_quick.json"
+
+
+@dataclass(frozen=True)
+class Task:
+    """One benchmark task: its envs, training settings and issue 8's target (its references: ``REFERENCES``)."""
+
+    env_id: str
+    timesteps: int  # default training budget (env steps summed over env copies)
+    agent_kwargs: dict[str, Any]
+    metric: str  # the metric of the channel / content value in the table and the targets
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_env_kwargs: dict[str, Any] = field(default_factory=dict)  # on top of env_kwargs
+    policy_kwargs: dict[str, Any] = field(default_factory=lambda: dict(net_arch=[64, 64]))
+    n_envs: int = 16
+    curriculum_fraction: tuple[float, float] | None = None  # ArrivalCurriculumCallback's span
+    target: str = ""  # issue 8's target, checked by check_targets
+
+
+TASKS: dict[str, Task] = {
+    "grid_meet_v1-8x8": Task(
+        "grid_meet_v1-8x8",
+        timesteps=1_000_000,  # 5x the zoo entry's 200k (at which v0 showed no channel use)
+        agent_kwargs=GRID_AGENT_KWARGS,
+        metric="success",
+        env_kwargs=dict(distance_reward="potential"),
+        target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
+    ),
+    "grid_meet_v1-16x16": Task(
+        "grid_meet_v1-16x16",
+        timesteps=3_000_000,  # 3x the zoo entry's 1M: a 4x larger grid
+        agent_kwargs=GRID_AGENT_KWARGS,
+        metric="success",
+        env_kwargs=dict(distance_reward="potential"),
+        target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
+    ),
+    "traffic_junction_v1-easy": Task(
+        "traffic_junction_v1-easy",
+        timesteps=1_500_000,  # issue 8's measurements (FD-MARL 83-90 %, ia2c 80-87.5 % on v0); IC3Net: ~160M
+        agent_kwargs=TJ_AGENT_KWARGS,
+        metric="success",
+        env_kwargs=dict(vision=0),
+        eval_env_kwargs=dict(p_arrive=(TJ_EVAL_RATE, TJ_EVAL_RATE)),
+        curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+        target="FD-MARL success >= 93 % (paper 92.7), >= 10 points above ia2c, content value >= 15 points",
+    ),
+    "simple_reference_v3": Task(
+        "simple_reference_v3",
+        timesteps=2_000_000,  # the zoo entry's budget (at 200k and 1M both learners scored as no_comm)
+        agent_kwargs=MPE_AGENT_KWARGS,
+        metric="episode_return",
+        target="FD-MARL return above ia2c's, content value (return) > 0",
+    ),
+}
+
+
+# ---------------------------------------------------------------------------------------------------- teams
+def env_fns(task: Task) -> tuple[Callable[[], ParallelEnv], Callable[[], ParallelEnv]]:
+    """Training env and evaluation env of a task."""
+    train = functools.partial(make, task.env_id, **task.env_kwargs)
+    evaluation = functools.partial(make, task.env_id, **{**task.env_kwargs, **task.eval_env_kwargs})
+    return train, evaluation
+
+
+def eval_seed(seed: int) -> int:
+    return EVAL_SEED_OFFSET + 1000 * seed
+
+
+def split_settings(settings: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """A method's flat settings as (FDMARL kwargs, CommA2C kwargs, policy kwargs)."""
+    team, agent, policy = {}, {}, {}
+    for name, value in settings.items():
+        if name in ("agent_kwargs", "policy_kwargs"):
+            (agent if name == "agent_kwargs" else policy).update(value)
+        elif name in POLICY_OPTIONS:
+            policy[name] = value
+        elif name in TEAM_OPTIONS:
+            team[name] = value
+        else:
+            agent[name] = value
+    return team, agent, policy
+
+
+def build_team(
+    task: Task,
+    method: str,
+    seed: int,
+    env_fn: Callable[[], ParallelEnv],
+    n_envs: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> FDMARL:
+    """
+    The method's team for ``task``; ``overrides`` (``-params``) replace the method's settings of the same name
+    (``policy:LstmCommPolicy`` replaces the policy, ``DEFAULT_POLICY`` otherwise).
+    """
+    settings = {**METHODS[method], **(overrides or {})}
+    policy = settings.pop("policy", DEFAULT_POLICY)
+    team_kwargs, agent_kwargs, policy_kwargs = split_settings(settings)
+    return FDMARL(
+        policy,
+        env_fn,
+        **{
+            "n_envs": task.n_envs if n_envs is None else n_envs,
+            "seed": seed,
+            "engine": ENGINE,
+            **team_kwargs,
+            "policy_kwargs": {**task.policy_kwargs, **policy_kwargs},
+            "agent_kwargs": {**task.agent_kwargs, **agent_kwargs},
+        },
+    )
+
+
+def method_problem(method: str) -> str | None:
+    """Why this library version cannot build ``method`` (``None`` when it can): a tiny team is built to find out."""
+    task = TASKS["grid_meet_v1-8x8"]
+    try:
+        build_team(task, method, 0, env_fns(task)[0], n_envs=1)
+    except (TypeError, ValueError) as error:
+        return f"{type(error).__name__}: {error}"
+    return None
