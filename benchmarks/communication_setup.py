@@ -83,22 +83,22 @@ class Task:
     target: str = ""  # issue 8's target, checked by check_targets
 
 
+GRID_TASK: dict[str, Any] = dict(  # both grid_meet_v1 tasks, as the zoo entries
+    agent_kwargs=GRID_AGENT_KWARGS,
+    metric="success",
+    env_kwargs=dict(distance_reward="potential"),
+    target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
+)
 TASKS: dict[str, Task] = {
     "grid_meet_v1-8x8": Task(
         "grid_meet_v1-8x8",
         timesteps=1_000_000,  # 5x the zoo entry's 200k (at which v0 showed no channel use)
-        agent_kwargs=GRID_AGENT_KWARGS,
-        metric="success",
-        env_kwargs=dict(distance_reward="potential"),
-        target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
+        **GRID_TASK,
     ),
     "grid_meet_v1-16x16": Task(
         "grid_meet_v1-16x16",
         timesteps=3_000_000,  # 3x the zoo entry's 1M: a 4x larger grid
-        agent_kwargs=GRID_AGENT_KWARGS,
-        metric="success",
-        env_kwargs=dict(distance_reward="potential"),
-        target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
+        **GRID_TASK,
     ),
     "traffic_junction_v1-easy": Task(
         "traffic_junction_v1-easy",
