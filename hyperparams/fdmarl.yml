@@ -84,7 +84,9 @@ grid_meet_v1-8x8:
 
 # influence_coef measured here (benchmarks/communication.py -params influence_coef:X, 1M env steps, success %):
 # 0: 42.0 (seed 0), 0.1: 53.0 / 53.0 / 39.0, 1.0: 57.5 / 57.5 / 57.0, 3.0: 61.5 / 52.5, 10: 25.5 (seed 0).
-# The paper configuration's 0.1 stays reachable: python -m zoo.train ... -params influence_coef:0.1
+# A fixed message noise (learn_comm_std: false, std 1 = exp(comm_log_std_init 0)) at influence 1.0: 68.0 / 59.5 / 63.0
+# (content 60.0 / 48.0 / 57.0 points) against 57.5 / 57.5 / 57.0 with the std trained (it grew to 1.8-2.4 for one agent).
+# The paper configuration stays reachable: python -m zoo.train ... -params influence_coef:0.1 policy_kwargs:"dict(learn_comm_std=True)"
 grid_meet_v1-16x16:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -97,6 +99,7 @@ grid_meet_v1-16x16:
   influence_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
   env_kwargs:
     distance_reward: potential
 
