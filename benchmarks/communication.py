@@ -31,6 +31,8 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 - ``fdmarl_wide``: the paper's configuration with a [128, 128] network (a capacity ablation);
 - ``fdmarl_autoencoder``: the paper's configuration plus the message autoencoder (``message_autoencoder_coef=1``:
   each agent's messages also learn to reconstruct its own observation through its own decoder, Lin et al. 2021);
+- ``fdmarl_fixed_noise``: the paper's configuration with the message std fixed at 1 (``learn_comm_std=False``; the
+  trained std grows under the influence reward, see the README);
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``

@@ -37,6 +37,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "fdmarl_noinf": {**PAPER, "influence_coef": 0.0},
     "fdmarl_wide": {**PAPER, "net_arch": [128, 128]},  # capacity ablation: twice the default width
     "fdmarl_autoencoder": {**PAPER, "message_autoencoder_coef": 1.0},  # Lin et al. 2021
+    "fdmarl_fixed_noise": {**PAPER, "learn_comm_std": False},  # message std fixed at 1 (DIAL's fixed channel noise)
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
 POLICY_OPTIONS = (
