@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import colorsys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import gymnasium
@@ -65,140 +64,14 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_fdmarl.envs.traffic_junction_layouts import LAYOUTS, build_routes
+
 if TYPE_CHECKING:
     from sb3_fdmarl.envs.batched import BatchedParallelEnv
 
 GAS, BRAKE = 0, 1
 TIME_PENALTY = -0.01
 COLLISION_PENALTY = -10.0
-
-# headings as (d_row, d_col)
-SOUTH, NORTH, EAST, WEST = (1, 0), (-1, 0), (0, 1), (0, -1)
-STRAIGHT, RIGHT, LEFT = "straight", "right", "left"
-TURNS = (STRAIGHT, RIGHT, LEFT)
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Static description of one difficulty level."""
-
-    size: int
-    n_cars: int
-    max_steps: int
-    p_arrive: tuple[float, float]
-    entries: tuple[tuple[tuple[int, int], tuple[int, int]], ...]  # (cell, heading) of each entry
-    lane_rows: tuple[int, ...]  # rows that carry a horizontal lane
-    lane_cols: tuple[int, ...]  # columns that carry a vertical lane
-    junction_blocks: tuple[tuple[int, int, int], ...]  # (top row, left col, side) of each junction
-    n_turns: int  # junctions at which the route chooses a turn (later ones are crossed straight)
-
-
-LAYOUTS: dict[str, Layout] = {
-    "easy": Layout(
-        size=7,
-        n_cars=5,
-        max_steps=20,
-        p_arrive=(0.1, 0.2),
-        entries=(((0, 3), SOUTH), ((3, 0), EAST)),
-        lane_rows=(3,),
-        lane_cols=(3,),
-        junction_blocks=((3, 3, 1),),
-        n_turns=0,
-    ),
-    "medium": Layout(
-        size=14,
-        n_cars=10,
-        max_steps=40,
-        p_arrive=(0.02, 0.05),
-        entries=(((0, 6), SOUTH), ((13, 7), NORTH), ((7, 0), EAST), ((6, 13), WEST)),
-        lane_rows=(6, 7),
-        lane_cols=(6, 7),
-        junction_blocks=((6, 6, 2),),
-        n_turns=1,
-    ),
-    "hard": Layout(
-        size=18,
-        n_cars=20,
-        max_steps=80,
-        p_arrive=(0.03, 0.05),
-        entries=(
-            ((0, 4), SOUTH),
-            ((0, 12), SOUTH),
-            ((17, 5), NORTH),
-            ((17, 13), NORTH),
-            ((5, 0), EAST),
-            ((13, 0), EAST),
-            ((4, 17), WEST),
-            ((12, 17), WEST),
-        ),
-        lane_rows=(4, 5, 12, 13),
-        lane_cols=(4, 5, 12, 13),
-        junction_blocks=((4, 4, 2), (4, 12, 2), (12, 4, 2), (12, 12, 2)),
-        n_turns=2,
-    ),
-}
-
-
-def _turn_right(heading: tuple[int, int]) -> tuple[int, int]:
-    return heading[1], -heading[0]
-
-
-def _turn_left(heading: tuple[int, int]) -> tuple[int, int]:
-    return -heading[1], heading[0]
-
-
-def _trace_route(
-    start: tuple[int, int], heading: tuple[int, int], turns: tuple[str, ...], junction: np.ndarray
-) -> list[tuple[int, int]]:
-    """Drive from ``start`` along ``heading``, taking ``turns`` at successive junctions, until leaving the grid."""
-    size = junction.shape[0]
-    cell, turns_left, pending_left = start, list(turns), False
-    route = [cell]
-    while True:
-        nxt = (cell[0] + heading[0], cell[1] + heading[1])
-        if not (0 <= nxt[0] < size and 0 <= nxt[1] < size):
-            return route
-        entering = junction[nxt] and not junction[cell]
-        cell = nxt
-        route.append(cell)
-        if pending_left:
-            heading, pending_left = _turn_left(heading), False
-        if entering:
-            turn = turns_left.pop(0) if turns_left else STRAIGHT
-            if turn == RIGHT:
-                heading = _turn_right(heading)
-            elif turn == LEFT:
-                pending_left = True  # one more cell forward inside the junction, then turn
-
-
-def build_routes(layout: Layout) -> tuple[list[np.ndarray], list[int]]:
-    """Generate the routes of a layout by rule.
-
-    :param layout: The difficulty level.
-    :return: ``routes``: One ``(length, 2)`` int array of (row, col) cells per route, grouped by entry;
-        ``route_entry``: Index of the entry point of each route.
-    """
-    junction = np.zeros((layout.size, layout.size), dtype=bool)
-    for top, left, side in layout.junction_blocks:
-        junction[top : top + side, left : left + side] = True
-    routes: list[np.ndarray] = []
-    route_entry: list[int] = []
-    for entry, (start, heading) in enumerate(layout.entries):
-        seen: set[tuple[tuple[int, int], ...]] = set()
-        for turns in _turn_sequences(layout.n_turns):
-            cells = tuple(_trace_route(start, heading, turns, junction))
-            if cells not in seen:
-                seen.add(cells)
-                routes.append(np.array(cells, dtype=np.int64))
-                route_entry.append(entry)
-    return routes, route_entry
-
-
-def _turn_sequences(n_turns: int) -> list[tuple[str, ...]]:
-    sequences: list[tuple[str, ...]] = [()]
-    for _ in range(n_turns):
-        sequences = [seq + (turn,) for seq in sequences for turn in TURNS]
-    return sequences
 
 
 def _validate_rate(p: float, name: str) -> float:
