@@ -11,7 +11,9 @@ and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus 
 actions). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies), then plays
 ``--eval-episodes`` deterministic episodes (episode ``i`` of seed ``s`` is reset with ``10**6 + 1000 * s + i``), with
 live messages and with shuffled content for FD-MARL (``channel_values``). The win rate is SMAX's ``won`` flag (every
-enemy dead), reported by the env as ``success``. The adapter speed is env steps/s of random masked actions over 16
+enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run: the win rate
+over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env steps of
+training (its train times then include these evaluations). The adapter speed is env steps/s of random masked actions over 16
 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop. The JSON (``--out``,
 default ``benchmarks/results/smax.json``) is rewritten after every finished run.
 """
@@ -36,6 +38,7 @@ from zoo.utils import StoreDict  # noqa: E402
 SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
 METHODS = ("fdmarl", "ia2c")
 EVAL_SEED_OFFSET = 10**6
+CURVE_SEED = 2 * 10**6  # first episode seed of the learning-curve evaluations (the same episodes at every point)
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax.json"
 
 
@@ -76,13 +79,26 @@ def random_win_rate(scenario: str, n_episodes: int, seed: int) -> float:
 
 
 def train_and_evaluate(
-    scenario: str, method: str, seed: int, timesteps: int, eval_episodes: int, overrides: dict[str, Any] | None = None
+    scenario: str,
+    method: str,
+    seed: int,
+    timesteps: int,
+    eval_episodes: int,
+    overrides: dict[str, Any] | None = None,
+    curve_every: int = 0,
+    curve_episodes: int = 50,
 ) -> dict[str, Any]:
-    """One training run and its evaluation (runs in a worker process with one torch thread); ``overrides`` as ``-params``."""
+    """
+    One training run and its evaluation (runs in a worker process with one torch thread); ``overrides`` as
+    ``-params``. ``curve_every > 0`` also evaluates every ``curve_every`` env steps during training
+    (``zoo.callbacks.TeamEvalCallback``, ``curve_episodes`` episodes, deterministic and sampled).
+    """
     import torch as th
+    from stable_baselines3.common.callbacks import CallbackList
 
     from sb3_fdmarl import FDMARL, channel_values
     from sb3_fdmarl.envs import make
+    from zoo.callbacks import TeamEvalCallback
     from zoo.hyperparams import load_hyperparams, team_arguments
 
     th.set_num_threads(1)
@@ -95,12 +111,18 @@ def train_and_evaluate(
 
     start, cpu_start = time.perf_counter(), time.process_time()
     team = FDMARL(env_fn=env_fn, seed=seed, **arguments.team_kwargs)
-    team.learn(timesteps)
+    curve = {
+        mode: TeamEvalCallback(
+            env_fn, curve_episodes, curve_every, deterministic=mode == "deterministic", eval_seed=CURVE_SEED, verbose=0
+        )
+        for mode in (("deterministic", "sampled") if curve_every > 0 else ())
+    }
+    team.learn(timesteps, callback=CallbackList(list(curve.values())) if curve else None)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     values = channel_values(
         team, env_fn, n_episodes=eval_episodes, seed=EVAL_SEED_OFFSET + 1000 * seed, metric="success", deterministic=True
     )
-    return {
+    run: dict[str, Any] = {
         "scenario": scenario,
         "method": method,
         "seed": seed,
@@ -113,6 +135,16 @@ def train_and_evaluate(
         "eval_episodes": eval_episodes,
         "hyperparams": {key: str(value) for key, value in hyperparams.items()},
     }
+    if curve:
+        run["curve"] = {
+            "episodes": curve_episodes,
+            "env_steps": [int(step) for step in curve["deterministic"].evaluations["timesteps"]],
+            **{
+                f"win_rate_{mode}": [float(np.mean(wins)) for wins in callback.evaluations["successes"]]
+                for mode, callback in curve.items()
+            },
+        }
+    return run
 
 
 def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -154,6 +186,10 @@ def main() -> None:
         "--timesteps", nargs="+", default=["2000000"], metavar="N|MAP=N", help="budget for every map, or per map as MAP=N"
     )
     parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument(
+        "--curve-every", type=int, default=0, metavar="N", help="also evaluate every N env steps of training (0: off)"
+    )
+    parser.add_argument("--curve-episodes", type=int, default=50, help="episodes per learning-curve evaluation")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--speed-only", action="store_true")
     parser.add_argument(
@@ -196,7 +232,16 @@ def main() -> None:
     jobs.sort(key=lambda job: -budgets[job[0]] * len(job[0]))  # long jobs first keeps the workers busy
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [
-            pool.submit(train_and_evaluate, *job, budgets[job[0]], args.eval_episodes, args.hyperparams) for job in jobs
+            pool.submit(
+                train_and_evaluate,
+                *job,
+                budgets[job[0]],
+                args.eval_episodes,
+                args.hyperparams,
+                args.curve_every,
+                args.curve_episodes,
+            )
+            for job in jobs
         ]
         for future in as_completed(futures):
             run = future.result()
