@@ -44,15 +44,15 @@ def saved_with_shared_lstm(path: str | IO[bytes]) -> bool:
     return actor.keys() == critic.keys() and all(th.equal(actor[key], critic[key]) for key in actor)
 
 
-def legacy_policy_kwargs(path: str | IO[bytes], policy_kwargs: dict[str, Any] | None) -> dict[str, Any] | None:
+def legacy_policy_kwargs(path: str | IO[bytes], policy_kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """
-    The ``policy_kwargs`` that rebuild a shared-LSTM file saved before the default changed, or ``None`` when the
-    saved ones already do (the flag is stored, or the file has no shared LSTM).
+    The ``policy_kwargs`` that rebuild a shared-LSTM file (:func:`saved_with_shared_lstm`) saved before the default
+    changed, or ``None`` when its saved ones already store the flag.
 
-    :param path: (the path of) an SB3 agent zip
+    :param path: (the path of) the SB3 agent zip, named in the warning
     :param policy_kwargs: the file's ``policy_kwargs`` as they will be loaded
     """
-    if policy_kwargs is None or SHARED_LSTM_FLAG in policy_kwargs or not saved_with_shared_lstm(path):
+    if SHARED_LSTM_FLAG in policy_kwargs:
         return None
     warnings.warn(
         f"{path if isinstance(path, str) else 'this agent file'} was saved when LstmCommPolicy shared one LSTM between "

@@ -29,7 +29,7 @@ from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, Line
 from torch import nn
 
 from sb3_fdmarl.buffers import CommRolloutBuffer
-from sb3_fdmarl.legacy_layouts import legacy_policy_kwargs, rewind
+from sb3_fdmarl.legacy_layouts import legacy_policy_kwargs, rewind, saved_with_shared_lstm
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
@@ -315,12 +315,13 @@ class SafeLoadingMixin:
             replacements = untrusted_custom_objects(path, cls.policy_aliases)
             rewind(path)
             custom_objects = {**replacements, **given}
-        if "policy_kwargs" not in given:
+        if "policy_kwargs" not in given and saved_with_shared_lstm(path):
+            # Only such files need their policy_kwargs before SB3 reads them (unpickled once more when trusted).
             stored = custom_objects["policy_kwargs"] if custom_objects and "policy_kwargs" in custom_objects else None
             if stored is None and trusted:
                 stored = json_to_data(json.dumps(read_zip_data(path)), given).get("policy_kwargs")
                 rewind(path)
-            legacy = legacy_policy_kwargs(path, stored)
+            legacy = None if stored is None else legacy_policy_kwargs(path, stored)
             if legacy is not None:
                 custom_objects = {**(custom_objects or {}), "policy_kwargs": legacy}
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)  # type: ignore[misc]
