@@ -12,8 +12,9 @@ from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
 
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan, flatten_steps
-from sb3_fdmarl.influence import KL_ESTIMATORS, KLEstimator, influence_reward, unsquash_messages
-from sb3_fdmarl.learning_aids import channel_information, marginal_gaussian_nll, masked_mean, message_snr
+from sb3_fdmarl.comm_options import check_comm_options
+from sb3_fdmarl.influence import KLEstimator, influence_reward, unsquash_messages
+from sb3_fdmarl.learning_aids import learning_aid_loss, marginal_gaussian_nll, masked_mean
 from sb3_fdmarl.policies import (
     INBOX_KEY,
     CommActorCriticPolicy,
@@ -60,6 +61,10 @@ class CommA2C(SafeLoadingMixin, A2C):
         observation (Lin et al. 2021, "Learning to Ground Multi-Agent Communication with Autoencoders"): a decoder
         of the agent's own (``policy_kwargs["message_decoder_net_arch"]``, default ``[64]``) reconstructs its own
         observation from the message it sent, and the mean squared error trains decoder and message head; 0: off
+    :param comm_std_final: a message noise that anneals: the std goes geometrically (linear in log-std, by the
+        progress of each ``learn`` call) from ``exp(policy_kwargs["comm_log_std_init"])`` to this value, so that
+        messages explore early and carry their sender's input precisely later (DIAL, Foerster et al. 2016, trains
+        through a fixed channel noise); needs ``policy_kwargs["learn_comm_std"] = False``; None: no annealing
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {  # type: ignore[assignment]
@@ -89,6 +94,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         message_dropout: float = 0.0,
         influence_warmup: float = 0.0,
         message_autoencoder_coef: float = 0.0,
+        comm_std_final: float | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -97,26 +103,20 @@ class CommA2C(SafeLoadingMixin, A2C):
             raise ValueError(
                 f"unknown policy {policy!r}; allowed: {sorted(self.policy_aliases)} or a CommActorCriticPolicy class"
             )
-        if kl_estimator not in KL_ESTIMATORS:
-            raise ValueError(f"unknown kl_estimator {kl_estimator!r}; allowed: {KL_ESTIMATORS}")
-        for name, value, minimum in (
-            ("n_counterfactuals", n_counterfactuals, 1),
-            ("n_kl_samples", n_kl_samples, 1),
-            ("moc_gradient_steps", moc_gradient_steps, 0),
-        ):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-        if not influence_clip > 0:
-            raise ValueError(f"influence_clip must be > 0, got {influence_clip!r}")
-        for option, number, upper in (
-            ("positive_signalling_coef", positive_signalling_coef, np.inf),
-            ("positive_listening_coef", positive_listening_coef, np.inf),
-            ("message_dropout", message_dropout, 1.0),
-            ("influence_warmup", influence_warmup, 1.0),
-            ("message_autoencoder_coef", message_autoencoder_coef, np.inf),
-        ):
-            if isinstance(number, bool) or not isinstance(number, (int, float, np.floating)) or not 0 <= number < upper:
-                raise ValueError(f"{option} must be a number in [0, {upper}), got {number!r}")
+        check_comm_options(
+            kl_estimator=kl_estimator,
+            n_counterfactuals=n_counterfactuals,
+            n_kl_samples=n_kl_samples,
+            moc_gradient_steps=moc_gradient_steps,
+            influence_clip=influence_clip,
+            positive_signalling_coef=positive_signalling_coef,
+            positive_listening_coef=positive_listening_coef,
+            message_dropout=message_dropout,
+            influence_warmup=influence_warmup,
+            message_autoencoder_coef=message_autoencoder_coef,
+            comm_std_final=comm_std_final,
+            learn_comm_std=(policy_kwargs or {}).get("learn_comm_std", True),
+        )
         if kwargs.get("use_sde"):
             raise ValueError("use_sde=True is not supported by CommA2C (the team trainer does not resample gSDE noise)")
         self.comm_dim = check_comm_dim(comm_dim)
@@ -135,6 +135,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.message_dropout = float(message_dropout)
         self.influence_warmup = float(influence_warmup)
         self.message_autoencoder_coef = float(message_autoencoder_coef)
+        self.comm_std_final = None if comm_std_final is None else float(comm_std_final)
         self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim
@@ -166,6 +167,14 @@ class CommA2C(SafeLoadingMixin, A2C):
                 "positive_listening_coef needs a Discrete action space (a TV distance between categoricals), "
                 f"got {self.action_space}"
             )
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+        if self.comm_std_final is not None and self.comm_dim > 0:
+            progress = 1.0 - self._current_progress_remaining
+            log_std = (1.0 - progress) * self.policy.comm_log_std_init + progress * np.log(self.comm_std_final)
+            with th.no_grad():
+                self.policy.comm_log_std.fill_(float(log_std))
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "influence_coef_schedule", "channel_diagnostics_due"]
@@ -342,7 +351,7 @@ class CommA2C(SafeLoadingMixin, A2C):
                 comm_value_loss=comm_value_loss.item(),
                 comm_entropy_loss=comm_entropy_loss.item(),
             )
-            loss = loss + self._learning_aids(data, actions, terms)
+            loss = loss + learning_aid_loss(self, data, actions, terms)
             if self.message_autoencoder_coef > 0:
                 assert messages is not None
                 reconstruction = masked_mean(
@@ -351,27 +360,6 @@ class CommA2C(SafeLoadingMixin, A2C):
                 terms["message_reconstruction"] = reconstruction.item()
                 loss = loss + self.message_autoencoder_coef * reconstruction
         return loss, terms
-
-    def _learning_aids(self, data: CommRolloutBufferSamples, actions: th.Tensor, terms: dict[str, float]) -> th.Tensor:
-        """Positive signalling and listening (their weighted loss; exactly 0 when off) and the channel diagnostics."""
-        mask = data.active
-        loss = th.zeros((), device=self.device)
-        if self.positive_signalling_coef > 0 or self.channel_diagnostics_due:
-            with th.set_grad_enabled(self.positive_signalling_coef > 0):
-                message_distribution = self.policy.message_distribution(data.observations, actions).distribution
-                snr = message_snr(message_distribution.mean, message_distribution.stddev, mask)
-            terms["comm_snr"] = snr.mean().item()
-        if self.positive_signalling_coef > 0:
-            loss = loss - self.positive_signalling_coef * channel_information(snr)
-        listening_needed = self.positive_listening_coef > 0 or self.channel_diagnostics_due
-        if listening_needed and self.policy.n_other_agents > 0 and isinstance(self.action_space, spaces.Discrete):
-            with th.set_grad_enabled(self.positive_listening_coef > 0):
-                distance, heard = self.policy.listening(data.observations)
-                listening_mean = masked_mean(distance, mask * heard)
-            terms["listening"] = listening_mean.item()
-            if self.positive_listening_coef > 0:
-                loss = loss - self.positive_listening_coef * listening_mean
-        return loss
 
     def train(self) -> None:
         """One A2C gradient step on both heads (masked), after one MOC update."""

@@ -23,7 +23,14 @@ The aids built on them (options of ``CommA2C``):
   squared error trains the decoder, the message mean and the message noise level.
 """
 
+from typing import TYPE_CHECKING
+
 import torch as th
+from gymnasium import spaces
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.buffers import CommRolloutBufferSamples
+    from sb3_fdmarl.comm_a2c import CommA2C
 
 
 def masked_mean(values: th.Tensor, mask: th.Tensor, dim: int = -1) -> th.Tensor:
@@ -92,3 +99,36 @@ def resent_message(messages: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.T
     """
     noise = ((messages - mean) / std).detach()
     return th.tanh(mean + std * noise)
+
+
+def learning_aid_loss(
+    agent: "CommA2C", data: "CommRolloutBufferSamples", actions: th.Tensor, terms: dict[str, float]
+) -> th.Tensor:
+    """
+    An agent's positive-signalling and positive-listening loss on its own batch (their weighted sum; exactly 0 when
+    both are off); records the channel diagnostics (``comm_snr``, ``listening``) in ``terms`` when they are due.
+
+    :param agent: the agent whose options and policy are used
+    :param data: a batch of the agent's own rollout buffer
+    :param actions: the batch's actions as the policy takes them
+    :param terms: the update's logged loss terms, extended in place
+    :return: the loss to add to the agent's A2C loss
+    """
+    mask = data.active
+    loss = th.zeros((), device=agent.device)
+    if agent.positive_signalling_coef > 0 or agent.channel_diagnostics_due:
+        with th.set_grad_enabled(agent.positive_signalling_coef > 0):
+            message_distribution = agent.policy.message_distribution(data.observations, actions).distribution
+            snr = message_snr(message_distribution.mean, message_distribution.stddev, mask)
+        terms["comm_snr"] = snr.mean().item()
+    if agent.positive_signalling_coef > 0:
+        loss = loss - agent.positive_signalling_coef * channel_information(snr)
+    listening_needed = agent.positive_listening_coef > 0 or agent.channel_diagnostics_due
+    if listening_needed and agent.policy.n_other_agents > 0 and isinstance(agent.action_space, spaces.Discrete):
+        with th.set_grad_enabled(agent.positive_listening_coef > 0):
+            distance, heard = agent.policy.listening(data.observations)
+            listening_mean = masked_mean(distance, mask * heard)
+        terms["listening"] = listening_mean.item()
+        if agent.positive_listening_coef > 0:
+            loss = loss - agent.positive_listening_coef * listening_mean
+    return loss

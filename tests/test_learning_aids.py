@@ -201,3 +201,49 @@ def test_channel_diagnostics_only_for_updates_whose_logs_are_dumped(engine):
 def test_a_non_boolean_learn_comm_std_is_rejected():
     with pytest.raises(ValueError, match="learn_comm_std must be True or False, got 'no'"):
         FDMARL("MlpCommPolicy", traffic_junction_env, policy_kwargs=dict(learn_comm_std="no"))
+
+
+@pytest.mark.parametrize("engine", ["loop", "stacked"])
+def test_an_annealed_comm_std_goes_from_its_init_to_comm_std_final(tmp_path, engine):
+    team = FDMARL(
+        "MlpCommPolicy",
+        traffic_junction_env,
+        n_envs=2,
+        comm_dim=4,
+        seed=0,
+        engine=engine,
+        influence_coef=1.0,
+        policy_kwargs=dict(comm_log_std_init=0.0, learn_comm_std=False),
+        agent_kwargs=dict(n_steps=5, comm_std_final=0.25),
+    )
+    rollout = team.n_envs * team.n_steps
+    seen = []
+    original = team.engine.start_rollout
+
+    def start_rollout():
+        seen.append([agent.policy.comm_log_std.detach().clone() for agent in team.agents.values()])
+        original()
+
+    team.engine.start_rollout = start_rollout
+    team.learn(4 * rollout)
+    expected = [np.log(0.25) * fraction for fraction in (0.0, 0.25, 0.5, 0.75)]  # progress before each rollout
+    for stds, log_std in zip(seen, expected, strict=True):
+        for agent_std in stds:
+            assert th.allclose(agent_std, th.full((4,), float(log_std)), atol=1e-6)
+    final = next(iter(team.agents.values()))
+    assert th.allclose(final.policy.comm_log_std, th.full((4,), float(np.log(0.25))), atol=1e-6)
+    final.save(tmp_path / "agent.zip")
+    assert CommA2C.load(tmp_path / "agent.zip").comm_std_final == 0.25
+
+
+@pytest.mark.parametrize(
+    "policy_kwargs, value, message",
+    [
+        (dict(learn_comm_std=False), 0.0, "comm_std_final must be a number > 0 or None, got 0.0"),
+        (dict(learn_comm_std=False), "small", "comm_std_final must be a number > 0 or None, got 'small'"),
+        ({}, 0.3, "set policy_kwargs\\['learn_comm_std'\\] = False"),
+    ],
+)
+def test_bad_comm_std_final_is_rejected(policy_kwargs, value, message):
+    with pytest.raises(ValueError, match=message):
+        FDMARL("MlpCommPolicy", traffic_junction_env, policy_kwargs=policy_kwargs, agent_kwargs=dict(comm_std_final=value))

@@ -351,13 +351,25 @@ def test_traffic_junction_entries_follow_the_benchmark_curriculum():
 
 def test_engine_and_learning_aid_keys():
     entry = dict(
-        n_timesteps=64, comm_dim=4, engine="loop", positive_listening_coef=0.1, message_dropout=0.2, influence_warmup=0.3
+        n_timesteps=64,
+        comm_dim=4,
+        engine="loop",
+        positive_listening_coef=0.1,
+        message_dropout=0.2,
+        influence_warmup=0.3,
+        comm_std_final=0.3,
+        policy_kwargs=dict(learn_comm_std=False),
     )
     validate(entry, "fdmarl", "test")
     arguments = team_arguments(entry, "fdmarl")
     assert arguments.team_kwargs["engine"] == "loop"
     assert arguments.team_kwargs["agent_kwargs"]["positive_listening_coef"] == 0.1
-    for key, value, expected in (("engine", "fast", "one of stacked, loop"), ("message_dropout", 1.5, "message_dropout")):
+    assert arguments.team_kwargs["agent_kwargs"]["comm_std_final"] == 0.3
+    for key, value, expected in (
+        ("engine", "fast", "one of stacked, loop"),
+        ("message_dropout", 1.5, "message_dropout"),
+        ("comm_std_final", 0.0, "comm_std_final"),
+    ):
         with pytest.raises(ZooError, match=expected):
             validate(dict(entry, **{key: value}), "fdmarl", "test")
     with pytest.raises(ZooError, match="unknown key 'positive_listening_coef' for ia2c"):

@@ -1,0 +1,57 @@
+"""Checks of :class:`~sb3_fdmarl.comm_a2c.CommA2C`'s channel and learning-aid options: one clear error per bad value."""
+
+import numpy as np
+
+from sb3_fdmarl.influence import KL_ESTIMATORS
+
+
+def check_comm_options(
+    kl_estimator: str,
+    n_counterfactuals: int,
+    n_kl_samples: int,
+    moc_gradient_steps: int,
+    influence_clip: float,
+    positive_signalling_coef: float,
+    positive_listening_coef: float,
+    message_dropout: float,
+    influence_warmup: float,
+    message_autoencoder_coef: float,
+    comm_std_final: float | None,
+    learn_comm_std: object,
+) -> None:
+    """
+    Raise a ``ValueError`` naming the first bad option and what is allowed (the parameters are
+    :class:`~sb3_fdmarl.comm_a2c.CommA2C`'s, ``learn_comm_std`` its policy's).
+    """
+    if kl_estimator not in KL_ESTIMATORS:
+        raise ValueError(f"unknown kl_estimator {kl_estimator!r}; allowed: {KL_ESTIMATORS}")
+    for name, value, minimum in (
+        ("n_counterfactuals", n_counterfactuals, 1),
+        ("n_kl_samples", n_kl_samples, 1),
+        ("moc_gradient_steps", moc_gradient_steps, 0),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+            raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if not influence_clip > 0:
+        raise ValueError(f"influence_clip must be > 0, got {influence_clip!r}")
+    for option, number, upper in (
+        ("positive_signalling_coef", positive_signalling_coef, np.inf),
+        ("positive_listening_coef", positive_listening_coef, np.inf),
+        ("message_dropout", message_dropout, 1.0),
+        ("influence_warmup", influence_warmup, 1.0),
+        ("message_autoencoder_coef", message_autoencoder_coef, np.inf),
+    ):
+        if isinstance(number, bool) or not isinstance(number, (int, float, np.floating)) or not 0 <= number < upper:
+            raise ValueError(f"{option} must be a number in [0, {upper}), got {number!r}")
+    if comm_std_final is not None:
+        if (
+            isinstance(comm_std_final, bool)
+            or not isinstance(comm_std_final, (int, float, np.floating))
+            or not 0 < comm_std_final < np.inf
+        ):
+            raise ValueError(f"comm_std_final must be a number > 0 or None, got {comm_std_final!r}")
+        if learn_comm_std:
+            raise ValueError(
+                f"comm_std_final={comm_std_final} anneals the message std, which a trained std would fight: "
+                "set policy_kwargs['learn_comm_std'] = False"
+            )
