@@ -8,14 +8,15 @@ SMAC scenarios through JaxMARL's SMAX (issue 9): win rates of FD-MARL and indepe
 
 Methods: ``fdmarl`` (the zoo's ``smax-<map>`` entry of ``hyperparams/fdmarl.yml``, the current default configuration)
 and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus ``random`` (uniform over the available
-actions). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies), then plays
-``--eval-episodes`` deterministic episodes (episode ``i`` of seed ``s`` is reset with ``10**6 + 1000 * s + i``), with
-live messages and with shuffled content for FD-MARL (``channel_values``). The win rate is SMAX's ``won`` flag (every
-enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run: the win rate
-over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env steps of
-training (its train times then include these evaluations). The adapter speed is env steps/s of random masked actions over 16
-copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop. The JSON (``--out``,
-default ``benchmarks/results/smax.json``) is rewritten after every finished run.
+actions) and ``focus_fire`` (scripted: attack the enemy in range with the least health, else chase the closest enemy
+seen; ``smax_references.py``). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies),
+then plays ``--eval-episodes`` deterministic episodes (episode ``i`` of seed ``s`` is reset with ``10**6 + 1000 * s +
+i``), with live messages and with shuffled content for FD-MARL (``channel_values``). The win rate is SMAX's ``won``
+flag (every enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run:
+the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env
+steps of training (its train times then include these evaluations). The adapter speed is env steps/s of random masked
+actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop. The JSON
+(``--out``, default ``benchmarks/results/smax.json``) is rewritten after every finished run.
 """
 
 import argparse
@@ -32,12 +33,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
 import provenance  # noqa: E402
+from smax_references import EVAL_SEED_OFFSET, reference_win_rate  # noqa: E402
 
 from zoo.utils import StoreDict  # noqa: E402
 
 SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
 METHODS = ("fdmarl", "ia2c")
-EVAL_SEED_OFFSET = 10**6
 CURVE_SEED = 2 * 10**6  # first episode seed of the learning-curve evaluations (the same episodes at every point)
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax.json"
 
@@ -62,20 +63,6 @@ def adapter_speed(scenario: str, n_envs: int = 16, seconds: float = 5.0) -> dict
             steps += n_envs
         speeds[name] = steps / (time.perf_counter() - start)
     return speeds
-
-
-def random_win_rate(scenario: str, n_episodes: int, seed: int) -> float:
-    """Win rate of uniform random actions over the available ones."""
-    from sb3_fdmarl.envs import make
-
-    env, rng, wins = make(f"smax-{scenario}"), np.random.default_rng(seed), 0
-    for episode in range(n_episodes):
-        _, infos = env.reset(seed=EVAL_SEED_OFFSET + 1000 * seed + episode)
-        while env.agents:
-            actions = {a: int(rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in env.agents}
-            _, _, _, _, infos = env.step(actions)
-        wins += bool(infos[env.possible_agents[0]]["won"])
-    return wins / n_episodes
 
 
 def train_and_evaluate(
@@ -208,6 +195,7 @@ def main() -> None:
         "settings": {key: value for key, value in vars(args).items() if key != "out"} | {"out": str(args.out)},
         "adapter_speed_16_copies": {},
         "random_win_rate": {},
+        "focus_fire_win_rate": {},
         "runs": [],
     }
 
@@ -221,8 +209,12 @@ def main() -> None:
         report["adapter_speed_16_copies"][scenario] = speed
         print(f"{scenario}: adapter {speed['batched']:.0f} env steps/s batched, {speed['per_copy_loop']:.0f} per-copy loop")
         if not args.speed_only:
-            report["random_win_rate"][scenario] = random_win_rate(scenario, args.eval_episodes, 0)
-            print(f"{scenario}: random available actions win {report['random_win_rate'][scenario]:.3f}")
+            for reference in ("random", "focus_fire"):
+                report[f"{reference}_win_rate"][scenario] = reference_win_rate(scenario, reference, args.eval_episodes)
+            print(
+                f"{scenario}: random available actions win {report['random_win_rate'][scenario]:.3f}, "
+                f"scripted focus fire {report['focus_fire_win_rate'][scenario]:.3f}"
+            )
         write()
     if args.speed_only:
         return
@@ -254,7 +246,10 @@ def main() -> None:
             write()
     for scenario, methods in report["summary"].items():
         row = ", ".join(f"{m} {v['mean']:.3f} ± {v['std']:.3f} (n={v['n']})" for m, v in methods.items())
-        print(f"{scenario}: {row}; random {report['random_win_rate'][scenario]:.3f}")
+        print(
+            f"{scenario}: {row}; random {report['random_win_rate'][scenario]:.3f}, "
+            f"focus fire {report['focus_fire_win_rate'][scenario]:.3f}"
+        )
 
 
 if __name__ == "__main__":
