@@ -149,21 +149,26 @@ def test_comm_mean_gain_sets_the_message_spread_and_is_saved(tmp_path):
     assert gains[1.0] > 20 * gains[0.01]
 
 
+def influence_team(engine: str, policy_kwargs: dict, **agent_kwargs) -> FDMARL:
+    """A small TJ team with influence 1.0 and 4-dimensional messages."""
+    return FDMARL(
+        "MlpCommPolicy",
+        traffic_junction_env,
+        n_envs=2,
+        comm_dim=4,
+        seed=0,
+        engine=engine,
+        influence_coef=1.0,
+        policy_kwargs=policy_kwargs,
+        agent_kwargs=dict(n_steps=5, **agent_kwargs),
+    )
+
+
 @pytest.mark.parametrize("engine", ["loop", "stacked"])
 def test_a_fixed_comm_std_stays_at_its_init_while_the_message_mean_trains(tmp_path, engine):
     stds = {}
     for learn in (True, False):
-        team = FDMARL(
-            "MlpCommPolicy",
-            traffic_junction_env,
-            n_envs=2,
-            comm_dim=4,
-            seed=0,
-            engine=engine,
-            influence_coef=1.0,
-            policy_kwargs=dict(comm_log_std_init=-0.5, learn_comm_std=learn),
-            agent_kwargs=dict(n_steps=5),
-        )
+        team = influence_team(engine, dict(comm_log_std_init=-0.5, learn_comm_std=learn))
         agent = next(iter(team.agents.values()))
         mean_before = agent.policy.comm_net.weight.detach().clone()
         team.learn(200)
@@ -205,17 +210,7 @@ def test_a_non_boolean_learn_comm_std_is_rejected():
 
 @pytest.mark.parametrize("engine", ["loop", "stacked"])
 def test_an_annealed_comm_std_goes_from_its_init_to_comm_std_final(tmp_path, engine):
-    team = FDMARL(
-        "MlpCommPolicy",
-        traffic_junction_env,
-        n_envs=2,
-        comm_dim=4,
-        seed=0,
-        engine=engine,
-        influence_coef=1.0,
-        policy_kwargs=dict(comm_log_std_init=0.0, learn_comm_std=False),
-        agent_kwargs=dict(n_steps=5, comm_std_final=0.25),
-    )
+    team = influence_team(engine, dict(comm_log_std_init=0.0, learn_comm_std=False), comm_std_final=0.25)
     rollout = team.n_envs * team.n_steps
     seen = []
     original = team.engine.start_rollout
