@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
 import provenance  # noqa: E402
-from smax_references import EVAL_SEED_OFFSET, reference_win_rate  # noqa: E402
+from smax_references import EVAL_SEED_OFFSET, REFERENCES, reference_win_rate  # noqa: E402
 
 from zoo.utils import StoreDict  # noqa: E402
 
@@ -209,7 +209,7 @@ def main() -> None:
         report["adapter_speed_16_copies"][scenario] = speed
         print(f"{scenario}: adapter {speed['batched']:.0f} env steps/s batched, {speed['per_copy_loop']:.0f} per-copy loop")
         if not args.speed_only:
-            for reference in ("random", "focus_fire"):
+            for reference in REFERENCES:
                 report[f"{reference}_win_rate"][scenario] = reference_win_rate(scenario, reference, args.eval_episodes)
             print(
                 f"{scenario}: random available actions win {report['random_win_rate'][scenario]:.3f}, "

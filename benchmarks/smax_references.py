@@ -14,6 +14,7 @@ import numpy as np
 EVAL_SEED_OFFSET = 10**6
 MOVE_VECTORS = np.array([[0, 1], [1, 0], [0, -1], [-1, 0]])  # SMAX's movement actions 0-3 (north, east, south, west)
 STOP, EAST, FIRST_ATTACK = 4, 1, 5
+REFERENCES = ("random", "focus_fire")
 
 
 def focus_fire_action(observation: np.ndarray, mask: np.ndarray, n_allies: int, n_enemies: int, n_features: int) -> int:
@@ -46,6 +47,8 @@ def reference_win_rate(scenario: str, policy: str, n_episodes: int, seed: int = 
     """
     from sb3_fdmarl.envs import make
 
+    if policy not in REFERENCES:
+        raise ValueError(f"unknown reference {policy!r}; allowed: {REFERENCES}")
     env, rng, wins = make(f"smax-{scenario}"), np.random.default_rng(seed), 0
     smax = env.core.env
     layout = (smax.num_allies, smax.num_enemies, len(smax.unit_features))

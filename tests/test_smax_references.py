@@ -56,3 +56,8 @@ def test_heads_east_when_no_enemy_is_seen_and_stops_where_it_cannot(references):
     obs = observation([(0.0, 0.0, 0.0)] * N_ENEMIES)
     assert act(references, obs, mask()) == EAST
     assert act(references, obs, mask(unavailable_moves=(EAST,))) == STOP
+
+
+def test_an_unknown_reference_is_refused_before_any_env_is_made(references):
+    with pytest.raises(ValueError, match="unknown reference 'greedy'; allowed: \\('random', 'focus_fire'\\)"):
+        references.reference_win_rate("3m", "greedy", 1)
