@@ -10,6 +10,7 @@ from sb3_fdmarl.moc import ModelOfOtherCommunication
 KLEstimator = Literal["mc", "moment"]
 KL_ESTIMATORS = ("mc", "moment")
 SQUASH_EPS = 1e-6
+LOG_2PI = math.log(2 * math.pi)
 
 
 def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor:
@@ -43,18 +44,20 @@ def mixture_kl_monte_carlo(
     """
     noise = th.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
     samples = mean + std * noise  # (S, ..., d)
-    log_p = diag_gaussian_log_prob(samples, mean, std)  # (S, ...)
-    n_components = mixture_means.shape[0]
-    # log q_m(x) = -0.5 * sum_d (x^2 - 2 x mu + mu^2) / sigma^2 - sum_d log sigma - const, as batched products over d
-    # instead of an (S, M, ..., d) tensor of differences.
-    inv_var = mixture_stds.pow(-2)
-    flat = samples.reshape(n_samples, -1, samples.shape[-1])  # (S, B, d)
-    quadratic = th.einsum("sbd,mbd->smb", flat.pow(2), inv_var.reshape(n_components, -1, samples.shape[-1]))
-    cross = th.einsum("sbd,mbd->smb", flat, (mixture_means * inv_var).reshape(n_components, -1, samples.shape[-1]))
-    constant = (mixture_means.pow(2) * inv_var).sum(-1) / 2 + th.log(mixture_stds).sum(-1)  # (M, ...)
-    log_q = -0.5 * quadratic + cross - constant.reshape(1, n_components, -1) - 0.5 * samples.shape[-1] * math.log(2 * math.pi)
-    log_mixture = (th.logsumexp(log_q, dim=1) - math.log(n_components)).reshape(log_p.shape)  # (S, ...)
-    return (log_p - log_mixture).mean(0)
+    n_components, d = mixture_means.shape[0], samples.shape[-1]
+    log_p = -0.5 * noise.pow(2).sum(-1) - th.log(std).sum(-1) - 0.5 * d * LOG_2PI  # (S, ...)
+    # log q_m(x) + d/2 log 2pi = sum_d (-x^2 / (2 sigma^2) + x mu / sigma^2) - sum_d (mu^2 / (2 sigma^2) + log sigma):
+    # one batched product of [x^2, x] with [-1 / (2 sigma^2), mu / sigma^2] over 2d per batch element, instead of an
+    # (S, M, ..., d) tensor of differences.
+    flat = samples.reshape(n_samples, -1, d)  # (S, B, d)
+    inv_var = mixture_stds.pow(-2).reshape(n_components, -1, d)  # (M, B, d)
+    means = mixture_means.reshape(n_components, -1, d)
+    components = th.cat([-0.5 * inv_var, means * inv_var], dim=-1).transpose(0, 1)  # (B, M, 2d)
+    sample_terms = th.cat([flat.pow(2), flat], dim=-1).permute(1, 2, 0)  # (B, 2d, S)
+    constant = 0.5 * (means.pow(2) * inv_var).sum(-1) + th.log(mixture_stds).reshape(n_components, -1, d).sum(-1)
+    log_q = th.baddbmm(-constant.T.unsqueeze(-1), components, sample_terms)  # (B, M, S)
+    log_mixture = th.logsumexp(log_q, dim=1) - math.log(n_components) - 0.5 * d * LOG_2PI  # (B, S)
+    return (log_p - log_mixture.T.reshape(log_p.shape)).mean(0)
 
 
 def mixture_kl_moment_matched(mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor) -> th.Tensor:

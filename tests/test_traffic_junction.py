@@ -296,3 +296,16 @@ def test_aec_env():
     aec = traffic_junction_v0.env(difficulty="medium")
     aec.reset(seed=0)
     assert aec.possible_agents == [f"car_{i}" for i in range(10)]
+
+
+@pytest.mark.parametrize("difficulty", DIFFICULTIES)
+def test_route_picks_draw_as_integers_does(difficulty):
+    """The single-route shortcut of easy keeps the stream of ``integers``: seeds give the trajectories they gave."""
+    env = traffic_junction_v0.parallel_env(difficulty=difficulty).unwrapped
+    env.reset(seed=5)
+    reference = np.random.default_rng(11)
+    env._rng = np.random.default_rng(11)
+    for _ in range(50):
+        np.testing.assert_array_equal(env._pick_routes(), reference.integers(env._entry_n_routes))
+        assert env._rng.random() == reference.random()
+    assert env._single_route_entries == (difficulty == "easy")

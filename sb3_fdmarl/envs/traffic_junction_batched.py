@@ -44,6 +44,7 @@ class BatchedTrafficJunction(BatchedParallelEnv):
         n_envs, n_cars = self.n_envs, env.n_cars
         self._route_cells, self._route_len = env._route_cells, env._route_len
         self._entry_cells = env._entry_cells
+        self._single_route_entries = env._single_route_entries  # picks stay 0, as the copy's
         self._entry_routes = np.zeros((len(env._entry_routes), env._entry_n_routes.max()), dtype=np.int64)
         for entry, routes in enumerate(env._entry_routes):
             self._entry_routes[entry, : len(routes)] = routes
@@ -153,7 +154,8 @@ class BatchedTrafficJunction(BatchedParallelEnv):
         for index, copy in enumerate(self.envs):
             rng = copy._rng
             rng.random(out=draws[index])
-            picks[index] = rng.integers(copy._entry_n_routes)
+            if not self._single_route_entries:
+                picks[index] = rng.integers(copy._entry_n_routes)
             rates[index] = copy.arrival_rate
             copy.t = t[index] + 1
             copy.total_steps += 1

@@ -141,6 +141,7 @@ class TrafficJunctionEnv(ParallelEnv):
         self.route_entry = np.array(route_entry)
         self._entry_routes = [np.flatnonzero(self.route_entry == e) for e in range(len(layout.entries))]
         self._entry_n_routes = np.array([len(routes) for routes in self._entry_routes])
+        self._single_route_entries = bool((self._entry_n_routes == 1).all())
         self._entry_cells = np.array([r * self.size + c for (r, c), _ in layout.entries])
         self._route_len = np.array([len(r) for r in self.routes])
         self._route_cells = np.zeros((self.n_routes, self._route_len.max()), dtype=np.int64)
@@ -273,7 +274,7 @@ class TrafficJunctionEnv(ParallelEnv):
         """Revive at most one free slot per entry, with probability ``arrival_rate`` each."""
         self.arrived = np.zeros(self.n_cars, dtype=bool)
         draws = self._rng.random(len(self._entry_routes))
-        picks = self._rng.integers(self._entry_n_routes)
+        picks = self._pick_routes()
         occupied = np.isin(self._entry_cells, self._car_cells()[self.alive])
         free = list(np.flatnonzero(~self.alive))
         for entry in np.flatnonzero((draws < self.arrival_rate) & ~occupied):
@@ -283,6 +284,12 @@ class TrafficJunctionEnv(ParallelEnv):
             self.arrived[slot] = True
             self.alive[slot], self.route_id[slot] = True, self._entry_routes[entry][picks[entry]]
             self.route_pos[slot] = self.steps_on_road[slot] = self.last_action[slot] = 0
+
+    def _pick_routes(self) -> np.ndarray:
+        """Each entry's route draw; where every entry has one route, the zeros an ``integers`` call would return."""
+        if self._single_route_entries:
+            return np.zeros(len(self._entry_routes), dtype=np.int64)  # integers(1) consumes no random bits either
+        return self._rng.integers(self._entry_n_routes)
 
     def _car_cells(self) -> np.ndarray:
         """Flat grid index of every slot's cell (meaningless for dead slots)."""
