@@ -1,7 +1,7 @@
 """
 What a trained team's messages say, deterministic and sampled: the signalling probe on any task of ``communication.py``.
 
-    python benchmarks/channel_probe.py --task traffic_junction_v1-easy --teams runs/teams/traffic_junction_v1-easy_fdmarl_paper_seed0 ...
+    python benchmarks/channel_probe.py --task traffic_junction_v1-easy --teams TEAM_DIR [TEAM_DIR ...]
         [--episodes 60] [--out benchmarks/results/channel_probe.json]
 
 Teams are folders written by ``FDMARL.save`` (``communication.py --save-dir DIR``). Each team plays ``--episodes``
@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch as th
 from communication_setup import TASKS, env_fns, eval_seed
 from provenance import git_commit, machine_info
