@@ -127,3 +127,23 @@ def test_moment_estimator_runs_through_influence_reward_and_unknown_estimator_is
 def test_unsquash_is_finite_at_the_bounds():
     values = unsquash_messages(th.tensor([-1.0, 0.0, 1.0]))
     assert th.isfinite(values).all() and values[1] == 0.0
+
+
+def test_monte_carlo_kl_equals_the_direct_log_mixture_on_the_same_samples():
+    """The batched-product form against log q_m(x) from the differences, same draws, d = 3 and a batch of (4, 2)."""
+    th.manual_seed(0)
+    mean, std = th.randn(4, 2, 3), th.rand(4, 2, 3) + 0.2
+    mixture_means, mixture_stds = th.randn(5, 4, 2, 3), th.rand(5, 4, 2, 3) + 0.2
+    estimate = mixture_kl_monte_carlo(
+        mean, std, mixture_means, mixture_stds, n_samples=7, generator=th.Generator().manual_seed(3)
+    )
+    noise = th.randn((7, 4, 2, 3), generator=th.Generator().manual_seed(3))
+    samples = (mean + std * noise).double()
+    normal = th.distributions.Normal
+    log_p = normal(mean.double(), std.double()).log_prob(samples).sum(-1)
+    log_q = (
+        normal(mixture_means.double().unsqueeze(0), mixture_stds.double().unsqueeze(0)).log_prob(samples.unsqueeze(1)).sum(-1)
+    )
+    direct = (log_p - (th.logsumexp(log_q, dim=1) - np.log(5))).mean(0)
+    assert estimate.shape == (4, 2)
+    assert th.allclose(estimate.double(), direct, atol=1e-4)
