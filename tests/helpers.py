@@ -1,5 +1,12 @@
 """Helpers shared by the tests."""
 
+import importlib.util
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import ModuleType
+
 from stable_baselines3.common.callbacks import CallbackList
 from toy_envs import CountingEnv
 
@@ -27,3 +34,20 @@ def collect_rollout(team: FDMARL) -> None:
     for agent_id, callback in callbacks.items():
         callback.init_callback(team.agents[agent_id])
     team.collect_rollouts(callbacks, team._init_callback(None))
+
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@contextmanager
+def benchmark_module(name: str) -> Iterator[ModuleType]:
+    """``benchmarks/<name>.py`` as a module, with ``benchmarks/`` importable (its sibling modules) while it is used."""
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.path.remove(str(BENCHMARKS))

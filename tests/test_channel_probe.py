@@ -1,29 +1,17 @@
 """``benchmarks/channel_probe.py`` on a saved team: both message modes, every sender, the modes not swapped."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers import benchmark_module
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.registry import make
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
 
 @pytest.fixture(scope="module")
 def channel_probe():
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        spec = importlib.util.spec_from_file_location("channel_probe", BENCHMARKS / "channel_probe.py")
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+    with benchmark_module("channel_probe") as module:
         yield module
-    finally:
-        sys.path.remove(str(BENCHMARKS))
 
 
 def test_probe_of_a_saved_team_reports_both_modes_for_every_sender(channel_probe, tmp_path):

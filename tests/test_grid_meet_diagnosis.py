@@ -1,29 +1,18 @@
 """The measures of ``benchmarks/grid_meet_diagnosis.py`` on cases whose answer is known."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers import benchmark_module
 
 from sb3_fdmarl.envs.grid_meet_v0 import MOVES
 
 STAY, NORTH, EAST, SOUTH, WEST = range(5)  # the order of grid_meet_v0.MOVES
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @pytest.fixture(scope="module")
 def diagnosis():
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        spec = importlib.util.spec_from_file_location("grid_meet_diagnosis", BENCHMARKS / "grid_meet_diagnosis.py")
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+    with benchmark_module("grid_meet_diagnosis") as module:
         yield module
-    finally:
-        sys.path.remove(str(BENCHMARKS))
 
 
 def observation(row: int, col: int, size: int) -> np.ndarray:

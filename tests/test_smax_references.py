@@ -1,23 +1,17 @@
 """The scripted focus-fire reference of ``benchmarks/smax_references.py`` on observations whose answer is known."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers import benchmark_module
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 N_ALLIES, N_ENEMIES, N_FEATURES = 3, 3, 6
 NORTH, EAST, SOUTH, WEST, STOP = range(5)
 
 
 @pytest.fixture(scope="module")
 def references():
-    spec = importlib.util.spec_from_file_location("smax_references", BENCHMARKS / "smax_references.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    with benchmark_module("smax_references") as module:
+        yield module
 
 
 def observation(enemies: list[tuple[float, float, float]]) -> np.ndarray:
