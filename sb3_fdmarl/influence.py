@@ -20,7 +20,7 @@ def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor
 
 def diag_gaussian_log_prob(x: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
     """Log-density of a diagonal Gaussian, summed over the last axis."""
-    return (-0.5 * ((x - mean) / std) ** 2 - th.log(std) - 0.5 * math.log(2 * math.pi)).sum(-1)
+    return (-0.5 * ((x - mean) / std) ** 2 - th.log(std) - 0.5 * LOG_2PI).sum(-1)
 
 
 def mixture_kl_monte_carlo(
@@ -45,7 +45,7 @@ def mixture_kl_monte_carlo(
     noise = th.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
     samples = mean + std * noise  # (S, ..., d)
     n_components, d = mixture_means.shape[0], samples.shape[-1]
-    log_p = -0.5 * noise.pow(2).sum(-1) - th.log(std).sum(-1) - 0.5 * d * LOG_2PI  # (S, ...)
+    log_p = diag_gaussian_log_prob(samples, mean, std)  # (S, ...)
     # log q_m(x) + d/2 log 2pi = sum_d (-x^2 / (2 sigma^2) + x mu / sigma^2) - sum_d (mu^2 / (2 sigma^2) + log sigma):
     # one batched product of [x^2, x] with [-1 / (2 sigma^2), mu / sigma^2] over 2d per batch element, instead of an
     # (S, M, ..., d) tensor of differences.
