@@ -44,6 +44,7 @@ POLICY_OPTIONS = (
     "comm_mean_gain",
     "comm_log_std_init",
     "learn_comm_std",
+    "message_sees_inbox",
     "comm_net_arch",
     "moc_net_arch",
     "moc_learning_rate",

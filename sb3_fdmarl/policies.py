@@ -81,6 +81,14 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         noise (measured: 1.8-2.4 on grid_meet_v1 16x16 at influence 1.0)
     :param comm_mean_gain: orthogonal-init gain of the message-mean layer (0.01: messages start almost constant;
         about 1: they vary with the input from the start, DESIGN.md §1.3)
+    :param message_sees_inbox: whether the message head reads the inbox. ``False``: it reads the actor latent of
+        the agent's input with the inbox zeroed (the trunk's own counterfactual pass) and the action just chosen, so a
+        message says what its sender sees and does and cannot relay what it heard; the inbox still reaches the
+        action head, so my message moves a partner's next message only through the partner's action. With the
+        inbox in (the paper's architecture), an influence reward paid for moving the partners' next messages is
+        also earned by an echo: measured on TJ easy with positive signalling and listening, a ridge regression
+        explains 0.47-0.93 of each car's message from its inbox and at most 0.56 from its own observation
+        (``benchmarks/channel_probe.py --echo``)
     :param moc_net_arch: hidden layers of the MOC
     :param moc_learning_rate: Adam learning rate of the MOC
     :param message_decoder_net_arch: hidden layers of a decoder from the agent's own sent message back to its own
@@ -101,6 +109,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         comm_log_std_init: float = 0.0,
         learn_comm_std: bool = True,
         comm_mean_gain: float = 0.01,
+        message_sees_inbox: bool = True,
         moc_net_arch: list[int] | None = None,
         moc_learning_rate: float = 1e-3,
         message_decoder_net_arch: list[int] | None = None,
@@ -116,6 +125,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             raise ValueError(f"learn_comm_std must be True or False, got {learn_comm_std!r}")
         self.learn_comm_std = bool(learn_comm_std)
         self.comm_mean_gain = comm_mean_gain
+        if not isinstance(message_sees_inbox, (bool, np.bool_)):
+            raise ValueError(f"message_sees_inbox must be True or False, got {message_sees_inbox!r}")
+        self.message_sees_inbox = bool(message_sees_inbox)
         self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
         self.moc_learning_rate = moc_learning_rate
         self.message_decoder_net_arch = None if message_decoder_net_arch is None else list(message_decoder_net_arch)
@@ -233,6 +245,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 comm_log_std_init=self.comm_log_std_init,
                 learn_comm_std=self.learn_comm_std,
                 comm_mean_gain=self.comm_mean_gain,
+                message_sees_inbox=self.message_sees_inbox,
                 moc_net_arch=self.moc_net_arch,
                 moc_learning_rate=self.moc_learning_rate,
                 message_decoder_net_arch=self.message_decoder_net_arch,
@@ -248,6 +261,13 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             return self.mlp_extractor(features)
         pi_features, vf_features = features
         return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
+
+    def _message_latent(self, obs: PyTorchObs, latent_pi: th.Tensor) -> th.Tensor:
+        """The actor latent the message head reads: ``latent_pi``, or that of ``obs`` with the inbox zeroed."""
+        if self.message_sees_inbox or self.n_other_agents == 0:
+            return latent_pi
+        assert isinstance(obs, dict)
+        return self._latents(dict(obs, **{INBOX_KEY: th.zeros_like(obs[INBOX_KEY])}))[0]
 
     def _message_distribution_from_latent(self, latent_pi: th.Tensor, actions: th.Tensor) -> DiagGaussianDistribution:
         assert self.comm_dist is not None
@@ -273,7 +293,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         log_prob = distribution.log_prob(actions)
         messages = comm_values = comm_log_prob = None
         if self.has_channel:
-            message_distribution = self._message_distribution_from_latent(latent_pi, actions)
+            message_distribution = self._message_distribution_from_latent(self._message_latent(obs, latent_pi), actions)
             messages = message_distribution.get_actions(deterministic=deterministic)
             comm_log_prob = message_distribution.log_prob(messages)
             comm_values = self.comm_value_net(latent_vf)
@@ -296,7 +316,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         comm_values = comm_log_prob = comm_entropy = None
         if self.has_channel:
             assert messages is not None
-            message_distribution = self._message_distribution_from_latent(latent_pi, actions)
+            message_distribution = self._message_distribution_from_latent(self._message_latent(obs, latent_pi), actions)
             comm_log_prob = message_distribution.log_prob(messages)
             comm_entropy = message_distribution.entropy()
             comm_values = self.comm_value_net(latent_vf)
@@ -305,7 +325,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     def message_distribution(self, obs: PyTorchObs, actions: th.Tensor) -> DiagGaussianDistribution:
         """Distribution of the pre-squash message given the inputs and the chosen action."""
         latent_pi, _ = self._latents(obs)
-        return self._message_distribution_from_latent(latent_pi, actions)
+        return self._message_distribution_from_latent(self._message_latent(obs, latent_pi), actions)
 
     def message_reconstruction_error(self, obs: PyTorchObs, actions: th.Tensor, messages: th.Tensor) -> th.Tensor:
         """

@@ -112,6 +112,7 @@ def stack_key(agent: CommA2C) -> tuple | None:
         repr(agent.action_space),
         tuple((name, linear_signature(module)) for name, module in modules.items()),
         str(agent.device),
+        policy.message_sees_inbox,
         tuple(getattr(agent, name) for name in TRAINING_SETTINGS),
     )
 
@@ -144,6 +145,7 @@ class StackedGroup:
         self.comm_dim = first.comm_dim
         self.n_other_agents = first.policy.n_other_agents
         self.has_moc = first.policy.moc is not None
+        self.message_sees_inbox = first.policy.message_sees_inbox or self.n_other_agents == 0
         policies = [agent.policy for agent in agents]
         self.nets = {
             name: StackedSequential([_stackable_modules(policy)[name] for policy in policies])
@@ -203,7 +205,18 @@ class StackedGroup:
     def _latents(self, x: th.Tensor, weights: dict[str, StackedWeights]) -> tuple[th.Tensor, th.Tensor]:
         return self.nets["pi"](x, weights["pi"]), self.nets["vf"](x, weights["vf"])
 
+    def without_inbox(self, x: th.Tensor) -> th.Tensor:
+        """``x`` from :meth:`features` with the inbox columns zeroed."""
+        zeroed = x.clone()
+        zeroed[..., self._inbox_columns] = 0.0
+        return zeroed
+
+    def message_latent(self, x: th.Tensor, latent_pi: th.Tensor, weights: dict[str, StackedWeights]) -> th.Tensor:
+        """The actor latent the message head reads (the policy's ``message_sees_inbox``)."""
+        return latent_pi if self.message_sees_inbox else self.nets["pi"](self.without_inbox(x), weights["pi"])
+
     def _message_mean(self, latent_pi: th.Tensor, actions: th.Tensor, weights: dict[str, StackedWeights]) -> th.Tensor:
+        """Message means given the latent of :meth:`message_latent` and the actions."""
         encoded = nn.functional.one_hot(actions, self.n_actions).float()
         comm_latent = self.nets["comm_latent"](th.cat([latent_pi, encoded], dim=-1), weights["comm_latent"])
         return self.nets["comm"](comm_latent, weights["comm"])
@@ -233,7 +246,7 @@ class StackedGroup:
             messages = comm_values = comm_log_probs = None
             if self.comm_dim > 0:
                 assert self._rollout_log_std is not None
-                mean = self._message_mean(latent_pi, actions, weights)
+                mean = self._message_mean(self.message_latent(x, latent_pi, weights), actions, weights)
                 std = self._rollout_log_std.exp().expand_as(mean)
                 messages = mean if deterministic else mean + std * th.randn_like(mean)
                 comm_log_probs = diag_gaussian_log_prob(messages, mean, std)

@@ -50,7 +50,8 @@ def _influence_of_steps(group: "StackedGroup", steps: dict[str, th.Tensor], buck
     log_std = group._rollout_log_std[bucket.members]
     n_counterfactuals, d = first.n_counterfactuals, group.comm_dim
     with th.no_grad():
-        mean = group._message_mean(group.nets["pi"](steps["x"], weights["pi"]), steps["actions"], weights)
+        x = steps["x"] if group.message_sees_inbox else group.without_inbox(steps["x"])
+        mean = group._message_mean(group.nets["pi"](x, weights["pi"]), steps["actions"], weights)
         n_agents, width, _ = mean.shape
         noise = th.randn(n_agents, n_counterfactuals, width, d)
         counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)

@@ -80,7 +80,9 @@ def _a2c_losses(
     }
     loss = terms["policy_loss"] + first.ent_coef * terms["entropy_loss"] + first.vf_coef * terms["value_loss"]
     if group.comm_dim > 0:
-        message_mean = group._message_mean(latent_pi, actions, weights)
+        zero_inbox_latent = None if group.message_sees_inbox else group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
+        message_latent = latent_pi if zero_inbox_latent is None else zero_inbox_latent
+        message_mean = group._message_mean(message_latent, actions, weights)
         comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
         comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
         comm_values = group.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
@@ -101,12 +103,10 @@ def _a2c_losses(
             terms["message_reconstruction"] = masked_mean(error, mask)
             loss = loss + first.message_autoencoder_coef * terms["message_reconstruction"]
         if group.n_other_agents > 0 and (first.positive_listening_coef > 0 or first.channel_diagnostics_due):
-            zeroed = data["x"].clone()
-            zeroed[..., group._inbox_columns] = 0.0
             with th.no_grad():
-                zero_inbox_log_p = group._action_log_probs(
-                    group.nets["pi"](zeroed, weights["pi"]), weights, data.get("action_masks")
-                )
+                if zero_inbox_latent is None:
+                    zero_inbox_latent = group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
+                zero_inbox_log_p = group._action_log_probs(zero_inbox_latent.detach(), weights, data.get("action_masks"))
             heard = (data["x"][..., group._inbox_columns] != 0).any(-1).float()
             terms["listening"] = masked_mean(listening(log_p.exp(), zero_inbox_log_p.exp()), mask * heard)
             if first.positive_listening_coef > 0:
