@@ -80,7 +80,9 @@ def _a2c_losses(
     }
     loss = terms["policy_loss"] + first.ent_coef * terms["entropy_loss"] + first.vf_coef * terms["value_loss"]
     if group.comm_dim > 0:
-        zero_inbox_latent = None if group.message_sees_inbox else group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
+        zero_inbox_latent = None
+        if not group.message_sees_inbox:
+            zero_inbox_latent = group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
         message_latent = latent_pi if zero_inbox_latent is None else zero_inbox_latent
         message_mean = group._message_mean(message_latent, actions, weights)
         comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
