@@ -11,7 +11,10 @@ training). Per sender: the held-out R² of a ridge regression from its messages 
 (:func:`~sb3_fdmarl.probes.signalling_probe`; grid_meet: its position, Traffic Junction: route and location, see
 :func:`~sb3_fdmarl.probes.private_variable_fn`) with the shuffled-label null, and the spread of its messages over
 the steps (std per message dim, averaged over dims). Deterministic R² well above 0 with sampled R² near 0 means the
-message mean follows the sender's input but the noise drowns it in what receivers learn from.
+message mean follows the sender's input but the noise drowns it in what receivers learn from. Where a message comes
+from (:func:`~sb3_fdmarl.probes.message_sources`): the held-out R² of a ridge regression to it from the sender's
+inbox and from its own observation; an echo (a message that relays what its sender heard) scores high on the first
+and low on the second.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from communication_setup import TASKS, env_fns, eval_seed
 from provenance import git_commit, machine_info
 
 from sb3_fdmarl import FDMARL
-from sb3_fdmarl.probes import collect_messages, private_variable_fn, signalling_probe
+from sb3_fdmarl.probes import collect_messages, message_sources, private_variable_fn, signalling_probe
 
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "channel_probe.json"
 
@@ -49,6 +52,7 @@ def probe_team(path: str, task_name: str, n_episodes: int) -> dict[str, Any]:
                 "r2_mean": probe["r2_mean"],
                 "null_mean": probe["null_mean"],
                 "message_std": float(sample.messages.std(axis=0).mean()),
+                **{f"r2_from_{name}": value for name, value in message_sources(sample).items()},
             }
             for sender, sample in samples.items()
             for probe in [signalling_probe(sample.messages, sample.targets, sample.episodes)]
@@ -58,13 +62,16 @@ def probe_team(path: str, task_name: str, n_episodes: int) -> dict[str, Any]:
 
 def print_result(result: dict[str, Any]) -> None:
     print(f"\n{result['team']} ({result['num_timesteps']:,} env steps)")
-    print(f"{'sender':>10} {'mode':>13} {'steps':>6} {'R2 per target dim':>24} {'R2 mean':>8} {'null':>7} {'msg std':>8}")
+    print(
+        f"{'sender':>10} {'mode':>13} {'steps':>6} {'R2 per target dim':>24} {'R2 mean':>8} {'null':>7} {'msg std':>8}"
+        f" {'msg<-inbox':>10} {'msg<-obs':>9}"
+    )
     for mode, senders in result["messages"].items():
         for sender, row in senders.items():
             r2 = " ".join(f"{v:5.2f}" for v in row["r2"])
             print(
                 f"{sender:>10} {mode:>13} {row['n_steps']:>6} {r2:>24} {row['r2_mean']:8.2f} {row['null_mean']:7.3f} "
-                f"{row['message_std']:8.2f}"
+                f"{row['message_std']:8.2f} {row['r2_from_inbox']:10.2f} {row['r2_from_observation']:9.2f}"
             )
 
 

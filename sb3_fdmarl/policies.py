@@ -86,9 +86,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         message says what its sender sees and does and cannot relay what it heard; the inbox still reaches the
         action head, so my message moves a partner's next message only through the partner's action. With the
         inbox in (the paper's architecture), an influence reward paid for moving the partners' next messages is
-        also earned by an echo: measured on TJ easy with positive signalling and listening, a ridge regression
-        explains 0.47-0.93 of each car's message from its inbox and at most 0.56 from its own observation
-        (``benchmarks/channel_probe.py --echo``)
+        also earned by an echo: measured on TJ easy (three teams trained with positive signalling and listening), a
+        ridge regression explains 0.47-0.92 of each car's message from its inbox and at most 0.63 (13 of 15 cars:
+        under 0.1) from its own observation (``benchmarks/channel_probe.py``, ``msg<-inbox`` and ``msg<-obs``)
     :param moc_net_arch: hidden layers of the MOC
     :param moc_learning_rate: Adam learning rate of the MOC
     :param message_decoder_net_arch: hidden layers of a decoder from the agent's own sent message back to its own

@@ -7,6 +7,9 @@ and keeps, per sender and step, the message it sent and its private variable (``
 reports its R² on the *other* episodes (split by episode: one layout's steps never sit on both sides), next to the
 same probe with the targets shuffled across steps (the null). It tells what a message *says*; whether receivers
 *use* it is what :func:`~sb3_fdmarl.evaluation.channel_values` measures, by intervening on the channel.
+:func:`message_sources` asks where a message comes from: how much of it a ridge regression predicts from the sender's
+inbox and how much from its own observation (an echo of what the sender heard scores high on the first, low on the
+second).
 """
 
 from collections.abc import Callable
@@ -25,11 +28,17 @@ PrivateFn = Callable[[str, np.ndarray], np.ndarray]
 
 @dataclass
 class MessageSamples:
-    """One sender's steps: ``messages`` ``(n, comm_dim)``, ``targets`` ``(n, d)``, their ``episodes`` ``(n,)``."""
+    """
+    One sender's steps: ``messages`` ``(n, comm_dim)``, ``targets`` ``(n, d)``, their ``episodes`` ``(n,)``, and what
+    the sender acted on: its flattened ``observations`` ``(n, obs_dim)`` and its ``inboxes`` ``(n, n_others *
+    comm_dim)`` (the others' messages in ``possible_agents`` order, zeros for a sender that sent nothing).
+    """
 
     messages: np.ndarray
     targets: np.ndarray
     episodes: np.ndarray
+    observations: np.ndarray
+    inboxes: np.ndarray
 
 
 class _RecordingTeam:
@@ -38,7 +47,7 @@ class _RecordingTeam:
     def __init__(self, team: Team, private_fn: PrivateFn):
         self.team, self.private_fn, self.episode = team, private_fn, -1
         self.possible_agents, self.comm_dim = list(team.possible_agents), team.comm_dim
-        self.records: dict[str, list[tuple[np.ndarray, np.ndarray, int]]] = {}
+        self.records: dict[str, list[tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]]] = {}
 
     def predict(
         self,
@@ -53,9 +62,14 @@ class _RecordingTeam:
         actions, messages = self.team.predict(
             observations, inbox, deterministic=deterministic, episode_start=episode_start, **mask_argument
         )
+        silent = np.zeros(self.comm_dim)
         for sender, message in messages.items():
             target = np.atleast_1d(np.asarray(self.private_fn(sender, observations[sender]), dtype=np.float64))
-            self.records.setdefault(sender, []).append((np.asarray(message, dtype=np.float64).ravel(), target, self.episode))
+            heard = [np.asarray((inbox or {}).get(other, silent), np.float64).ravel() for other in self.possible_agents]
+            own_inbox = np.concatenate([m for other, m in zip(self.possible_agents, heard, strict=True) if other != sender])
+            own_observation = np.asarray(observations[sender], dtype=np.float64).ravel()
+            record = (np.asarray(message, dtype=np.float64).ravel(), target, self.episode, own_observation, own_inbox)
+            self.records.setdefault(sender, []).append(record)
         return actions, messages
 
 
@@ -83,8 +97,10 @@ def collect_messages(
     evaluate_team(recorder, env_fn, n_episodes=n_episodes, deterministic=deterministic, seed=seed)
     samples = {}
     for sender, records in recorder.records.items():
-        messages, targets, episodes = zip(*records, strict=True)
-        samples[sender] = MessageSamples(np.stack(messages), np.stack(targets), np.array(episodes))
+        messages, targets, episodes, observations, inboxes = zip(*records, strict=True)
+        samples[sender] = MessageSamples(
+            np.stack(messages), np.stack(targets), np.array(episodes), np.stack(observations), np.stack(inboxes)
+        )
     return samples
 
 
@@ -201,3 +217,29 @@ def signalling_probe(
         "train_episodes": train_episodes,
         "test_episodes": test_episodes,
     }
+
+
+def message_sources(
+    samples: MessageSamples, test_fraction: float = 0.3, ridge: float = 1e-3, seed: int | None = 0
+) -> dict[str, float]:
+    """
+    Where one sender's messages come from: the held-out R² (mean over message dims, split by episode as in
+    :func:`signalling_probe`) of a ridge regression to its message from its inbox, from its own observation, and
+    from both. A message that relays what its sender heard scores high from the inbox and low from the observation;
+    one about the sender's own state the other way round.
+
+    :param samples: one sender's steps (:func:`collect_messages`)
+    :param test_fraction: share of the episodes held out
+    :param ridge: penalty per train sample on the standardised inputs
+    :param seed: seed of the split
+    :return: ``{"inbox": R², "observation": R², "both": R²}`` (NaN where every held-out message dim is constant)
+    """
+    train_episodes, test_episodes = _split(samples.episodes, test_fraction, np.random.default_rng(seed))
+    train, test = np.isin(samples.episodes, train_episodes), np.isin(samples.episodes, test_episodes)
+    inputs = {
+        "inbox": samples.inboxes,
+        "observation": samples.observations,
+        "both": np.hstack([samples.observations, samples.inboxes]),
+    }
+    y = samples.messages
+    return {name: _mean(_ridge_r2(x[train], y[train], x[test], y[test], ridge)) for name, x in inputs.items()}

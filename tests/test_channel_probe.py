@@ -24,6 +24,7 @@ def test_probe_of_a_saved_team_reports_both_modes_for_every_sender(channel_probe
     for senders in result["messages"].values():
         assert set(senders) == {"alpha", "beta"}
         assert all(row["n_steps"] > 0 and len(row["r2"]) == 2 and np.isfinite(row["message_std"]) for row in senders.values())
+        assert all({"r2_from_inbox", "r2_from_observation", "r2_from_both"} <= set(row) for row in senders.values())
     # Untrained: message means barely move (mean-head gain 0.01) while the samples carry the unit noise.
     for sender in ("alpha", "beta"):
         deterministic = result["messages"]["deterministic"][sender]["message_std"]

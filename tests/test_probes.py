@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sb3_fdmarl.envs import grid_meet_v0, traffic_junction_v0
-from sb3_fdmarl.probes import collect_messages, private_variable_fn, signalling_probe
+from sb3_fdmarl.probes import collect_messages, message_sources, private_variable_fn, signalling_probe
 
 
 class ScriptedTeam:
@@ -115,3 +115,26 @@ def test_traffic_junction_private_variable_is_route_and_location():
     assert checked > 0
     with pytest.raises(ValueError, match="no private variable"):
         private_variable_fn(type("Other", (), {"unwrapped": object()})())
+
+
+class EchoTeam(ScriptedTeam):
+    """``beta`` sends ``encode(position)``; ``alpha`` resends what it heard from ``beta`` (zeros on the first step)."""
+
+    def predict(self, observations, inbox=None, deterministic=False, episode_start=False):
+        actions, messages = super().predict(observations)
+        if "alpha" in messages:
+            messages["alpha"] = np.asarray((inbox or {}).get("beta", np.zeros(3)), np.float32)
+        return actions, messages
+
+
+def test_message_sources_tell_an_echo_from_a_message_about_the_sender(linear_samples):
+    samples = collect_messages(EchoTeam(noise), env_fn, private_variable_fn(env_fn()), n_episodes=20, seed=0)
+    for sender in samples.values():
+        assert sender.observations.shape == (len(sender.messages), env_fn().observation_space("alpha").shape[0])
+        assert sender.inboxes.shape == (len(sender.messages), 3)  # the other agent's message
+    np.testing.assert_allclose(samples["alpha"].messages[1:20], samples["alpha"].inboxes[1:20], atol=1e-6)
+    echo, noise_sender = message_sources(samples["alpha"]), message_sources(samples["beta"])
+    assert echo["inbox"] > 0.95 and echo["observation"] < 0.1
+    assert noise_sender["inbox"] < 0.1 and noise_sender["observation"] < 0.1
+    for speaker in (message_sources(samples) for samples in linear_samples.values()):
+        assert speaker["observation"] > 0.95 and speaker["both"] > 0.95
