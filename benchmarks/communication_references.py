@@ -132,6 +132,8 @@ class UniformRandom(Scripted):
 REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-8x8": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "grid_meet_v1-16x16": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
-    "traffic_junction_v1-easy": {name: functools.partial(TrafficJunctionReference, name) for name in ("always_gas", "random")},
+    "traffic_junction_v1-easy": {
+        name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
+    },
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
 }

@@ -15,7 +15,8 @@ Protocol (DESIGN.md section 4):
   raises the rate from epoch 250 to 1250 of 2000);
 - evaluation on separate episodes (seeds ``EVAL_SEED_OFFSET + 1000 * seed + i``) at the final rate,
   ``p_arrive=(end, end)``, both with the policies' modes (deterministic) and with sampled actions and messages;
-- two scripted references on the very same evaluation episodes: always-gas and uniform random actions;
+- three scripted references on the very same evaluation episodes: always-gas, uniform random actions and
+  ``informed`` (privileged: what a perfect channel allows, see :func:`informed`);
 - env steps are ``env.step`` calls summed over the training env copies (``team.num_timesteps``); training
   speed is env steps per second of ``learn`` wall time and per second of this process's CPU time (the latter
   is what to compare on a shared machine), in one process with one torch thread.
@@ -70,7 +71,40 @@ def uniform_random(env: ParallelEnv, rng: np.random.Generator) -> dict[str, int]
     return {agent: int(rng.choice((GAS, BRAKE))) for agent in env.agents}
 
 
-REFERENCES: dict[str, ScriptedPolicy] = {"always_gas": always_gas, "random": uniform_random}
+def informed(env: ParallelEnv, rng: np.random.Generator) -> dict[str, int]:
+    """
+    Privileged (reads the env's state): every car knows every car's cell, and all follow one convention: gas
+    unless the move would end on a cell another car ends on, the car further along its route first (then the lower
+    route id, then the lower slot). A message sent after the sender's move can tell its cell to every receiver at
+    the next decision, so this is what a perfect channel allows a decentralized team (a car that arrived this step
+    has sent nothing yet, but it sits on its entry cell, behind every car of its lane). Collision-free where no car
+    arrives onto an occupied entry cell (version 0); in version 1 a car braking on its entry cell can still be hit.
+    """
+    base = env.unwrapped
+    slots = np.flatnonzero(base.alive)
+    route, position = base.route_id[slots], base.route_pos[slots]
+    cells = base._car_cells()[slots]
+    leaving = position + 1 >= base._route_len[route]
+    targets = np.where(leaving, -1, base._route_cells[route, np.minimum(position + 1, base._route_len[route] - 1)])
+    order = np.lexsort((slots, route, -position))
+    gas = np.ones(len(slots), dtype=bool)
+    changed = True
+    while changed:  # a brake only ever turns gas into brake: at most one pass per car
+        changed, claimed = False, set(cells[~gas].tolist())
+        for k in order:
+            if not gas[k] or leaving[k]:
+                continue
+            if targets[k] in claimed:
+                gas[k], changed = False, True
+                claimed.add(int(cells[k]))
+            else:
+                claimed.add(int(targets[k]))
+    actions = dict.fromkeys(env.agents, GAS)
+    actions.update({env.possible_agents[slot]: GAS if go else BRAKE for slot, go in zip(slots, gas, strict=True)})
+    return actions
+
+
+REFERENCES: dict[str, ScriptedPolicy] = {"always_gas": always_gas, "random": uniform_random, "informed": informed}
 
 
 def env_fns(difficulty: str) -> tuple[Callable[[], ParallelEnv], Callable[[], ParallelEnv]]:
