@@ -73,7 +73,7 @@ import sys
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -97,6 +97,7 @@ from communication_setup import (  # noqa: E402
     QUICK,
     QUICK_OUTPUT,
     TASKS,
+    Task,
     build_team,
     env_fns,
     eval_seed,
@@ -129,10 +130,16 @@ def channel_summary(result: dict[str, Any]) -> dict[str, dict[str, float] | None
     return out
 
 
+def job_task(job: dict[str, Any]) -> Task:
+    """The job's task, with its ``--env-kwargs`` on top of the task's env kwargs (training and evaluation envs)."""
+    task = TASKS[job["task"]]
+    return replace(task, env_kwargs={**task.env_kwargs, **job.get("env_overrides", {})})
+
+
 def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     """Train one team for the job's budget, then evaluate it on the seed's evaluation episodes."""
     th.set_num_threads(1)
-    task = TASKS[job["task"]]
+    task = job_task(job)
     train_env, eval_env = env_fns(task)
     team = build_team(task, job["method"], job["seed"], train_env, overrides=job.get("overrides"))
     callback = None
@@ -179,7 +186,7 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
 
 def evaluate_reference(job: dict[str, Any]) -> dict[str, Any]:
     """A scripted reference on the seed's evaluation episodes: success and team return."""
-    task = TASKS[job["task"]]
+    task = job_task(job)
     env = env_fns(task)[1]()
     policy = REFERENCES[job["task"]][job["method"]]()
     rng = np.random.default_rng(eval_seed(job["seed"]))
@@ -257,6 +264,13 @@ def main() -> None:
         default={},
         help="override every learning method's settings (FDMARL, CommA2C or policy options): k:v ...",
     )
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        help="override the tasks' env kwargs, training and evaluation (e.g. vision:1 on Traffic Junction): k:v ...",
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     seeds = args.seeds if args.seeds is not None else (QUICK["seeds"] if args.quick else [0, 1, 2])
@@ -272,7 +286,7 @@ def main() -> None:
     jobs = []
     for seed in seeds:  # seed-major: a killed benchmark keeps whole comparisons
         for task_id in args.tasks:
-            common = dict(task=task_id, seed=seed, eval_episodes=eval_episodes)
+            common = dict(task=task_id, seed=seed, eval_episodes=eval_episodes, env_overrides=args.env_kwargs)
             if args.references:
                 jobs += [dict(common, kind="reference", method=name) for name in REFERENCES[task_id]]
             jobs += [
@@ -303,11 +317,12 @@ def main() -> None:
             "policy": args.hyperparams.get("policy", DEFAULT_POLICY),
             "methods": {name: {**METHODS[name], **args.hyperparams} for name in methods},
             "overrides": args.hyperparams,
+            "env_overrides": args.env_kwargs,
             "skipped_methods": skipped,
             "learning_aids": LEARNING_AIDS,
             "tasks": {
                 task_id: {
-                    **asdict(TASKS[task_id]),
+                    **asdict(job_task(dict(task=task_id, env_overrides=args.env_kwargs))),
                     "timesteps": budgets[task_id],
                     "default_timesteps": TASKS[task_id].timesteps,
                     "references": list(REFERENCES[task_id]),
