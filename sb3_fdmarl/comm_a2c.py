@@ -10,18 +10,13 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
 
+from sb3_fdmarl.agent_inputs import INBOX_KEY, check_agent_observation_space, check_comm_dim
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan, flatten_steps
 from sb3_fdmarl.comm_options import check_comm_options
 from sb3_fdmarl.influence import KLEstimator, influence_reward, unsquash_messages
 from sb3_fdmarl.learning_aids import learning_aid_loss, marginal_gaussian_nll, masked_mean
-from sb3_fdmarl.policies import (
-    INBOX_KEY,
-    CommActorCriticPolicy,
-    LstmCommPolicy,
-    check_agent_observation_space,
-    check_comm_dim,
-)
+from sb3_fdmarl.policies import CommActorCriticPolicy, LstmCommPolicy
 from sb3_fdmarl.safe_loading import SafeLoadingMixin
 
 

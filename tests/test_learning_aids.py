@@ -9,8 +9,8 @@ from helpers import collect_rollout
 from test_stacked_engine import all_parameters, make_team, traffic_junction_env, train_on_the_same_rollouts
 
 from sb3_fdmarl import FDMARL, CommA2C
+from sb3_fdmarl.agent_inputs import INBOX_KEY
 from sb3_fdmarl.learning_aids import channel_information, listening, marginal_gaussian_nll, message_snr
-from sb3_fdmarl.policies import INBOX_KEY
 
 AIDS = dict(positive_signalling_coef=0.05, positive_listening_coef=0.2)
 

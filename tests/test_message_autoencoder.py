@@ -8,8 +8,8 @@ from test_stacked_engine import make_team, traffic_junction_env, train_on_the_sa
 from toy_envs import ReferentialGame
 
 from sb3_fdmarl import FDMARL, CommA2C
+from sb3_fdmarl.agent_inputs import OBS_KEY
 from sb3_fdmarl.comm_batches import flatten_steps
-from sb3_fdmarl.policies import OBS_KEY
 
 AUTOENCODER = dict(message_autoencoder_coef=1.0)
 

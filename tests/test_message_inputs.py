@@ -10,7 +10,7 @@ from stable_baselines3.common.utils import obs_as_tensor
 from test_stacked_engine import SETTINGS, assert_same_parameters, traffic_junction_env, train_on_the_same_rollouts
 
 from sb3_fdmarl import FDMARL, CommA2C
-from sb3_fdmarl.policies import INBOX_KEY
+from sb3_fdmarl.agent_inputs import INBOX_KEY
 from sb3_fdmarl.team import LoopEngine
 
 

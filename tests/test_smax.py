@@ -13,9 +13,9 @@ from jaxmarl.environments.smax import map_name_to_scenario  # noqa: E402
 from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
 
 from sb3_fdmarl import FDMARL, evaluate_team  # noqa: E402
+from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY  # noqa: E402
 from sb3_fdmarl.envs import make  # noqa: E402
 from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env  # noqa: E402
-from sb3_fdmarl.policies import ACTION_MASK_KEY  # noqa: E402
 
 ENV_ID = "smax-3m"
 

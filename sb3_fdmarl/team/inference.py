@@ -5,9 +5,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from gymnasium import spaces
 
+from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.envs.batched import env_action
 from sb3_fdmarl.input_window import InputWindow
-from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.router import MessageRouter
 
 if TYPE_CHECKING:

@@ -12,10 +12,10 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep, check_agent_ids
 from sb3_fdmarl.input_window import InputWindow
-from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team.engines import AgentDecision, AgentInputs, LoopEngine, StackedEngine
 from sb3_fdmarl.team.episodes import EpisodeRecorder

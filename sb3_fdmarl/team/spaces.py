@@ -8,9 +8,10 @@ from pettingzoo import ParallelEnv
 from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
 from stable_baselines3.common.vec_env import VecTransposeImage
 
+from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.input_window import windowed_space
-from sb3_fdmarl.policies import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY, CommActorCriticPolicy
+from sb3_fdmarl.policies import CommActorCriticPolicy
 
 EnvFn = Callable[[], ParallelEnv]
 

@@ -15,10 +15,11 @@ from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecTransposeImage
 
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
+from sb3_fdmarl.agent_inputs import check_comm_dim
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
-from sb3_fdmarl.policies import CommActorCriticPolicy, check_comm_dim
+from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team import persistence
 from sb3_fdmarl.team.engines import make_engine
