@@ -86,7 +86,7 @@ grid_meet_v1-8x8:
 # 0: 42.0 (seed 0), 0.1: 53.0 / 53.0 / 39.0, 1.0: 57.5 / 57.5 / 57.0, 3.0: 61.5 / 52.5, 10: 25.5 (seed 0).
 # A fixed message noise (learn_comm_std: false, std 1 = exp(comm_log_std_init 0)) at influence 1.0: 68.0 / 59.5 / 63.0
 # (content 60.0 / 48.0 / 57.0 points) against 57.5 / 57.5 / 57.0 with the std trained (it grew to 1.8-2.4 for one agent).
-# The paper configuration stays reachable: python -m zoo.train ... -params influence_coef:0.1 policy_kwargs:"dict(learn_comm_std=True)"
+# The paper configuration stays reachable: python -m zoo.train ... -params influence_coef:0.1 "policy_kwargs:{learn_comm_std: true}"
 grid_meet_v1-16x16:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -171,20 +171,31 @@ traffic_junction-hard:
 
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
+# Measured with benchmarks/communication.py's settings (n_steps 10, constant learning rate; evaluated at p_arrive 0.2),
+# 2M env steps, success % per seed 0 / 1 / 2 (content value, points):
+#   paper configuration (v1 medium and hard keep it): 52.0 / 57.0 / - (0.5 / 0); at 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0)
+#   fixed std 1 + positive signalling 0.1 + positive listening 0.1: 55.5 / 66.0 / 57.5 (8.0 / 22.0 / 6.0)
+#   the same with message_sees_inbox false (this entry): 83.0 / 59.0 / 76.0 (45.5 / 8.0 / 30.0)
+#   independent A2C: 61.5 / 64.5 / 62.5 at 1M, 62.0 / 65.5 / 67.0 at 5M
+# influence_coef 1.0 (grid_meet's value) gave 57.0 % at 5M with the channel unused, so 0.1 stays.
+# The paper configuration stays reachable (tests/test_zoo.py runs this line):
+# python -m zoo.train ... -params positive_signalling_coef:0.0 positive_listening_coef:0.0 "policy_kwargs:{learn_comm_std: true, message_sees_inbox: true}"
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
   n_envs: 16
-  n_steps: 5
-  learning_rate: lin_7e-4
+  n_steps: 10
+  learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  # benchmarks/communication.py, 5M env steps, seed 0: 0.1 -> 66.5 % success (channel value 14.5 points),
-  # 1.0 (grid_meet's value) -> 57.0 % with the channel unused (value 0), so 0.1 stays here.
   influence_coef: 0.1
+  positive_signalling_coef: 0.1
+  positive_listening_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]

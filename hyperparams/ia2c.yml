@@ -144,12 +144,13 @@ traffic_junction-hard:
 
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
+# easy: benchmarks/communication.py's settings (n_steps 10, constant learning rate), as the fdmarl entry.
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
   n_envs: 16
-  n_steps: 5
-  learning_rate: lin_7e-4
+  n_steps: 10
+  learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
   policy_kwargs:

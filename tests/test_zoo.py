@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -15,9 +16,11 @@ import pytest
 import yaml
 from PIL import Image
 
+from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.registry import SHIPPED_IDS
 from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
 from zoo.enjoy import evaluation_env
+from zoo.envs import make_env_fn
 from zoo.exp_manager import ExperimentManager
 from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments, validate
 from zoo.train import parse_args
@@ -384,3 +387,25 @@ def test_demo_trains_and_evaluates_both_teams_with_its_slack(tmp_path: Path):
         (run,) = (tmp_path / algo).glob("grid_meet_v1-8x8_*")
         config = yaml.safe_load((run / "grid_meet_v1-8x8" / "config.yml").read_text())
         assert config["env_kwargs"] == {"distance_reward": "potential", "slack": 3}
+
+
+def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_configuration_reachable():
+    shipped = team_arguments(load_hyperparams("fdmarl", "traffic_junction_v1-easy"), "fdmarl").team_kwargs
+    assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
+    assert shipped["agent_kwargs"]["positive_signalling_coef"] == shipped["agent_kwargs"]["positive_listening_coef"] == 0.1
+    yaml_text = (REPO_ROOT / "hyperparams" / "fdmarl.yml").read_text()
+    (documented,) = [line for line in yaml_text.splitlines() if "message_sees_inbox: true" in line]
+    command = documented.lstrip("# ").split("python -m zoo.train ... ")[1]
+    argv = ["--algo", "fdmarl", "--env", "traffic_junction_v1-easy", *shlex.split(command)]
+    paper = team_arguments(
+        load_hyperparams("fdmarl", "traffic_junction_v1-easy", overrides=parse_args(argv).hyperparams), "fdmarl"
+    )
+    assert paper.team_kwargs["policy_kwargs"] == {"net_arch": [64, 64], "learn_comm_std": True, "message_sees_inbox": True}
+    assert paper.team_kwargs["agent_kwargs"]["positive_signalling_coef"] == 0.0
+    assert paper.team_kwargs["agent_kwargs"]["positive_listening_coef"] == 0.0
+    assert paper.team_kwargs["influence_coef"] == 0.1
+    env_fn = make_env_fn("traffic_junction_v1-easy", paper.env_kwargs)
+    team = FDMARL(env_fn=env_fn, seed=0, **{**paper.team_kwargs, "n_envs": 1})
+    for agent in team.agents.values():
+        assert agent.policy.learn_comm_std and agent.policy.message_sees_inbox
+        assert agent.positive_signalling_coef == agent.positive_listening_coef == 0.0
