@@ -33,6 +33,9 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
   each agent's messages also learn to reconstruct its own observation through its own decoder, Lin et al. 2021);
 - ``fdmarl_fixed_noise``: the paper's configuration with the message std fixed at 1 (``learn_comm_std=False``; the
   trained std grows under the influence reward, see the README);
+- ``fdmarl_no_relay``: fixed std 1, positive signalling 0.1, positive listening 0.1 and ``message_sees_inbox=False``
+  (the message head reads the sender's observation and action, not its inbox, so messages cannot relay what their
+  sender heard); the ``traffic_junction_v1-easy`` zoo entry;
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``
