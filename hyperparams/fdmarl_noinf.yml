@@ -87,6 +87,7 @@ grid_meet_v1-16x16:
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
   env_kwargs:
     distance_reward: potential
 
@@ -164,8 +165,13 @@ traffic_junction_v1-easy:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
+  # fdmarl's aids; without the influence reward they gave 67.0 % (seed 0, 2M) against 83.0 % with it
+  positive_signalling_coef: 0.1
+  positive_listening_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]

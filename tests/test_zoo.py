@@ -409,3 +409,11 @@ def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_co
     for agent in team.agents.values():
         assert agent.policy.learn_comm_std and agent.policy.message_sees_inbox
         assert agent.positive_signalling_coef == agent.positive_listening_coef == 0.0
+
+
+def test_fdmarl_noinf_entries_are_fdmarl_without_the_influence_reward():
+    fdmarl = yaml.safe_load(Path(hyperparams_file("fdmarl")).read_text())
+    noinf = yaml.safe_load(Path(hyperparams_file("fdmarl_noinf")).read_text())
+    assert set(noinf) == set(fdmarl)
+    for env_id, entry in fdmarl.items():
+        assert noinf[env_id] == {key: value for key, value in entry.items() if key != "influence_coef"}, env_id
