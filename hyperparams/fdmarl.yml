@@ -172,11 +172,12 @@ traffic_junction-hard:
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
 # Measured with benchmarks/communication.py's settings (n_steps 10, constant learning rate; evaluated at p_arrive 0.2),
-# 2M env steps, success % per seed 0 / 1 / 2 (content value, points):
+# 2M env steps, success % per seed (content value, points):
 #   paper configuration (v1 medium and hard keep it): 52.0 / 57.0 / - (0.5 / 0); at 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0)
 #   fixed std 1 + positive signalling 0.1 + positive listening 0.1: 55.5 / 66.0 / 57.5 (8.0 / 22.0 / 6.0)
-#   the same with message_sees_inbox false (this entry): 83.0 / 59.0 / 76.0 (45.5 / 8.0 / 30.0)
-#   independent A2C: 61.5 / 64.5 / 62.5 at 1M, 62.0 / 65.5 / 67.0 at 5M
+#   the same with message_sees_inbox false (this entry): 83.0 / 59.0 / 76.0 / 62.0 / 69.0 (seeds 0-4; content 45.5 / 8.0 /
+#   30.0 / 19.5 / 15.0), mean 69.8
+#   independent A2C: 66.5 / 45.5 / 67.0 / 62.0 / 69.0 (seeds 0-4), mean 62.0
 # influence_coef 1.0 (grid_meet's value) gave 57.0 % at 5M with the channel unused, so 0.1 stays.
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):
 # python -m zoo.train ... -params positive_signalling_coef:0.0 positive_listening_coef:0.0 "policy_kwargs:{learn_comm_std: true, message_sees_inbox: true}"
