@@ -47,7 +47,12 @@ class CommA2C(SafeLoadingMixin, A2C):
         messages: "Inductive Bias for Emergent Communication in a Continuous Setting", 2023), see
         :mod:`sb3_fdmarl.learning_aids`; 0 is the paper's configuration
     :param positive_listening_coef: weight of the positive-listening loss (Eccles et al. 2019): minus the TV distance
-        between the action distribution with the real inbox and with a zeroed one (Discrete actions); 0: off
+        between the action distribution with the real inbox and with a counterfactual one (Discrete actions); 0: off
+    :param listening_counterfactual: the counterfactual inbox of positive listening: ``"zero"`` (Eccles et al.:
+        every slot zeroed, so acting on a partner's presence is paid as much as acting on what it says) or
+        ``"shuffle"`` (each heard slot holds a message its sender sent at another step of this agent's batch,
+        silent slots stay zero: only acting on the content is paid); the logged ``listening`` diagnostic is
+        always against the zeroed inbox, the shuffled one is logged as ``content_listening``
     :param message_dropout: probability that the team trainer zeroes each of this agent's inbox slots in a
         training step (Kim et al. 2019, "Message-Dropout"); never at evaluation
     :param influence_warmup: share of training (by progress) during which the influence coefficient is 0
@@ -86,6 +91,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         moc_gradient_steps: int = 1,
         positive_signalling_coef: float = 0.0,
         positive_listening_coef: float = 0.0,
+        listening_counterfactual: str = "zero",
         message_dropout: float = 0.0,
         influence_warmup: float = 0.0,
         message_autoencoder_coef: float = 0.0,
@@ -106,6 +112,7 @@ class CommA2C(SafeLoadingMixin, A2C):
             influence_clip=influence_clip,
             positive_signalling_coef=positive_signalling_coef,
             positive_listening_coef=positive_listening_coef,
+            listening_counterfactual=listening_counterfactual,
             message_dropout=message_dropout,
             influence_warmup=influence_warmup,
             message_autoencoder_coef=message_autoencoder_coef,
@@ -127,6 +134,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.moc_gradient_steps = moc_gradient_steps
         self.positive_signalling_coef = float(positive_signalling_coef)
         self.positive_listening_coef = float(positive_listening_coef)
+        self.listening_counterfactual = listening_counterfactual
         self.message_dropout = float(message_dropout)
         self.influence_warmup = float(influence_warmup)
         self.message_autoencoder_coef = float(message_autoencoder_coef)

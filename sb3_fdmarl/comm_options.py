@@ -3,6 +3,7 @@
 import numpy as np
 
 from sb3_fdmarl.influence import KL_ESTIMATORS
+from sb3_fdmarl.learning_aids import LISTENING_COUNTERFACTUALS
 
 
 def check_comm_options(
@@ -13,6 +14,7 @@ def check_comm_options(
     influence_clip: float,
     positive_signalling_coef: float,
     positive_listening_coef: float,
+    listening_counterfactual: str,
     message_dropout: float,
     influence_warmup: float,
     message_autoencoder_coef: float,
@@ -32,6 +34,10 @@ def check_comm_options(
     ):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
             raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if listening_counterfactual not in LISTENING_COUNTERFACTUALS:
+        raise ValueError(
+            f"unknown listening_counterfactual {listening_counterfactual!r}; allowed: {LISTENING_COUNTERFACTUALS}"
+        )
     if not influence_clip > 0:
         raise ValueError(f"influence_clip must be > 0, got {influence_clip!r}")
     for option, number, upper in (

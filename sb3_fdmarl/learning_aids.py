@@ -17,7 +17,9 @@ The aids built on them (options of ``CommA2C``):
   a speaker loss ``-0.5 * sum_d log(1 + snr_d)``, the mutual information between input and message of a Gaussian
   channel with that signal-to-noise ratio: messages that vary across inputs and are consistent for one input;
 - positive listening (Eccles et al. 2019): a listener loss ``-listening``, with the zero-inbox pass held fixed
-  (no gradient), over steps where something was heard;
+  (no gradient), over steps where something was heard; with ``listening_counterfactual="shuffle"`` the
+  counterfactual inbox is :func:`shuffled_inbox` instead of zeros, so the loss pays for acting on what partners
+  say rather than on whether they are there (``content_listening``);
 - the message autoencoder (Lin et al. 2021, "Learning to Ground Multi-Agent Communication with Autoencoders"): the
   agent's own decoder reconstructs its own observation from the message it sent (:func:`resent_message`), and the
   squared error trains the decoder, the message mean and the message noise level.
@@ -68,6 +70,37 @@ def channel_information(snr: th.Tensor) -> th.Tensor:
 def listening(probs: th.Tensor, zero_inbox_probs: th.Tensor) -> th.Tensor:
     """Total-variation distance between two action distributions ``(..., n_actions)``: ``(...)``."""
     return 0.5 * (probs - zero_inbox_probs).abs().sum(-1)
+
+
+LISTENING_COUNTERFACTUALS = ("zero", "shuffle")
+"""Counterfactual inboxes of the listening measure: all slots zeroed, or each heard slot's content shuffled."""
+LISTENING_TERMS = {"zero": "listening", "shuffle": "content_listening"}
+"""The logged name of the listening measure against each counterfactual inbox."""
+
+
+def shuffled_inbox(inbox: th.Tensor, comm_dim: int, mask: th.Tensor | None = None) -> th.Tensor:
+    """
+    The inbox with each slot's message replaced by the one the same slot held at another step of the batch,
+    drawn among the steps where that slot was heard; silent (all-zero) slots stay zero. Presence is kept and
+    content is removed, as the ``"shuffle"`` evaluation does across episodes, but from the receiver's own batch.
+
+    :param inbox: ``(..., batch, n_other_agents * comm_dim)`` received messages
+    :param comm_dim: message length
+    :param mask: ``(..., batch)``, 1 for the steps that count; the others neither give nor keep a message (zeros)
+    :return: the shuffled inbox, same shape (a random permutation per slot, independent over leading dimensions)
+    """
+    slots = inbox.unflatten(-1, (-1, comm_dim))  # (..., B, n_o, d)
+    silent = ~(slots != 0).any(-1)  # (..., B, n_o)
+    if mask is not None:
+        silent = silent | (mask == 0).unsqueeze(-1)
+    batch = slots.shape[-3]
+    steps = th.arange(batch, device=inbox.device).unsqueeze(-1)
+    # both orders list the heard steps first, by index and at random: the j-th heard step takes the j-th drawn one
+    by_index = th.argsort(silent * batch + steps, dim=-2)
+    at_random = th.argsort(silent * 2.0 + th.rand(silent.shape, device=inbox.device), dim=-2)
+    drawn = th.gather(slots, -3, at_random.unsqueeze(-1).expand_as(slots))
+    shuffled = th.empty_like(slots).scatter_(-3, by_index.unsqueeze(-1).expand_as(slots), drawn)
+    return (shuffled * ~silent.unsqueeze(-1)).flatten(-2)
 
 
 def marginal_gaussian_nll(targets: th.Tensor, target_mask: th.Tensor, batch_dims: int = 0) -> th.Tensor:
@@ -123,12 +156,22 @@ def learning_aid_loss(
         terms["comm_snr"] = snr.mean().item()
     if agent.positive_signalling_coef > 0:
         loss = loss - agent.positive_signalling_coef * channel_information(snr)
-    listening_needed = agent.positive_listening_coef > 0 or agent.channel_diagnostics_due
-    if listening_needed and agent.policy.n_other_agents > 0 and isinstance(agent.action_space, spaces.Discrete):
-        with th.set_grad_enabled(agent.positive_listening_coef > 0):
-            distance, heard = agent.policy.listening(data.observations)
-            listening_mean = masked_mean(distance, mask * heard)
-        terms["listening"] = listening_mean.item()
-        if agent.positive_listening_coef > 0:
-            loss = loss - agent.positive_listening_coef * listening_mean
+    if agent.policy.n_other_agents > 0 and isinstance(agent.action_space, spaces.Discrete):
+        for counterfactual in listening_counterfactuals_due(agent):
+            trained = agent.positive_listening_coef > 0 and counterfactual == agent.listening_counterfactual
+            with th.set_grad_enabled(trained):
+                distance, heard = agent.policy.listening(data.observations, counterfactual, mask)
+                listening_mean = masked_mean(distance, mask * heard)
+            terms[LISTENING_TERMS[counterfactual]] = listening_mean.item()
+            if trained:
+                loss = loss - agent.positive_listening_coef * listening_mean
     return loss
+
+
+def listening_counterfactuals_due(agent: "CommA2C") -> list[str]:
+    """The counterfactual inboxes this update measures listening against: the trained one, and the zeroed one
+    of the channel diagnostics when they are due."""
+    due = ["zero"] if agent.channel_diagnostics_due else []
+    if agent.positive_listening_coef > 0 and agent.listening_counterfactual not in due:
+        due.append(agent.listening_counterfactual)
+    return due

@@ -20,7 +20,7 @@ from sb3_fdmarl.agent_inputs import (  # noqa: F401 (re-exported)
     check_agent_observation_space,
     check_comm_dim,
 )
-from sb3_fdmarl.learning_aids import listening, resent_message
+from sb3_fdmarl.learning_aids import listening, resent_message, shuffled_inbox
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
@@ -315,20 +315,26 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         assert isinstance(own_observation, th.Tensor)
         return ((self.message_decoder(sent) - own_observation.float().flatten(1)) ** 2).mean(-1)
 
-    def listening(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+    def listening(
+        self, obs: PyTorchObs, counterfactual: str = "zero", mask: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor]:
         """
-        How much the inbox moves the action distribution: TV distance to the distribution with the inbox zeroed
-        (that pass without gradient), and which steps heard anything. Discrete action spaces only.
+        How much the inbox moves the action distribution: TV distance to the distribution with a counterfactual
+        inbox (that pass without gradient), and which steps heard anything. Discrete action spaces only.
 
+        :param counterfactual: ``"zero"`` (the inbox zeroed) or ``"shuffle"``
+            (:func:`~sb3_fdmarl.learning_aids.shuffled_inbox`: content from other steps of this batch)
+        :param mask: ``(batch,)``, 1 for the steps the shuffle draws from (all when ``None``)
         :return: ``(batch,)`` distances and ``(batch,)`` float flags
         """
         assert isinstance(obs, dict)
-        zeroed = dict(obs, **{INBOX_KEY: th.zeros_like(obs[INBOX_KEY])})
+        inbox = obs[INBOX_KEY]
+        baseline = th.zeros_like(inbox) if counterfactual == "zero" else shuffled_inbox(inbox, self.comm_dim, mask)
         probs = self.get_distribution(obs).distribution.probs  # type: ignore[union-attr]
         with th.no_grad():
-            zero_inbox_probs = self.get_distribution(zeroed).distribution.probs  # type: ignore[union-attr]
-        heard = (obs[INBOX_KEY] != 0).flatten(1).any(1).float()
-        return listening(probs, zero_inbox_probs), heard
+            baseline_probs = self.get_distribution(dict(obs, **{INBOX_KEY: baseline})).distribution.probs  # type: ignore[union-attr]
+        heard = (inbox != 0).flatten(1).any(1).float()
+        return listening(probs, baseline_probs), heard
 
     def moc_features(self, obs: PyTorchObs) -> th.Tensor:
         """Actor features of the inputs, the MOC's conditioning (detach them before use as a target)."""

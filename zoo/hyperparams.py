@@ -17,6 +17,7 @@ from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
+from sb3_fdmarl.learning_aids import LISTENING_COUNTERFACTUALS
 from sb3_fdmarl.team import ENGINES
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
@@ -154,6 +155,7 @@ COMM_AGENT_KEYS: dict[str, Check] = {
     "moc_gradient_steps": _integer(1),
     "positive_signalling_coef": _float(0.0),
     "positive_listening_coef": _float(0.0),
+    "listening_counterfactual": _choice(LISTENING_COUNTERFACTUALS),
     "message_dropout": _float(0.0, 1.0),
     "influence_warmup": _float(0.0, 1.0),
     "comm_std_final": _float(0.0, low_open=True),

@@ -54,6 +54,7 @@ TRAINING_SETTINGS = (
     "n_steps",
     "positive_signalling_coef",
     "positive_listening_coef",
+    "listening_counterfactual",
     "message_autoencoder_coef",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""

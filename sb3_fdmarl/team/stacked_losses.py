@@ -8,7 +8,16 @@ import torch as th
 
 from sb3_fdmarl.comm_batches import flatten_steps
 from sb3_fdmarl.influence import diag_gaussian_log_prob
-from sb3_fdmarl.learning_aids import channel_information, listening, masked_mean, message_snr, resent_message
+from sb3_fdmarl.learning_aids import (
+    LISTENING_TERMS,
+    channel_information,
+    listening,
+    listening_counterfactuals_due,
+    masked_mean,
+    message_snr,
+    resent_message,
+    shuffled_inbox,
+)
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
 
@@ -104,13 +113,26 @@ def _a2c_losses(
             error = ((group.nets["decoder"](sent, weights["decoder"]) - own_observation) ** 2).mean(-1)
             terms["message_reconstruction"] = masked_mean(error, mask)
             loss = loss + first.message_autoencoder_coef * terms["message_reconstruction"]
-        if group.n_other_agents > 0 and (first.positive_listening_coef > 0 or first.channel_diagnostics_due):
-            with th.no_grad():
-                if zero_inbox_latent is None:
-                    zero_inbox_latent = group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
-                zero_inbox_log_p = group._action_log_probs(zero_inbox_latent.detach(), weights, data.get("action_masks"))
+        if group.n_other_agents > 0:
             heard = (data["x"][..., group._inbox_columns] != 0).any(-1).float()
-            terms["listening"] = masked_mean(listening(log_p.exp(), zero_inbox_log_p.exp()), mask * heard)
-            if first.positive_listening_coef > 0:
-                loss = loss - first.positive_listening_coef * terms["listening"]
+            for counterfactual in listening_counterfactuals_due(first):
+                with th.no_grad():
+                    if counterfactual == "zero":
+                        if zero_inbox_latent is None:
+                            zero_inbox_latent = group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
+                        baseline_latent = zero_inbox_latent.detach()
+                    else:
+                        baseline_latent = group.nets["pi"](_with_shuffled_inbox(group, data["x"], mask), weights["pi"])
+                    baseline_log_p = group._action_log_probs(baseline_latent, weights, data.get("action_masks"))
+                term = masked_mean(listening(log_p.exp(), baseline_log_p.exp()), mask * heard)
+                terms[LISTENING_TERMS[counterfactual]] = term
+                if first.positive_listening_coef > 0 and counterfactual == first.listening_counterfactual:
+                    loss = loss - first.positive_listening_coef * term
     return loss, terms
+
+
+def _with_shuffled_inbox(group: "StackedGroup", x: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """``x`` from :meth:`StackedGroup.features` with every agent's inbox shuffled over its own counted steps."""
+    shuffled = x.clone()
+    shuffled[..., group._inbox_columns] = shuffled_inbox(x[..., group._inbox_columns], group.comm_dim, mask)
+    return shuffled
