@@ -7,6 +7,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
+import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 from toy_envs import CountingEnv
 
@@ -34,6 +35,24 @@ def collect_rollout(team: FDMARL) -> None:
     for agent_id, callback in callbacks.items():
         callback.init_callback(team.agents[agent_id])
     team.collect_rollouts(callbacks, team._init_callback(None))
+
+
+def first_agent_rollout(team: FDMARL):
+    """Collect one rollout; the team's first agent and its whole buffer as one batch."""
+    collect_rollout(team)
+    agent = team.agents[team.possible_agents[0]]
+    return agent, next(agent.rollout_buffer.get(batch_size=None))
+
+
+def assert_no_gradient_on_other_agents(group, losses: th.Tensor) -> None:
+    """Each agent's loss of a stacked group (``losses[j]``) has exactly zero gradient on every other agent's policy."""
+    parameters = [p for agent in group.agents for p in agent.policy.policy_parameters()]
+    owners = [k for k, agent in enumerate(group.agents) for _ in agent.policy.policy_parameters()]
+    for j in range(len(group.agents)):
+        gradients = th.autograd.grad(losses[j], parameters, retain_graph=True, allow_unused=True)
+        for owner, gradient in zip(owners, gradients, strict=True):
+            if owner != j:
+                assert gradient is None or th.count_nonzero(gradient) == 0
 
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"

@@ -2,7 +2,7 @@
 
 import pytest
 import torch as th
-from helpers import collect_rollout
+from helpers import assert_no_gradient_on_other_agents, collect_rollout, first_agent_rollout
 from test_stacked_engine import make_team, traffic_junction_env
 
 from sb3_fdmarl import FDMARL
@@ -44,9 +44,7 @@ def test_the_shuffle_draws_only_from_the_steps_that_count():
 
 def test_content_listening_is_zero_when_every_message_says_the_same():
     team = make_team(traffic_junction_env, "loop", **CONTENT_LISTENING)
-    collect_rollout(team)
-    agent = team.agents[team.possible_agents[0]]
-    data = next(agent.rollout_buffer.get(batch_size=None))
+    agent, data = first_agent_rollout(team)
     inbox = data.observations[INBOX_KEY]
     same = th.where(inbox != 0, th.full_like(inbox, 0.5), inbox)  # presence as recorded, one message everywhere
     observations = dict(data.observations, **{INBOX_KEY: same})
@@ -70,9 +68,7 @@ def test_content_listening_is_trained_and_logged_beside_the_listening_diagnostic
 
 def test_the_loop_loss_subtracts_the_content_listening_term():
     team = make_team(traffic_junction_env, "loop")
-    collect_rollout(team)
-    agent = team.agents[team.possible_agents[0]]
-    data = next(agent.rollout_buffer.get(batch_size=None))
+    agent, data = first_agent_rollout(team)
     paper, paper_terms = agent.compute_loss(data)
     agent.positive_listening_coef, agent.listening_counterfactual = CONTENT_LISTENING.values()
     th.manual_seed(1)
@@ -84,16 +80,10 @@ def test_the_loop_loss_subtracts_the_content_listening_term():
 def test_content_listening_has_zero_gradient_on_other_agents():
     team = make_team(traffic_junction_env, "stacked", **CONTENT_LISTENING)
     collect_rollout(team)
-    (ids, group), *_ = team.engine.groups
+    (_, group), *_ = team.engine.groups
     losses, terms, _ = group.policy_losses()
     assert (terms["content_listening"] > 0).any()
-    parameters = [p for agent in group.agents for p in agent.policy.policy_parameters()]
-    owners = [k for k, agent in enumerate(group.agents) for _ in agent.policy.policy_parameters()]
-    for j in range(len(ids)):
-        gradients = th.autograd.grad(losses[j], parameters, retain_graph=True, allow_unused=True)
-        for owner, gradient in zip(owners, gradients, strict=True):
-            if owner != j:
-                assert gradient is None or th.count_nonzero(gradient) == 0
+    assert_no_gradient_on_other_agents(group, losses)
 
 
 def test_an_unknown_listening_counterfactual_is_rejected():

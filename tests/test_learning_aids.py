@@ -5,7 +5,7 @@ import copy
 import numpy as np
 import pytest
 import torch as th
-from helpers import collect_rollout
+from helpers import assert_no_gradient_on_other_agents, collect_rollout, first_agent_rollout
 from test_stacked_engine import all_parameters, make_team, traffic_junction_env, train_on_the_same_rollouts
 
 from sb3_fdmarl import FDMARL, CommA2C
@@ -42,9 +42,7 @@ def test_marginal_nll_is_the_nll_of_the_batch_gaussian():
 
 def test_off_reproduces_the_paper_loss():
     team = make_team(traffic_junction_env, "loop")
-    collect_rollout(team)
-    agent = team.agents[team.possible_agents[0]]
-    data = next(agent.rollout_buffer.get(batch_size=None))
+    agent, data = first_agent_rollout(team)
     loss, terms = agent.compute_loss(data)
     paper = (
         terms["policy_loss"]
@@ -74,16 +72,10 @@ def test_stacked_aids_equal_the_loop_engine(env_fn):
 def test_aid_losses_have_zero_gradient_on_other_agents():
     team = make_team(traffic_junction_env, "stacked", **AIDS)
     collect_rollout(team)
-    (ids, group), *_ = team.engine.groups
+    (_, group), *_ = team.engine.groups
     losses, terms, _ = group.policy_losses()
     assert (terms["listening"] > 0).any() and (terms["comm_snr"] > 0).any()
-    parameters = [p for agent in group.agents for p in agent.policy.policy_parameters()]
-    owners = [k for k, agent in enumerate(group.agents) for _ in agent.policy.policy_parameters()]
-    for j in range(len(ids)):
-        gradients = th.autograd.grad(losses[j], parameters, retain_graph=True, allow_unused=True)
-        for owner, gradient in zip(owners, gradients, strict=True):
-            if owner != j:
-                assert gradient is None or th.count_nonzero(gradient) == 0
+    assert_no_gradient_on_other_agents(group, losses)
 
 
 def test_an_agents_aids_change_only_its_parameters():
