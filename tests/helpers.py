@@ -45,7 +45,8 @@ def first_agent_rollout(team: FDMARL):
 
 
 def assert_no_gradient_on_other_agents(group, losses: th.Tensor) -> None:
-    """Each agent's loss of a stacked group (``losses[j]``) has exactly zero gradient on every other agent's policy."""
+    """Each agent's loss of a stacked group (``losses[j]``) has exactly zero gradient on every other agent's policy
+    and a non-zero one somewhere on its own."""
     parameters = [p for agent in group.agents for p in agent.policy.policy_parameters()]
     owners = [k for k, agent in enumerate(group.agents) for _ in agent.policy.policy_parameters()]
     for j in range(len(group.agents)):
@@ -53,6 +54,7 @@ def assert_no_gradient_on_other_agents(group, losses: th.Tensor) -> None:
         for owner, gradient in zip(owners, gradients, strict=True):
             if owner != j:
                 assert gradient is None or th.count_nonzero(gradient) == 0
+        assert any(g is not None and th.count_nonzero(g) > 0 for g in gradients)
 
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"

@@ -8,7 +8,7 @@ import zipfile
 import numpy as np
 import pytest
 import torch as th
-from helpers import collect_rollout
+from helpers import assert_no_gradient_on_other_agents, collect_rollout
 from mpe2 import simple_speaker_listener_v4
 from stable_baselines3.common.utils import obs_as_tensor
 
@@ -194,18 +194,11 @@ def test_learning_through_the_stacked_engine_logs_like_the_loop():
 def test_agent_losses_have_zero_gradient_on_other_agents():
     team = make_team(traffic_junction_env, "stacked")
     collect_rollout(team)
-    (ids, group), *_ = team.engine.groups
+    (_, group), *_ = team.engine.groups
     for agent in team.agents.values():  # rewards in every agent's buffer, so every loss term is non-trivial
         agent.rollout_buffer.advantages[:] = np.random.default_rng(0).normal(size=agent.rollout_buffer.advantages.shape)
     losses, _, _ = group.policy_losses()
-    for j in range(len(ids)):
-        gradients = th.autograd.grad(losses[j], [p for agent in group.agents for p in agent.policy.policy_parameters()],
-                                     retain_graph=True, allow_unused=True)  # fmt: skip
-        owners = [k for k, agent in enumerate(group.agents) for _ in agent.policy.policy_parameters()]
-        for owner, gradient in zip(owners, gradients, strict=True):
-            if owner != j:
-                assert gradient is None or th.count_nonzero(gradient) == 0
-        assert any(g is not None and th.count_nonzero(g) > 0 for g in gradients)
+    assert_no_gradient_on_other_agents(group, losses)
 
 
 def test_changing_one_agents_rewards_changes_only_its_parameters():
