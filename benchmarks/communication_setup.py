@@ -21,6 +21,9 @@ from sb3_fdmarl.envs import make
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import traffic_junction as tj_benchmark  # noqa: E402  (benchmarks/ is not a package)
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from zoo.hyperparams import to_value  # noqa: E402
+
 # ---------------------------------------------------------------------------------------------------- methods
 PAPER: dict[str, Any] = dict(comm_dim=8, influence_coef=0.1)
 # The best of six aid combinations in a one-seed pilot on grid_meet_v1-8x8 at 300k env steps (success, live messages):
@@ -63,6 +66,8 @@ TEAM_OPTIONS = tuple(
     for name in inspect.signature(FDMARL.__init__).parameters
     if name not in ("self", "policy", "env_fn", "_init_setup_model")
 )
+SCHEDULES = ("learning_rate",)
+"""CommA2C options that take the zoo's ``lin_<x>`` schedule strings (``-params learning_rate:lin_7e-4``)."""
 ENGINE = "stacked"
 DEFAULT_POLICY = "MlpCommPolicy"
 
@@ -172,6 +177,9 @@ def build_team(
     settings = {**METHODS[method], **(overrides or {})}
     policy = settings.pop("policy", DEFAULT_POLICY)
     team_kwargs, agent_kwargs, policy_kwargs = split_settings(settings)
+    agent_kwargs.update(
+        {name: to_value(value) for name, value in agent_kwargs.items() if name in SCHEDULES and isinstance(value, str)}
+    )
     return FDMARL(
         policy,
         env_fn,
