@@ -107,8 +107,7 @@ from communication_setup import (  # noqa: E402
     method_problem,
 )
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
-from zoo.utils import StoreDict  # noqa: E402
+from zoo.utils import StoreDict  # noqa: E402  (communication_setup puts the repository root on the path)
 
 
 # ---------------------------------------------------------------------------------------------------- runs

@@ -21,7 +21,7 @@ from sb3_fdmarl.envs import make
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import traffic_junction as tj_benchmark  # noqa: E402  (benchmarks/ is not a package)
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
 from zoo.hyperparams import to_value  # noqa: E402
 
 # ---------------------------------------------------------------------------------------------------- methods
