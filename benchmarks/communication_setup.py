@@ -41,8 +41,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "fdmarl_wide": {**PAPER, "net_arch": [128, 128]},  # capacity ablation: twice the default width
     "fdmarl_autoencoder": {**PAPER, "message_autoencoder_coef": 1.0},  # Lin et al. 2021
     "fdmarl_fixed_noise": {**PAPER, "learn_comm_std": False},  # message std fixed at 1 (DIAL's fixed channel noise)
-    # the traffic_junction_v1-easy zoo entry's channel: fixed std, signalling, listening, messages from the sender's own
-    # view only (the entry also sets -params net_arch:[128,128] learning_rate:lin_7e-4)
+    # the traffic_junction_v1-easy zoo entry: fixed std, signalling, listening, messages from the sender's own view only
     "fdmarl_no_relay": {
         **PAPER,
         "learn_comm_std": False,

@@ -175,11 +175,13 @@ traffic_junction-hard:
 # p_arrive 0.2), 2M env steps, success % per seed (content value, points):
 #   paper configuration (v1 medium and hard keep it): 52.0 / 57.0 / - (0.5 / 0); at 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0)
 #   fixed std 1 + positive signalling 0.1 + positive listening 0.1: 55.5 / 66.0 / 57.5 (8.0 / 22.0 / 6.0)
-#   the same with message_sees_inbox false, net [64, 64]: 83.0 / 59.0 / 76.0 / 62.0 / 69.0 / 66.0 / 75.0 (seeds 0-6;
-#   content 45.5 / 8.0 / 30.0 / 19.5 / 15.0 / 15.0 / 28.0), mean 70.0; independent A2C 66.5 / 45.5 / 67.0 / 62.0 / 69.0 /
-#   64.0 / 64.5, mean 62.6
-#   the same with net [128, 128] and learning_rate lin_7e-4 (this entry), seeds 1 / 3 / 4: 76.0 / 70.5 / 74.0
-#   (content 35.5 / 17.5 / 28.5), mean 73.5; independent A2C the same way 57.0 / 68.0 / 67.0, mean 64.0
+#   the same with message_sees_inbox false, net [64, 64] (this entry): 83.0 / 59.0 / 76.0 / 62.0 / 69.0 / 66.0 / 75.0
+#   (seeds 0-6; content 45.5 / 8.0 / 30.0 / 19.5 / 15.0 / 15.0 / 28.0), mean 70.0; independent A2C 66.5 / 45.5 / 67.0 /
+#   62.0 / 69.0 / 64.0 / 64.5, mean 62.6
+#   the same with learning_rate lin_7e-4: 66.5 / 70.0 / 67.5 / 62.5 / 71.5 / 69.5 / 68.5, mean 68.0 (content 19.2);
+#   independent A2C the same way 66.2, its best (the ia2c entry)
+#   the same with net [128, 128] and lin_7e-4: 69.0 / 76.0 / 65.0 / 70.5 / 74.0 / 64.5 / 52.5, mean 67.4 (a three-seed
+#   screen on seeds 1 / 3 / 4 gave 73.5 and shipped it for a while); independent A2C the same way 64.1
 # influence_coef 1.0 (grid_meet's value) gave 57.0 % at 5M with the channel unused, so 0.1 stays.
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):
 # python -m zoo.train ... -params learning_rate:7e-4 positive_signalling_coef:0.0 positive_listening_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, message_sees_inbox: true}"
@@ -188,7 +190,7 @@ traffic_junction_v1-easy:
   policy: MlpCommPolicy
   n_envs: 16
   n_steps: 10
-  learning_rate: lin_7e-4
+  learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
@@ -196,7 +198,7 @@ traffic_junction_v1-easy:
   positive_signalling_coef: 0.1
   positive_listening_coef: 0.1
   policy_kwargs:
-    net_arch: [128, 128]
+    net_arch: [64, 64]
     learn_comm_std: false
     message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate

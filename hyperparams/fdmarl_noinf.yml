@@ -155,14 +155,13 @@ traffic_junction-hard:
 
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
-# easy: benchmarks/communication.py's settings (n_steps 10) with -params net_arch:[128,128]
-# learning_rate:lin_7e-4, as the fdmarl entry.
+# easy: benchmarks/communication.py's settings (n_steps 10, constant learning rate), as the fdmarl entry.
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
   n_envs: 16
   n_steps: 10
-  learning_rate: lin_7e-4
+  learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
@@ -170,7 +169,7 @@ traffic_junction_v1-easy:
   positive_signalling_coef: 0.1
   positive_listening_coef: 0.1
   policy_kwargs:
-    net_arch: [128, 128]
+    net_arch: [64, 64]
     learn_comm_std: false
     message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate

@@ -144,8 +144,9 @@ traffic_junction-hard:
 
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
-# easy: benchmarks/communication.py's settings (n_steps 10) with -params net_arch:[128,128]
-# learning_rate:lin_7e-4, as the fdmarl entry.
+# easy: benchmarks/communication.py's settings (n_steps 10) with learning_rate lin_7e-4, this learner's best of the
+# three settings measured on seeds 0-6 at 2M (success %, evaluated at p_arrive 0.2): net [64, 64] constant 62.6,
+# [64, 64] lin_7e-4 66.2 (this entry), [128, 128] lin_7e-4 64.1.
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -155,7 +156,7 @@ traffic_junction_v1-easy:
   gamma: 0.99
   ent_coef: 0.01
   policy_kwargs:
-    net_arch: [128, 128]
+    net_arch: [64, 64]
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]

@@ -393,8 +393,10 @@ def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_co
     shipped = team_arguments(load_hyperparams("fdmarl", "traffic_junction_v1-easy"), "fdmarl").team_kwargs
     assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
     assert shipped["agent_kwargs"]["positive_signalling_coef"] == shipped["agent_kwargs"]["positive_listening_coef"] == 0.1
-    assert shipped["policy_kwargs"]["net_arch"] == [128, 128]
-    assert shipped["agent_kwargs"]["learning_rate"](0.5) == pytest.approx(3.5e-4)  # lin_7e-4
+    assert shipped["policy_kwargs"]["net_arch"] == [64, 64]
+    assert shipped["agent_kwargs"]["learning_rate"] == 7e-4
+    baseline = team_arguments(load_hyperparams("ia2c", "traffic_junction_v1-easy"), "ia2c").team_kwargs
+    assert baseline["agent_kwargs"]["learning_rate"](0.5) == pytest.approx(3.5e-4)  # lin_7e-4, its best measured
     yaml_text = (REPO_ROOT / "hyperparams" / "fdmarl.yml").read_text()
     (documented,) = [line for line in yaml_text.splitlines() if "message_sees_inbox: true" in line]
     command = documented.lstrip("# ").split("python -m zoo.train ... ")[1]
