@@ -178,6 +178,7 @@ traffic_junction-hard:
 #   the same with message_sees_inbox false, net [64, 64] (this entry): 83.0 / 59.0 / 76.0 / 62.0 / 69.0 / 66.0 / 75.0
 #   (seeds 0-6; content 45.5 / 8.0 / 30.0 / 19.5 / 15.0 / 15.0 / 28.0), mean 70.0; independent A2C 66.5 / 45.5 / 67.0 /
 #   62.0 / 69.0 / 64.0 / 64.5, mean 62.6
+#   this entry, seeds 7 / 8: 61.5 / 72.5; nine seeds 69.3 against 65.7 for independent A2C's best (lin_7e-4)
 #   the same with learning_rate lin_7e-4: 66.5 / 70.0 / 67.5 / 62.5 / 71.5 / 69.5 / 68.5, mean 68.0 (content 19.2);
 #   independent A2C the same way 66.2, its best (the ia2c entry)
 #   the same with net [128, 128] and lin_7e-4: 69.0 / 76.0 / 65.0 / 70.5 / 74.0 / 64.5 / 52.5, mean 67.4 (a three-seed
