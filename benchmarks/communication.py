@@ -93,6 +93,7 @@ from communication_report import check_targets, estimate_full_run, print_tables,
 from communication_setup import (  # noqa: E402
     DEFAULT_OUTPUT,
     DEFAULT_POLICY,
+    DEFAULT_TASKS,
     ENGINE,
     EVAL_SEED_OFFSET,
     LEARNING_AIDS,
@@ -246,7 +247,7 @@ def resolve_methods(requested: list[str] | None) -> tuple[list[str], dict[str, s
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=list(TASKS))
+    parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=DEFAULT_TASKS)
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=None, help="default: all buildable ones")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default 0 1 2)")
     parser.add_argument("--timesteps", nargs="+", default=None, metavar="N|TASK=N", help="training budget (env steps)")

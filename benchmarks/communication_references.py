@@ -135,5 +135,6 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "traffic_junction_v1-easy": {
         name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
     },
+    "traffic_junction_v1-easy-partners": {},  # a privileged learner's task: the references are those of the task above
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
 }

@@ -13,7 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from gymnasium import spaces
 from pettingzoo import ParallelEnv
+from pettingzoo.utils import BaseParallelWrapper
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import make
@@ -96,6 +99,7 @@ class Task:
     n_envs: int = 16
     curriculum_fraction: tuple[float, float] | None = None  # ArrivalCurriculumCallback's span
     target: str = ""  # issue 8's target, checked by check_targets
+    partner_observations: bool = False  # privileged: PartnerObservations on both envs (not in the default run)
 
 
 GRID_TASK: dict[str, Any] = dict(  # both grid_meet_v1 tasks, as the zoo entries
@@ -125,6 +129,20 @@ TASKS: dict[str, Task] = {
         curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
         target="FD-MARL success >= 93 % (paper 92.7), >= 10 points above ia2c, content value >= 15 points",
     ),
+    # Privileged (centralized) reference: every car also observes every other car's current observation, which is
+    # what a noise-free message of the sender's observation and action, heard one step late, tells (it also shows a
+    # car that has just arrived, which has sent nothing yet).
+    "traffic_junction_v1-easy-partners": Task(
+        "traffic_junction_v1-easy",
+        timesteps=1_500_000,
+        agent_kwargs=TJ_AGENT_KWARGS,
+        metric="success",
+        env_kwargs=dict(vision=0),
+        eval_env_kwargs=dict(p_arrive=(TJ_EVAL_RATE, TJ_EVAL_RATE)),
+        curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+        target="privileged reference (partners' observations in every car's input), no target",
+        partner_observations=True,
+    ),
     "simple_reference_v3": Task(
         "simple_reference_v3",
         timesteps=2_000_000,  # the zoo entry's budget (at 200k and 1M both learners scored as no_comm)
@@ -135,11 +153,59 @@ TASKS: dict[str, Task] = {
 }
 
 
+DEFAULT_TASKS = [name for name, task in TASKS.items() if not task.partner_observations]
+
+
+class PartnerObservations(BaseParallelWrapper):
+    """
+    A privileged (centralized) input, for references only: each agent observes its own observation followed by every
+    other agent's observation of the same step, in ``possible_agents`` order (zeros for an agent the env does not
+    report). All agents' observation spaces must be the same Box.
+
+    :param env: the parallel env
+    """
+
+    def __init__(self, env: ParallelEnv):
+        super().__init__(env)
+        own = env.observation_space(env.possible_agents[0])
+        n = len(env.possible_agents)
+        self._zeros = np.zeros(own.shape, dtype=own.dtype)
+        self.observation_spaces = {
+            agent: spaces.Box(low=np.tile(own.low, n), high=np.tile(own.high, n), dtype=own.dtype)
+            for agent in env.possible_agents
+        }
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def _with_partners(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        rows = {agent: observations.get(agent, self._zeros) for agent in self.possible_agents}
+        return {
+            agent: np.concatenate([own] + [rows[other] for other in self.possible_agents if other != agent])
+            for agent, own in observations.items()
+        }
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        observations, infos = self.env.reset(seed=seed, options=options)
+        return self._with_partners(observations), infos
+
+    def step(self, actions):
+        observations, rewards, terminations, truncations, infos = self.env.step(actions)
+        return self._with_partners(observations), rewards, terminations, truncations, infos
+
+
+def _make(env_id: str, partner_observations: bool, **kwargs: Any) -> ParallelEnv:
+    env = make(env_id, **kwargs)
+    return PartnerObservations(env) if partner_observations else env
+
+
 # ---------------------------------------------------------------------------------------------------- teams
 def env_fns(task: Task) -> tuple[Callable[[], ParallelEnv], Callable[[], ParallelEnv]]:
     """Training env and evaluation env of a task."""
-    train = functools.partial(make, task.env_id, **task.env_kwargs)
-    evaluation = functools.partial(make, task.env_id, **{**task.env_kwargs, **task.eval_env_kwargs})
+    train = functools.partial(_make, task.env_id, task.partner_observations, **task.env_kwargs)
+    evaluation = functools.partial(
+        _make, task.env_id, task.partner_observations, **{**task.env_kwargs, **task.eval_env_kwargs}
+    )
     return train, evaluation
 
 

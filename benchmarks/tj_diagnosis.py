@@ -9,8 +9,9 @@ evaluation episodes ``communication.py`` gave it (same env, same seeds), with li
 content shuffled (``evaluate_team(messages="shuffle")``: presence kept, content drawn from the sender's other
 episodes). Always-gas, the scripted reference that never brakes, plays the seed-0 episodes.
 
-Every step, each cell holding two or more cars is a collision; it is a *new* collision when that cell did not hold
-the same cars at the previous step. New collisions are sorted by cause:
+Every step, each cell holding two or more cars is a collision; it is a *new* collision when the same cars were not
+together in a cell at the previous step (cars that overlap and drive on together stay one collision). New collisions
+are sorted by cause:
 
 - ``entry``: a car arrived onto its entry cell while another car stood there (v1's arrival rule; avoidable only
   by never standing on an entry cell);
@@ -48,13 +49,13 @@ DEFAULT_OUTPUT = Path(__file__).parent / "results" / "tj_diagnosis.json"
 CAUSES = ("entry", "junction", "same_road")
 
 
-def collision_events(env: Any, previous: dict[int, frozenset[int]]) -> tuple[list[dict[str, Any]], dict[int, frozenset[int]]]:
+def collision_events(env: Any, previous: set[frozenset[int]]) -> tuple[list[dict[str, Any]], set[frozenset[int]]]:
     """
     The new collisions of the step ``env`` (an unwrapped Traffic Junction env) has just made.
 
     :param env: the env right after ``step``
-    :param previous: the cars in each collision cell at the previous step (cell -> slots)
-    :return: the new collisions (``cause``, ``both_moved``, ``cell``, ``slots``) and this step's collision cells
+    :param previous: the groups of cars that shared a cell at the previous step
+    :return: the new collisions (``cause``, ``both_moved``, ``cell``, ``slots``) and this step's groups
     """
     cells = env._car_cells()
     alive = np.flatnonzero(env.alive)
@@ -65,7 +66,7 @@ def collision_events(env: Any, previous: dict[int, frozenset[int]]) -> tuple[lis
             current[int(cell)] = slots
     events = []
     for cell, slots in current.items():
-        if previous.get(cell) == slots:
+        if slots in previous:
             continue
         ids = sorted(slots)
         if env.arrived[ids].any():
@@ -76,7 +77,7 @@ def collision_events(env: Any, previous: dict[int, frozenset[int]]) -> tuple[lis
             cause = "same_road"
         moved = bool(all(env.last_action[slot] == GAS and not env.arrived[slot] for slot in ids))
         events.append({"cause": cause, "both_moved": cause != "entry" and moved, "cell": cell, "slots": ids})
-    return events, current
+    return events, set(current.values())
 
 
 class CollisionRecorder(BaseParallelWrapper):
@@ -85,11 +86,11 @@ class CollisionRecorder(BaseParallelWrapper):
     def __init__(self, env: ParallelEnv, episodes: list[list[dict[str, Any]]]):
         super().__init__(env)
         self.episodes = episodes
-        self._previous: dict[int, frozenset[int]] = {}
+        self._previous: set[frozenset[int]] = set()
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         self.episodes.append([])
-        self._previous = {}
+        self._previous = set()
         return self.env.reset(seed=seed, options=options)
 
     def step(self, actions):

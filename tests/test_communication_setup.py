@@ -1,5 +1,6 @@
 """How ``benchmarks/communication.py`` builds a method's team from its settings and ``-params`` overrides."""
 
+import numpy as np
 import pytest
 from helpers import benchmark_module
 
@@ -25,3 +26,28 @@ def test_linear_learning_rate_override_is_the_zoo_schedule(setup):
 def test_constant_learning_rate_override_stays_constant(setup):
     agent = first_agent(setup, learning_rate=3e-4)
     assert agent.lr_schedule(1.0) == agent.lr_schedule(0.25) == pytest.approx(3e-4)
+
+
+def test_partner_observations_append_every_other_car_in_slot_order(setup):
+    plain_fn, _ = setup.env_fns(setup.TASKS["traffic_junction_v1-easy"])
+    told_fn, _ = setup.env_fns(setup.TASKS["traffic_junction_v1-easy-partners"])
+    plain, told = plain_fn(), told_fn()
+    agents = plain.possible_agents
+    own_dim = plain.observation_space(agents[0]).shape[0]
+    assert told.observation_space(agents[2]).shape == (own_dim * len(agents),)
+    gas = dict.fromkeys(agents, 0)
+    for step in range(8):
+        if step == 0:
+            (observations, _), (extended, _) = plain.reset(seed=3), told.reset(seed=3)
+        else:
+            observations, extended = plain.step(gas)[0], told.step(gas)[0]
+        for agent in agents:
+            others = [observations[other] for other in agents if other != agent]
+            assert np.array_equal(extended[agent], np.concatenate([observations[agent], *others]))
+            assert told.observation_space(agent).contains(extended[agent])
+    assert any(observations[agent].any() for agent in agents)  # cars arrived: the test compared real content
+
+
+def test_privileged_tasks_are_not_in_the_default_run(setup):
+    assert "traffic_junction_v1-easy-partners" not in setup.DEFAULT_TASKS
+    assert "traffic_junction_v1-easy" in setup.DEFAULT_TASKS

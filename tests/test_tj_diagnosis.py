@@ -34,18 +34,23 @@ def test_causes_and_persisting_collisions(diagnosis):
     env = parallel_env(difficulty="easy")
     p0, p1 = junction_positions(env)
     place(env, {0: (0, p0, GAS, False), 1: (1, p1, GAS, False), 2: (0, 1, GAS, False)})
-    events, current = diagnosis.collision_events(env, {})
+    events, current = diagnosis.collision_events(env, set())
     assert [(e["cause"], e["both_moved"], e["slots"]) for e in events] == [("junction", True, [0, 1])]
     assert diagnosis.collision_events(env, current)[0] == []  # the same cars in the same cell: not new
 
     place(env, {0: (0, 3, BRAKE, False), 1: (0, 3, GAS, False)})
-    assert [(e["cause"], e["both_moved"]) for e in diagnosis.collision_events(env, {})[0]] == [("same_road", False)]
+    events, current = diagnosis.collision_events(env, set())
+    assert [(e["cause"], e["both_moved"]) for e in events] == [("same_road", False)]
+    env.route_pos[[0, 1]] += 1  # overlapping cars that drive on together stay one collision
+    assert diagnosis.collision_events(env, current)[0] == []
+    env.alive[2], env.route_id[2], env.route_pos[2], env.last_action[2] = True, 0, 4, GAS  # a third car joins
+    assert [e["slots"] for e in diagnosis.collision_events(env, current)[0]] == [[0, 1, 2]]
 
     place(env, {0: (1, 0, BRAKE, False), 4: (1, 0, GAS, True)})
-    assert [(e["cause"], e["both_moved"]) for e in diagnosis.collision_events(env, {})[0]] == [("entry", False)]
+    assert [(e["cause"], e["both_moved"]) for e in diagnosis.collision_events(env, set())[0]] == [("entry", False)]
 
     place(env, {0: (0, p0, GAS, False), 1: (1, p1 - 1, GAS, False)})
-    assert diagnosis.collision_events(env, {})[0] == []
+    assert diagnosis.collision_events(env, set())[0] == []
 
 
 def test_always_gas_fails_only_at_the_junction(diagnosis):
