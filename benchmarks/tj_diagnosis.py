@@ -10,8 +10,8 @@ content shuffled (``evaluate_team(messages="shuffle")``: presence kept, content 
 episodes). Always-gas, the scripted reference that never brakes, plays the seed-0 episodes.
 
 Every step, each cell holding two or more cars is a collision; it is a *new* collision when the same cars were not
-together in a cell at the previous step (cars that overlap and drive on together stay one collision). New collisions
-are sorted by cause:
+together in one cell at the previous step (cars that overlap and drive on together, or the part of a pile-up that
+drives on, stay one collision). New collisions are sorted by cause:
 
 - ``entry``: a car arrived onto its entry cell while another car stood there (v1's arrival rule; avoidable only
   by never standing on an entry cell);
@@ -66,7 +66,7 @@ def collision_events(env: Any, previous: set[frozenset[int]]) -> tuple[list[dict
             current[int(cell)] = slots
     events = []
     for cell, slots in current.items():
-        if slots in previous:
+        if any(slots <= group for group in previous):
             continue
         ids = sorted(slots)
         if env.arrived[ids].any():

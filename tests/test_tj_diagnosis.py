@@ -44,7 +44,10 @@ def test_causes_and_persisting_collisions(diagnosis):
     env.route_pos[[0, 1]] += 1  # overlapping cars that drive on together stay one collision
     assert diagnosis.collision_events(env, current)[0] == []
     env.alive[2], env.route_id[2], env.route_pos[2], env.last_action[2] = True, 0, 4, GAS  # a third car joins
-    assert [e["slots"] for e in diagnosis.collision_events(env, current)[0]] == [[0, 1, 2]]
+    events, current = diagnosis.collision_events(env, current)
+    assert [e["slots"] for e in events] == [[0, 1, 2]]
+    env.route_pos[[0, 1]] += 1  # two of the three drive on: still the same collision
+    assert diagnosis.collision_events(env, current)[0] == []
 
     place(env, {0: (1, 0, BRAKE, False), 4: (1, 0, GAS, True)})
     assert [(e["cause"], e["both_moved"]) for e in diagnosis.collision_events(env, set())[0]] == [("entry", False)]
