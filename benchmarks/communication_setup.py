@@ -9,7 +9,7 @@ import functools
 import inspect
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -129,20 +129,6 @@ TASKS: dict[str, Task] = {
         curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
         target="FD-MARL success >= 93 % (paper 92.7), >= 10 points above ia2c, content value >= 15 points",
     ),
-    # Privileged (centralized) reference: every car also observes every other car's current observation, which is
-    # what a noise-free message of the sender's observation and action, heard one step late, tells (it also shows a
-    # car that has just arrived, which has sent nothing yet).
-    "traffic_junction_v1-easy-partners": Task(
-        "traffic_junction_v1-easy",
-        timesteps=1_500_000,
-        agent_kwargs=TJ_AGENT_KWARGS,
-        metric="success",
-        env_kwargs=dict(vision=0),
-        eval_env_kwargs=dict(p_arrive=(TJ_EVAL_RATE, TJ_EVAL_RATE)),
-        curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
-        target="privileged reference (partners' observations in every car's input), no target",
-        partner_observations=True,
-    ),
     "simple_reference_v3": Task(
         "simple_reference_v3",
         timesteps=2_000_000,  # the zoo entry's budget (at 200k and 1M both learners scored as no_comm)
@@ -153,6 +139,14 @@ TASKS: dict[str, Task] = {
 }
 
 
+# Privileged (centralized) reference: every car also observes every other car's current observation, which is what a
+# noise-free message of the sender's observation and action, heard one step late, tells (it also shows a car that has
+# just arrived, which has sent nothing yet).
+TASKS["traffic_junction_v1-easy-partners"] = replace(
+    TASKS["traffic_junction_v1-easy"],
+    target="privileged reference (partners' observations in every car's input), no target",
+    partner_observations=True,
+)
 DEFAULT_TASKS = [name for name, task in TASKS.items() if not task.partner_observations]
 
 

@@ -38,7 +38,7 @@ import numpy as np
 import torch as th
 from communication import eval_seed
 from grid_meet_references import InformedGreedy, own_cell, success_rate
-from provenance import git_commit, machine_info
+from provenance import git_commit, machine_info, write_report
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.grid_meet_v0 import AGENTS, MOVES
@@ -193,10 +193,7 @@ def main() -> None:
             + ", ".join(f"{sender} {np.round(error, 2).tolist()}" for sender, error in errors.items()),
             flush=True,
         )
-    report["wall_s"] = round(time.perf_counter() - start, 1)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.out} in {report['wall_s']:.0f} s")
+    write_report(report, args.out, start)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
 """Where a benchmark result comes from: the git commit and the machine, shared by the benchmark scripts."""
 
+import json
 import os
 import platform
 import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
@@ -40,3 +42,11 @@ def machine_info(**extra: Any) -> dict[str, Any]:
         "sb3_fdmarl": sb3_fdmarl.__version__,
         **extra,
     }
+
+
+def write_report(report: dict[str, Any], out: Path, start: float) -> None:
+    """Stamp ``report`` with its wall time since ``start`` (``time.perf_counter``), write it to ``out`` as JSON, say so."""
+    report["wall_s"] = round(time.perf_counter() - start, 1)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"wrote {out} in {report['wall_s']:.0f} s")

@@ -39,7 +39,7 @@ import torch as th
 from communication_setup import TASKS, env_fns, eval_seed
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseParallelWrapper
-from provenance import git_commit, machine_info
+from provenance import git_commit, machine_info, write_report
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.traffic_junction_v0 import GAS
@@ -172,10 +172,7 @@ def main() -> None:
             team_report[mode] = play(team, evaluation_env_fn, args.episodes, seed, mode)
             print_summary(path.name, mode, team_report[mode])
         report["teams"].append(team_report)
-    report["wall_s"] = round(time.perf_counter() - start, 1)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.out} in {report['wall_s']:.0f} s")
+    write_report(report, args.out, start)
 
 
 if __name__ == "__main__":
