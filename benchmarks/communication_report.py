@@ -59,6 +59,8 @@ def _mean(row: dict[str, Any] | None, key: str) -> float | None:
 def check_targets(task_id: str, rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Issue 8's targets for every FD-MARL method of a task (deterministic evaluation): {method: {criterion: ok}}."""
     checks: dict[str, dict[str, Any]] = {}
+    if TASKS[task_id].partner_observations:  # a privileged reference task: issue 8's targets are not for it
+        return checks
     ia2c = _mean(rows.get("ia2c"), "success" if TASKS[task_id].metric == "success" else "return")
     for method, row in rows.items():
         if row["kind"] != "learner" or METHODS.get(method, {}).get("comm_dim", PAPER["comm_dim"]) == 0:
