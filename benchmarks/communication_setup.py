@@ -62,6 +62,7 @@ POLICY_OPTIONS = (
     "comm_net_arch",
     "moc_net_arch",
     "moc_learning_rate",
+    "message_decoder_target",
     "net_arch",
 )
 TEAM_OPTIONS = tuple(

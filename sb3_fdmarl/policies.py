@@ -24,6 +24,8 @@ from sb3_fdmarl.learning_aids import listening, resent_message, shuffled_inbox
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 
+MESSAGE_DECODER_TARGETS = ("observation", "observation_and_action")
+
 
 class CommActorCriticPolicy(ActorCriticPolicy):
     """
@@ -63,6 +65,10 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     :param moc_learning_rate: Adam learning rate of the MOC
     :param message_decoder_net_arch: hidden layers of a decoder from the agent's own sent message back to its own
         observation (the message autoencoder of ``CommA2C(message_autoencoder_coef=...)``); ``None``: no decoder
+    :param message_decoder_target: what the decoder reconstructs: ``"observation"`` (Lin et al. 2021) or
+        ``"observation_and_action"``, the observation followed by the encoded action the message was sent with, so
+        that the message also says what its sender just did (a message is heard one step late: with the action the
+        receiver knows where the sender is now, not only where it was)
     :param window: number of past inputs the features extractor sees (1 for MLP trunks)
     :param kwargs: forwarded to ``ActorCriticPolicy``
     """
@@ -83,6 +89,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         moc_net_arch: list[int] | None = None,
         moc_learning_rate: float = 1e-3,
         message_decoder_net_arch: list[int] | None = None,
+        message_decoder_target: str = "observation",
         window: int | None = None,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
         **kwargs: Any,
@@ -101,6 +108,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
         self.moc_learning_rate = moc_learning_rate
         self.message_decoder_net_arch = None if message_decoder_net_arch is None else list(message_decoder_net_arch)
+        if message_decoder_target not in MESSAGE_DECODER_TARGETS:
+            raise ValueError(
+                f"message_decoder_target must be one of {MESSAGE_DECODER_TARGETS}, got {message_decoder_target!r}"
+            )
+        self.message_decoder_target = message_decoder_target
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
@@ -176,9 +188,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             self.comm_log_std.requires_grad_(self.learn_comm_std)
             self.comm_value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
             if self.message_decoder_net_arch is not None:
-                own_observation_dim = get_flattened_obs_dim(self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
+                target_dim = get_flattened_obs_dim(self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
+                if self.message_decoder_target == "observation_and_action":
+                    target_dim += self.action_encoding_dim
                 self.message_decoder = nn.Sequential(
-                    *create_mlp(self.comm_dim, own_observation_dim, self.message_decoder_net_arch, self.activation_fn)
+                    *create_mlp(self.comm_dim, target_dim, self.message_decoder_net_arch, self.activation_fn)
                 )
             if self.ortho_init:
                 self.comm_latent_net.apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
@@ -219,6 +233,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 moc_net_arch=self.moc_net_arch,
                 moc_learning_rate=self.moc_learning_rate,
                 message_decoder_net_arch=self.message_decoder_net_arch,
+                message_decoder_target=self.message_decoder_target,
                 window=self.window,
                 share_features_extractor=self.share_features_extractor,  # SB3 leaves it out
             )
@@ -239,12 +254,15 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         assert isinstance(obs, dict)
         return self._latents(dict(obs, **{INBOX_KEY: th.zeros_like(obs[INBOX_KEY])}))[0]
 
+    def _encoded_actions(self, actions: th.Tensor, batch_size: int) -> th.Tensor:
+        """The actions as the message head reads them (one-hot for ``Discrete``), ``(batch, action_encoding_dim)``."""
+        encoded = preprocess_obs(actions, self.action_space)
+        assert isinstance(encoded, th.Tensor)
+        return encoded.float().reshape(batch_size, -1)
+
     def _message_distribution_from_latent(self, latent_pi: th.Tensor, actions: th.Tensor) -> DiagGaussianDistribution:
         assert self.comm_dist is not None
-        encoded_actions = preprocess_obs(actions, self.action_space)
-        assert isinstance(encoded_actions, th.Tensor)
-        encoded_actions = encoded_actions.float().reshape(len(latent_pi), -1)
-        comm_latent = self.comm_latent_net(th.cat([latent_pi, encoded_actions], dim=1))
+        comm_latent = self.comm_latent_net(th.cat([latent_pi, self._encoded_actions(actions, len(latent_pi))], dim=1))
         return self.comm_dist.proba_distribution(self.comm_net(comm_latent), self.comm_log_std)
 
     def forward_with_messages(
@@ -299,9 +317,10 @@ class CommActorCriticPolicy(ActorCriticPolicy):
 
     def message_reconstruction_error(self, obs: PyTorchObs, actions: th.Tensor, messages: th.Tensor) -> th.Tensor:
         """
-        How well the agent's own decoder recovers its own observation from the message it sent: the mean squared
-        error per step. The sent message is the stored pre-squash sample ``u``; the gradient reaches the message mean
-        and standard deviation as through ``u = mean + std * noise`` with the noise held fixed (:func:`resent_message`).
+        How well the agent's own decoder recovers its own observation (and, by ``message_decoder_target``, the
+        encoded action) from the message it sent: the mean squared error per step. The sent message is the stored
+        pre-squash sample ``u``; the gradient reaches the message mean and standard deviation as through
+        ``u = mean + std * noise`` with the noise held fixed (:func:`resent_message`).
 
         :param obs: the agent's inputs
         :param actions: the actions taken
@@ -313,7 +332,10 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         sent = resent_message(messages, distribution.mean, distribution.stddev)
         own_observation = preprocess_obs(obs[OBS_KEY], self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
         assert isinstance(own_observation, th.Tensor)
-        return ((self.message_decoder(sent) - own_observation.float().flatten(1)) ** 2).mean(-1)
+        target = own_observation.float().flatten(1)
+        if self.message_decoder_target == "observation_and_action":
+            target = th.cat([target, self._encoded_actions(actions, len(target))], dim=1)
+        return ((self.message_decoder(sent) - target) ** 2).mean(-1)
 
     def listening(
         self, obs: PyTorchObs, counterfactual: str = "zero", mask: th.Tensor | None = None

@@ -1,10 +1,12 @@
 """The message-autoencoder aid (Lin et al. 2021): each agent's messages learn to encode its own observation."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch as th
 from helpers import collect_rollout
-from test_stacked_engine import make_team, traffic_junction_env, train_on_the_same_rollouts
+from test_stacked_engine import SETTINGS, make_team, traffic_junction_env, train_on_the_same_rollouts
 from toy_envs import ReferentialGame
 
 from sb3_fdmarl import FDMARL, CommA2C
@@ -54,11 +56,47 @@ def test_reconstruction_decodes_the_sent_message_with_a_reparameterised_gradient
     assert all(th.allclose(g, w, atol=1e-5) for g, w in zip(got[3:], want[3:], strict=True))
 
 
-def test_stacked_autoencoder_equals_the_loop_engine():
-    loop_team, stacked_team = (
-        make_team(traffic_junction_env, "loop", **AUTOENCODER),
-        make_team(traffic_junction_env, "stacked", **AUTOENCODER),
+def _team_reconstructing_actions(engine: str) -> FDMARL:
+    settings = copy.deepcopy(SETTINGS)
+    settings["policy_kwargs"]["message_decoder_target"] = "observation_and_action"
+    settings["agent_kwargs"].update(AUTOENCODER)
+    team = FDMARL("MlpCommPolicy", traffic_junction_env, engine=engine, **settings)
+    team.learn(0)
+    return team
+
+
+def test_the_action_target_appends_the_one_hot_action_the_message_was_sent_with():
+    team = _team_reconstructing_actions("loop")
+    collect_rollout(team)
+    agent, obs, actions, messages, _ = _rollout_batch(team, team.possible_agents[0])
+    policy = agent.policy
+    n_actions = int(agent.action_space.n)
+    assert policy.message_decoder[-1].out_features == obs[OBS_KEY].flatten(1).shape[1] + n_actions
+    distribution = policy.message_distribution(obs, actions).distribution
+    noise = ((messages - distribution.mean) / distribution.stddev).detach()
+    decoded = policy.message_decoder(th.tanh(distribution.mean + distribution.stddev * noise))
+    target = th.cat([obs[OBS_KEY].float().flatten(1), th.nn.functional.one_hot(actions, n_actions).float()], dim=1)
+    assert th.allclose(
+        policy.message_reconstruction_error(obs, actions, messages), ((decoded - target) ** 2).mean(-1), atol=1e-6
     )
+    with pytest.raises(ValueError, match="message_decoder_target"):
+        FDMARL(
+            "MlpCommPolicy",
+            traffic_junction_env,
+            policy_kwargs=dict(message_decoder_target="action"),
+            agent_kwargs=AUTOENCODER,
+        )
+
+
+@pytest.mark.parametrize("target", ["observation", "observation_and_action"])
+def test_stacked_autoencoder_equals_the_loop_engine(target):
+    if target == "observation":
+        loop_team, stacked_team = (
+            make_team(traffic_junction_env, "loop", **AUTOENCODER),
+            make_team(traffic_junction_env, "stacked", **AUTOENCODER),
+        )
+    else:
+        loop_team, stacked_team = _team_reconstructing_actions("loop"), _team_reconstructing_actions("stacked")
     assert all(len(ids) == len(loop_team.possible_agents) for ids, _ in stacked_team.engine.groups)
     train_on_the_same_rollouts(loop_team, stacked_team, n_updates=3)
     for agent_id in loop_team.possible_agents:
@@ -123,6 +161,7 @@ def test_a_decoder_is_required_and_saved(tmp_path):
     agent.save(tmp_path / "agent.zip")
     loaded = CommA2C.load(tmp_path / "agent.zip")
     assert loaded.message_autoencoder_coef == 1.0
+    assert loaded.policy.message_decoder_target == "observation"
     for mine, theirs in zip(
         agent.policy.message_decoder.parameters(), loaded.policy.message_decoder.parameters(), strict=True
     ):

@@ -115,6 +115,7 @@ def stack_key(agent: CommA2C) -> tuple | None:
         tuple((name, linear_signature(module)) for name, module in modules.items()),
         str(agent.device),
         policy.message_sees_inbox,
+        policy.message_decoder_target,
         tuple(getattr(agent, name) for name in TRAINING_SETTINGS),
     )
 
@@ -148,6 +149,7 @@ class StackedGroup:
         self.n_other_agents = first.policy.n_other_agents
         self.has_moc = first.policy.moc is not None
         self.message_sees_inbox = first.policy.message_sees_inbox or self.n_other_agents == 0
+        self.decoder_reconstructs_action = first.policy.message_decoder_target == "observation_and_action"
         policies = [agent.policy for agent in agents]
         self.nets = {
             name: StackedSequential([_stackable_modules(policy)[name] for policy in policies])

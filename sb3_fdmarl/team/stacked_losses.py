@@ -109,8 +109,10 @@ def _a2c_losses(
             loss = loss - first.positive_signalling_coef * channel_information(snr)
         if first.message_autoencoder_coef > 0:
             sent = resent_message(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
-            own_observation = data["x"][..., group._own_observation_columns]
-            error = ((group.nets["decoder"](sent, weights["decoder"]) - own_observation) ** 2).mean(-1)
+            target = data["x"][..., group._own_observation_columns]
+            if group.decoder_reconstructs_action:
+                target = th.cat([target, th.nn.functional.one_hot(actions, group.n_actions).float()], dim=-1)
+            error = ((group.nets["decoder"](sent, weights["decoder"]) - target) ** 2).mean(-1)
             terms["message_reconstruction"] = masked_mean(error, mask)
             loss = loss + first.message_autoencoder_coef * terms["message_reconstruction"]
         if group.n_other_agents > 0:
