@@ -51,3 +51,13 @@ def test_partner_observations_append_every_other_car_in_slot_order(setup):
 def test_privileged_tasks_are_not_in_the_default_run(setup):
     assert "traffic_junction_v1-easy-partners" not in setup.DEFAULT_TASKS
     assert "traffic_junction_v1-easy" in setup.DEFAULT_TASKS
+
+
+def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_gradient(setup):
+    task = setup.TASKS["traffic_junction_v1-easy"]
+    team = setup.build_team(task, "fdmarl_grounded", 0, setup.env_fns(task)[0], n_envs=1, overrides={})
+    agent = next(iter(team.agents.values()))
+    assert agent.comm_coef == 0.0 and agent.message_autoencoder_coef == 1.0
+    assert agent.policy.message_decoder is not None and not agent.policy.message_sees_inbox
+    assert not agent.policy.comm_log_std.requires_grad
+    assert np.allclose(agent.policy.comm_log_std.detach().numpy(), -3.0)
