@@ -1,6 +1,7 @@
 """zoo scripts run as subprocesses with tiny budgets (as rl-zoo's tests do), plus in-process checks of the YAML files."""
 
 import importlib.util
+import inspect
 import json
 import os
 import shlex
@@ -15,14 +16,15 @@ import pandas as pd
 import pytest
 import yaml
 from PIL import Image
+from stable_baselines3 import A2C
 
-from sb3_fdmarl import FDMARL
+from sb3_fdmarl import FDMARL, CommA2C
 from sb3_fdmarl.envs.registry import SHIPPED_IDS
 from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
 from zoo.enjoy import evaluation_env
 from zoo.envs import make_env_fn
 from zoo.exp_manager import ExperimentManager
-from zoo.hyperparams import ALGOS, hyperparams_file, load_hyperparams, team_arguments, validate
+from zoo.hyperparams import ALGOS, allowed_keys, hyperparams_file, load_hyperparams, team_arguments, validate
 from zoo.train import parse_args
 from zoo.utils import ZooError, parse_value
 
@@ -256,6 +258,12 @@ def test_bad_yaml_key_names_the_allowed_keys(tmp_path: Path):
     assert "allowed: " in line and "comm_dim" in line and "n_steps" in line
     ia2c = run_zoo("train", "--algo", "ia2c", "--env", ENV_ID, "-params", "comm_dim:4", "-f", str(tmp_path))
     assert ia2c.returncode == 2 and "unknown key 'comm_dim' for ia2c" in ia2c.stderr
+
+
+def test_every_comm_a2c_option_is_a_yaml_key():
+    a2c = set(inspect.signature(A2C.__init__).parameters)
+    own = set(inspect.signature(CommA2C.__init__).parameters) - a2c - {"_init_setup_model", "kwargs", "comm_dim"}
+    assert own - set(allowed_keys("fdmarl")) == set()
 
 
 def test_tensorboard_option(tmp_path: Path):

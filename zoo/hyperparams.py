@@ -159,6 +159,7 @@ COMM_AGENT_KEYS: dict[str, Check] = {
     "message_dropout": _float(0.0, 1.0),
     "influence_warmup": _float(0.0, 1.0),
     "comm_std_final": _float(0.0, low_open=True),
+    "message_autoencoder_coef": _float(0.0),
 }
 
 
