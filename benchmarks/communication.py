@@ -35,10 +35,11 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
   trained std grows under the influence reward, see the README);
 - ``fdmarl_no_relay``: fixed std 1, positive signalling 0.1, positive listening 0.1 and ``message_sees_inbox=False``
   (the message head reads the sender's observation and action, not its inbox, so messages cannot relay what their
-  sender heard); the ``traffic_junction_v1-easy`` zoo entry;
-- ``fdmarl_grounded``: ``fdmarl_no_relay`` with the message autoencoder (1.0), the message std fixed at
+  sender heard); the ``traffic_junction_v1-easy`` zoo entry until 2026-12-18;
+- ``fdmarl_grounded``: the no-relay message head with the message autoencoder (1.0), the message std fixed at
   ``exp(-3)`` (0.05: messages almost noise-free) and ``comm_coef=0`` (no message policy gradient: what a message
-  says is learned from the sender's own observation alone, and the influence reward trains no message);
+  says is learned from the sender's own observation alone, and the influence reward trains no message), no
+  signalling or listening; the ``traffic_junction_v1-easy`` zoo entry;
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``

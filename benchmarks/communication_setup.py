@@ -52,16 +52,14 @@ METHODS: dict[str, dict[str, Any]] = {
         "positive_listening_coef": 0.1,
         "message_sees_inbox": False,
     },
-    # messages grounded in the sender's own view, sent almost noise-free: the message autoencoder alone trains the
-    # message head (comm_coef 0: no message policy gradient, so the influence reward reaches no message)
+    # the traffic_junction_v1-easy zoo entry: messages grounded in the sender's own view, sent almost noise-free; the
+    # message autoencoder alone trains the message head (comm_coef 0: the influence reward reaches no message)
     "fdmarl_grounded": {
         **PAPER,
         "learn_comm_std": False,
         "comm_log_std_init": -3.0,
         "comm_coef": 0.0,
         "message_autoencoder_coef": 1.0,
-        "positive_signalling_coef": 0.1,
-        "positive_listening_coef": 0.1,
         "message_sees_inbox": False,
     },
     "ia2c": dict(comm_dim=0, influence_coef=0.0),

@@ -184,8 +184,12 @@ traffic_junction-hard:
 #   the same with net [128, 128] and lin_7e-4: 69.0 / 76.0 / 65.0 / 70.5 / 74.0 / 64.5 / 52.5, mean 67.4 (a three-seed
 #   screen on seeds 1 / 3 / 4 gave 73.5 and shipped it for a while); independent A2C the same way 64.1
 # influence_coef 1.0 (grid_meet's value) gave 57.0 % at 5M with the channel unused, so 0.1 stays.
+# This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded): the no-relay message head trained
+#   by the message autoencoder alone (comm_coef 0, message_autoencoder_coef 1) with the message std fixed at exp(-3):
+#   93.5 / 95.0 % on seeds 0 / 1 (content 33.5 / 45.5), independent A2C 66.5 / 57.0; the README has every seed.
+#   With signalling 0.1 and listening 0.1 as well: 79.0 / 75.0 / 77.5 / 81.0 / 77.0 / 57.0 / 70.5 / 73.0 (seeds 0-7).
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):
-# python -m zoo.train ... -params learning_rate:7e-4 positive_signalling_coef:0.0 positive_listening_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, message_sees_inbox: true}"
+# python -m zoo.train ... -params learning_rate:7e-4 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -195,12 +199,13 @@ traffic_junction_v1-easy:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  influence_coef: 0.1
-  positive_signalling_coef: 0.1
-  positive_listening_coef: 0.1
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
     learn_comm_std: false
+    comm_log_std_init: -3.0
     message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]

@@ -165,12 +165,13 @@ traffic_junction_v1-easy:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  # fdmarl's aids; without the influence reward they gave 67.0 % (seed 0, 2M) against 83.0 % with it
-  positive_signalling_coef: 0.1
-  positive_listening_coef: 0.1
+  # fdmarl's grounded channel: with comm_coef 0 the influence reward trains no message, so this is fdmarl's training
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
     learn_comm_std: false
+    comm_log_std_init: -3.0
     message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]

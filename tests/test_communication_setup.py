@@ -61,3 +61,4 @@ def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_grad
     assert agent.policy.message_decoder is not None and not agent.policy.message_sees_inbox
     assert not agent.policy.comm_log_std.requires_grad
     assert np.allclose(agent.policy.comm_log_std.detach().numpy(), -3.0)
+    assert agent.positive_signalling_coef == agent.positive_listening_coef == 0.0

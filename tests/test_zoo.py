@@ -400,7 +400,8 @@ def test_demo_trains_and_evaluates_both_teams_with_its_slack(tmp_path: Path):
 def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_configuration_reachable():
     shipped = team_arguments(load_hyperparams("fdmarl", "traffic_junction_v1-easy"), "fdmarl").team_kwargs
     assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
-    assert shipped["agent_kwargs"]["positive_signalling_coef"] == shipped["agent_kwargs"]["positive_listening_coef"] == 0.1
+    assert shipped["policy_kwargs"]["comm_log_std_init"] == -3.0
+    assert shipped["agent_kwargs"]["comm_coef"] == 0.0 and shipped["agent_kwargs"]["message_autoencoder_coef"] == 1.0
     assert shipped["policy_kwargs"]["net_arch"] == [64, 64]
     assert shipped["agent_kwargs"]["learning_rate"] == 7e-4
     baseline = team_arguments(load_hyperparams("ia2c", "traffic_junction_v1-easy"), "ia2c").team_kwargs
@@ -412,16 +413,22 @@ def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_co
     paper = team_arguments(
         load_hyperparams("fdmarl", "traffic_junction_v1-easy", overrides=parse_args(argv).hyperparams), "fdmarl"
     )
-    assert paper.team_kwargs["policy_kwargs"] == {"net_arch": [64, 64], "learn_comm_std": True, "message_sees_inbox": True}
+    assert paper.team_kwargs["policy_kwargs"] == {
+        "net_arch": [64, 64],
+        "learn_comm_std": True,
+        "comm_log_std_init": 0.0,
+        "message_sees_inbox": True,
+    }
     assert paper.team_kwargs["agent_kwargs"]["learning_rate"] == 7e-4
-    assert paper.team_kwargs["agent_kwargs"]["positive_signalling_coef"] == 0.0
-    assert paper.team_kwargs["agent_kwargs"]["positive_listening_coef"] == 0.0
+    assert paper.team_kwargs["agent_kwargs"]["comm_coef"] == 1.0
+    assert paper.team_kwargs["agent_kwargs"]["message_autoencoder_coef"] == 0.0
     assert paper.team_kwargs["influence_coef"] == 0.1
     env_fn = make_env_fn("traffic_junction_v1-easy", paper.env_kwargs)
     team = FDMARL(env_fn=env_fn, seed=0, **{**paper.team_kwargs, "n_envs": 1})
     for agent in team.agents.values():
-        assert agent.policy.learn_comm_std and agent.policy.message_sees_inbox
-        assert agent.positive_signalling_coef == agent.positive_listening_coef == 0.0
+        assert agent.policy.learn_comm_std and agent.policy.message_sees_inbox and agent.policy.message_decoder is None
+        assert agent.policy.comm_log_std_init == 0.0 and agent.comm_coef == 1.0
+        assert agent.positive_signalling_coef == agent.positive_listening_coef == agent.message_autoencoder_coef == 0.0
 
 
 def test_fdmarl_noinf_entries_are_fdmarl_without_the_influence_reward():
