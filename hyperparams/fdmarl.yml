@@ -186,8 +186,8 @@ traffic_junction-hard:
 # influence_coef 1.0 (grid_meet's value) gave 57.0 % at 5M with the channel unused, so 0.1 stays.
 # This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded): the no-relay message head trained
 #   by the message autoencoder alone (comm_coef 0, message_autoencoder_coef 1) with the message std fixed at exp(-3):
-#   93.5 / 95.0 / 95.0 / 92.5 % on seeds 0-3 (content 33.5 / 45.5 / 42.0 / 44.0), independent A2C (lin_7e-4) 66.5 /
-#   57.0 / 65.5 / 68.0; the README has every seed.
+#   93.5 / 95.0 / 95.0 / 92.5 / 91.5 % on seeds 0-4 (content 33.5 / 45.5 / 42.0 / 44.0 / 33.5), independent A2C
+#   (lin_7e-4) 66.5 / 57.0 / 65.5 / 68.0 / 78.0; the README has every seed.
 #   With signalling 0.1 and listening 0.1 as well: 79.0 / 75.0 / 77.5 / 81.0 / 77.0 / 57.0 / 70.5 / 73.0 (seeds 0-7).
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):
 # python -m zoo.train ... -params learning_rate:7e-4 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
