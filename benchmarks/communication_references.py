@@ -135,6 +135,9 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "traffic_junction_v1-easy": {
         name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
     },
-    "traffic_junction_v1-easy-partners": {},  # a privileged learner's task: the references are those of the task above
+    # privileged learners' tasks: the references are those of the tasks they extend
+    "traffic_junction_v1-easy-partners": {},
+    "grid_meet_v1-8x8-partners": {},
+    "grid_meet_v1-16x16-partners": {},
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
 }

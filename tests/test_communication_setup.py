@@ -49,8 +49,19 @@ def test_partner_observations_append_every_other_car_in_slot_order(setup):
 
 
 def test_privileged_tasks_are_not_in_the_default_run(setup):
-    assert "traffic_junction_v1-easy-partners" not in setup.DEFAULT_TASKS
-    assert "traffic_junction_v1-easy" in setup.DEFAULT_TASKS
+    for name in ("traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16"):
+        assert f"{name}-partners" in setup.TASKS and f"{name}-partners" not in setup.DEFAULT_TASKS
+        assert name in setup.DEFAULT_TASKS
+
+
+def test_grid_meet_partner_observations_hold_the_partners_cell(setup):
+    told_fn, _ = setup.env_fns(setup.TASKS["grid_meet_v1-16x16-partners"])
+    env = told_fn()
+    observations, _ = env.reset(seed=5)
+    alpha, beta = env.possible_agents
+    own = env.unwrapped._observation(1)
+    assert np.array_equal(observations[alpha][own.size :], own)
+    assert np.allclose(observations[alpha][-2:] * 15, env.unwrapped.positions[1])
 
 
 def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_gradient(setup):
