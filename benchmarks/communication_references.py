@@ -139,5 +139,6 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "traffic_junction_v1-easy-partners": {},
     "grid_meet_v1-8x8-partners": {},
     "grid_meet_v1-16x16-partners": {},
+    "simple_reference_v3-partners": {},
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
 }

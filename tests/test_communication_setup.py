@@ -49,7 +49,7 @@ def test_partner_observations_append_every_other_car_in_slot_order(setup):
 
 
 def test_privileged_tasks_are_not_in_the_default_run(setup):
-    for name in ("traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16"):
+    for name in ("traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "simple_reference_v3"):
         assert f"{name}-partners" in setup.TASKS and f"{name}-partners" not in setup.DEFAULT_TASKS
         assert name in setup.DEFAULT_TASKS
 
