@@ -86,7 +86,12 @@ grid_meet_v1-8x8:
 # 0: 42.0 (seed 0), 0.1: 53.0 / 53.0 / 39.0, 1.0: 57.5 / 57.5 / 57.0, 3.0: 61.5 / 52.5, 10: 25.5 (seed 0).
 # A fixed message noise (learn_comm_std: false, std 1 = exp(comm_log_std_init 0)) at influence 1.0: 68.0 / 59.5 / 63.0
 # (content 60.0 / 48.0 / 57.0 points) against 57.5 / 57.5 / 57.0 with the std trained (it grew to 1.8-2.4 for one agent).
-# The paper configuration stays reachable: python -m zoo.train ... -params influence_coef:0.1 "policy_kwargs:{learn_comm_std: true}"
+# This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded -params comm_dim:16): the
+#   grounded channel of traffic_junction_v1-easy with 16 message dims: 88.0 / 81.5 / 82.5 % on seeds 0-2 (content
+#   83.0 / 72.5 / 76.0 points), independent A2C 31.5 / 32.5 / 37.5; with 8 dims 58.5 % (seed 0): the code has to
+#   hold the whole observation (11 values). The README has every seed.
+# The paper configuration stays reachable:
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 grid_meet_v1-16x16:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -95,11 +100,15 @@ grid_meet_v1-16x16:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 1.0
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
     learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 

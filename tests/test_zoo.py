@@ -397,22 +397,34 @@ def test_demo_trains_and_evaluates_both_teams_with_its_slack(tmp_path: Path):
         assert config["env_kwargs"] == {"distance_reward": "potential", "slack": 3}
 
 
-def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_configuration_reachable():
-    shipped = team_arguments(load_hyperparams("fdmarl", "traffic_junction_v1-easy"), "fdmarl").team_kwargs
+def _documented_paper_command(env_id: str) -> str:
+    """The ``python -m zoo.train ...`` line in the comment block right above ``env_id``'s fdmarl entry."""
+    lines = (REPO_ROOT / "hyperparams" / "fdmarl.yml").read_text().splitlines()
+    comment_block = []
+    for line in reversed(lines[: lines.index(f"{env_id}:")]):
+        if not line.startswith("#"):
+            break
+        comment_block.append(line)
+    (documented,) = [line for line in comment_block if "python -m zoo.train ... " in line]
+    return documented.lstrip("# ").split("python -m zoo.train ... ")[1]
+
+
+@pytest.mark.parametrize(
+    "env_id, comm_dim, paper_comm_dim",
+    [("traffic_junction_v1-easy", 8, 8), ("grid_meet_v1-16x16", 16, 8)],
+)
+def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(
+    env_id: str, comm_dim: int, paper_comm_dim: int
+):
+    shipped = team_arguments(load_hyperparams("fdmarl", env_id), "fdmarl").team_kwargs
     assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
     assert shipped["policy_kwargs"]["comm_log_std_init"] == -3.0
     assert shipped["agent_kwargs"]["comm_coef"] == 0.0 and shipped["agent_kwargs"]["message_autoencoder_coef"] == 1.0
     assert shipped["policy_kwargs"]["net_arch"] == [64, 64]
     assert shipped["agent_kwargs"]["learning_rate"] == 7e-4
-    baseline = team_arguments(load_hyperparams("ia2c", "traffic_junction_v1-easy"), "ia2c").team_kwargs
-    assert baseline["agent_kwargs"]["learning_rate"](0.5) == pytest.approx(3.5e-4)  # lin_7e-4, its best measured
-    yaml_text = (REPO_ROOT / "hyperparams" / "fdmarl.yml").read_text()
-    (documented,) = [line for line in yaml_text.splitlines() if "message_sees_inbox: true" in line]
-    command = documented.lstrip("# ").split("python -m zoo.train ... ")[1]
-    argv = ["--algo", "fdmarl", "--env", "traffic_junction_v1-easy", *shlex.split(command)]
-    paper = team_arguments(
-        load_hyperparams("fdmarl", "traffic_junction_v1-easy", overrides=parse_args(argv).hyperparams), "fdmarl"
-    )
+    assert shipped["comm_dim"] == comm_dim
+    argv = ["--algo", "fdmarl", "--env", env_id, *shlex.split(_documented_paper_command(env_id))]
+    paper = team_arguments(load_hyperparams("fdmarl", env_id, overrides=parse_args(argv).hyperparams), "fdmarl")
     assert paper.team_kwargs["policy_kwargs"] == {
         "net_arch": [64, 64],
         "learn_comm_std": True,
@@ -422,13 +434,19 @@ def test_traffic_junction_v1_easy_ships_its_measured_aids_and_keeps_the_paper_co
     assert paper.team_kwargs["agent_kwargs"]["learning_rate"] == 7e-4
     assert paper.team_kwargs["agent_kwargs"]["comm_coef"] == 1.0
     assert paper.team_kwargs["agent_kwargs"]["message_autoencoder_coef"] == 0.0
+    assert paper.team_kwargs["comm_dim"] == paper_comm_dim
     assert paper.team_kwargs["influence_coef"] == 0.1
-    env_fn = make_env_fn("traffic_junction_v1-easy", paper.env_kwargs)
+    env_fn = make_env_fn(env_id, paper.env_kwargs)
     team = FDMARL(env_fn=env_fn, seed=0, **{**paper.team_kwargs, "n_envs": 1})
     for agent in team.agents.values():
         assert agent.policy.learn_comm_std and agent.policy.message_sees_inbox and agent.policy.message_decoder is None
-        assert agent.policy.comm_log_std_init == 0.0 and agent.comm_coef == 1.0
+        assert agent.policy.comm_log_std_init == 0.0 and agent.comm_coef == 1.0 and agent.comm_dim == paper_comm_dim
         assert agent.positive_signalling_coef == agent.positive_listening_coef == agent.message_autoencoder_coef == 0.0
+
+
+def test_traffic_junction_v1_easy_baseline_ships_its_best_measured_learning_rate():
+    baseline = team_arguments(load_hyperparams("ia2c", "traffic_junction_v1-easy"), "ia2c").team_kwargs
+    assert baseline["agent_kwargs"]["learning_rate"](0.5) == pytest.approx(3.5e-4)  # lin_7e-4, its best measured
 
 
 def test_fdmarl_noinf_entries_are_fdmarl_without_the_influence_reward():
