@@ -66,7 +66,11 @@ grid_meet-32x32:
 # grid_meet_v1: episodes end at the shortest meeting time + slack (default 2), potential-based distance shaping;
 # same starting values as grid_meet (UNTUNED).
 # influence_coef measured here (benchmarks/communication.py, 1M env steps, success %, seeds 0 / 1 / 2):
-# 0.1: 78.0 / 89.0 / 86.0, 1.0: 86.0 / 91.0 / 92.5. Paper's 0.1: -params influence_coef:0.1
+# 0.1: 78.0 / 89.0 / 86.0, 1.0: 86.0 / 91.0 / 92.5.
+# This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded -params comm_dim:16, as
+#   grid_meet_v1-16x16; 1M env steps): 92.5 / 93.0 / 95.5 % (content 55.5 / 57.0 / 58.5 points), independent A2C 72.0 / 82.0 / 78.5.
+# The paper configuration stays reachable:
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 grid_meet_v1-8x8:
   n_timesteps: !!float 2e5
   policy: MlpCommPolicy
@@ -75,10 +79,15 @@ grid_meet_v1-8x8:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 1.0
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 

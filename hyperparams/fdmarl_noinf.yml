@@ -70,9 +70,14 @@ grid_meet_v1-8x8:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
+  comm_dim: 16
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 
