@@ -7,6 +7,10 @@ Communication benchmark (issue 8): does a learned channel carry information, and
         --timesteps 300000 --workers 2
     python benchmarks/communication.py --timesteps grid_meet_v1-8x8=500000 simple_reference_v3=1000000
     python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_paper -params comm_log_std_init:-1.0
+    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_grounded --timesteps 1000000 \
+        -params comm_dim:16                                              # the README's headline row
+    python benchmarks/communication.py --tasks grid_meet_v1-16x16-partners --methods ia2c --timesteps 1000000
+        # a privileged perfect-channel reference (partners' observations in every input)
 
 Every (task, method, seed) trains one team for the task's budget (``TASKS``; ``--timesteps`` overrides it, for
 all tasks with a number or per task with ``TASK=N``), then plays separate evaluation episodes (episode ``i`` of
@@ -39,7 +43,8 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 - ``fdmarl_grounded``: the no-relay message head with the message autoencoder (1.0), the message std fixed at
   ``exp(-3)`` (0.05: messages almost noise-free) and ``comm_coef=0`` (no message policy gradient: what a message
   says is learned from the sender's own observation alone, and the influence reward trains no message), no
-  signalling or listening; the ``traffic_junction_v1-easy`` zoo entry;
+  signalling or listening; the ``traffic_junction_v1-easy`` zoo entry, and with ``-params comm_dim:16`` the
+  ``grid_meet_v1-8x8`` and ``grid_meet_v1-16x16`` ones;
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``
@@ -59,7 +64,10 @@ Tasks (``TASKS``):
   an unknown, uniformly drawn goal is smallest), ``oracle`` (each agent is given its own goal, read from its
   partner's observation, and drives to it from the first step), ``env_channel`` (no privileged data: each agent
   says its partner's goal with mpe2's own discrete ``say`` action and drives to the goal it hears, to the median
-  before; what the env's built-in channel allows, which ``ia2c`` can also use), ``random``.
+  before; what the env's built-in channel allows, which ``ia2c`` can also use), ``random``;
+- ``<task>-partners`` for the four tasks above: privileged (centralized) references, not in the default run: every
+  agent's input also holds every partner's current observation (``PartnerObservations``), what a learner could do
+  with a perfect channel; the task's targets are not checked on them.
 
 The JSON (``--out``, default ``benchmarks/results/communication.json``) is rewritten after every finished run,
 so a killed benchmark keeps what finished; it holds the settings, git commit (and modified tracked files), date,

@@ -52,8 +52,9 @@ METHODS: dict[str, dict[str, Any]] = {
         "positive_listening_coef": 0.1,
         "message_sees_inbox": False,
     },
-    # the traffic_junction_v1-easy zoo entry: messages grounded in the sender's own view, sent almost noise-free; the
-    # message autoencoder alone trains the message head (comm_coef 0: the influence reward reaches no message)
+    # the traffic_junction_v1-easy zoo entry (and the grid_meet_v1 ones with -params comm_dim:16): messages grounded in
+    # the sender's own view, sent almost noise-free; the message autoencoder alone trains the message head (comm_coef 0:
+    # the influence reward reaches no message)
     "fdmarl_grounded": {
         **PAPER,
         "learn_comm_std": False,
