@@ -96,8 +96,9 @@ grid_meet_v1-8x8:
 # A fixed message noise (learn_comm_std: false, std 1 = exp(comm_log_std_init 0)) at influence 1.0: 68.0 / 59.5 / 63.0
 # (content 60.0 / 48.0 / 57.0 points) against 57.5 / 57.5 / 57.0 with the std trained (it grew to 1.8-2.4 for one agent).
 # This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded -params comm_dim:16): the
-#   grounded channel of traffic_junction_v1-easy with 16 message dims: 88.0 / 81.5 / 82.5 % on seeds 0-2 (content
-#   83.0 / 72.5 / 76.0 points), independent A2C 31.5 / 32.5 / 37.5; with 8 dims 58.5 % (seed 0): the code has to
+#   grounded channel of traffic_junction_v1-easy with 16 message dims, 1M env steps: 88.0 / 81.5 / 82.5 / 84.5 / 80.0 %
+#   on seeds 0-4 (content 83.0 / 72.5 / 76.0 / 78.5 / 74.0 points), independent A2C 31.5 / 32.5 / 37.5 (seeds 0-2);
+#   with 8 dims 58.5 % (seed 0): the code has to
 #   hold the whole observation (11 values). The README has every seed.
 # The paper configuration stays reachable:
 # python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
