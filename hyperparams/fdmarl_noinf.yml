@@ -173,7 +173,7 @@ traffic_junction_v1-easy:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
+  comm_dim: 16
   # fdmarl's grounded channel: with comm_coef 0 the influence reward trains no message, so this is fdmarl's training
   comm_coef: 0.0
   message_autoencoder_coef: 1.0

@@ -411,7 +411,7 @@ def _documented_paper_command(env_id: str) -> str:
 
 @pytest.mark.parametrize(
     "env_id, comm_dim, paper_comm_dim",
-    [("traffic_junction_v1-easy", 8, 8), ("grid_meet_v1-8x8", 16, 8), ("grid_meet_v1-16x16", 16, 8)],
+    [("traffic_junction_v1-easy", 16, 8), ("grid_meet_v1-8x8", 16, 8), ("grid_meet_v1-16x16", 16, 8)],
 )
 def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(
     env_id: str, comm_dim: int, paper_comm_dim: int
