@@ -43,8 +43,8 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 - ``fdmarl_grounded``: the no-relay message head with the message autoencoder (1.0), the message std fixed at
   ``exp(-3)`` (0.05: messages almost noise-free) and ``comm_coef=0`` (no message policy gradient: what a message
   says is learned from the sender's own observation alone, and the influence reward trains no message), no
-  signalling or listening; the ``traffic_junction_v1-easy`` zoo entry, and with ``-params comm_dim:16`` the
-  ``grid_meet_v1-8x8`` and ``grid_meet_v1-16x16`` ones;
+  signalling or listening; with ``-params comm_dim:16`` the ``traffic_junction_v1-easy``, ``grid_meet_v1-8x8`` and
+  ``grid_meet_v1-16x16`` zoo entries;
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``

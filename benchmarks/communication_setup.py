@@ -52,8 +52,8 @@ METHODS: dict[str, dict[str, Any]] = {
         "positive_listening_coef": 0.1,
         "message_sees_inbox": False,
     },
-    # the traffic_junction_v1-easy zoo entry (and the grid_meet_v1 ones with -params comm_dim:16): messages grounded in
-    # the sender's own view, sent almost noise-free; the message autoencoder alone trains the message head (comm_coef 0:
+    # with -params comm_dim:16 the traffic_junction_v1-easy and grid_meet_v1 zoo entries: messages grounded in the
+    # sender's own view, sent almost noise-free; the message autoencoder alone trains the message head (comm_coef 0:
     # the influence reward reaches no message)
     "fdmarl_grounded": {
         **PAPER,
