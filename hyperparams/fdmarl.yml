@@ -208,8 +208,8 @@ traffic_junction-hard:
 #   93.5 / 95.0 / 95.0 / 92.5 / 91.5 % on seeds 0-4 (content 33.5 / 45.5 / 42.0 / 44.0 / 33.5), independent A2C
 #   (lin_7e-4) 66.5 / 57.0 / 65.5 / 68.0 / 78.0; the README has every seed.
 #   With signalling 0.1 and listening 0.1 as well: 79.0 / 75.0 / 77.5 / 81.0 / 77.0 / 57.0 / 70.5 / 73.0 (seeds 0-7).
-#   With 16 message dims (this entry since 2026-12-18, as the grid_meet_v1 entries): 99.0 / 98.0 / 93.5 % on seeds 0-2
-#   (content 48.5 / 47.5 / 40.5) against 93.5 / 95.0 / 95.0 with 8; seeds 3-5 with 8 dims: 92.5 / 91.5 / 91.5.
+#   With 16 message dims (this entry since 2026-12-18, as the grid_meet_v1 entries): 99.0 / 98.0 / 93.5 / 94.0 % on
+#   seeds 0-3 (content 48.5 / 47.5 / 40.5 / 44.5) against 93.5 / 95.0 / 95.0 / 92.5 with 8.
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):
 # python -m zoo.train ... -params comm_dim:8 learning_rate:7e-4 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 traffic_junction_v1-easy:
