@@ -58,10 +58,10 @@ def test_grid_meet_partner_observations_hold_the_partners_cell(setup):
     told_fn, _ = setup.env_fns(setup.TASKS["grid_meet_v1-16x16-partners"])
     env = told_fn()
     observations, _ = env.reset(seed=5)
-    alpha, beta = env.possible_agents
+    alpha = env.possible_agents[0]
     own = env.unwrapped._observation(1)
     assert np.array_equal(observations[alpha][own.size :], own)
-    assert np.allclose(observations[alpha][-2:] * 15, env.unwrapped.positions[1])
+    assert np.allclose(observations[alpha][-2:] * (env.unwrapped.size - 1), env.unwrapped.positions[1])
 
 
 def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_gradient(setup):

@@ -409,13 +409,9 @@ def _documented_paper_command(env_id: str) -> str:
     return documented.lstrip("# ").split("python -m zoo.train ... ")[1]
 
 
-@pytest.mark.parametrize(
-    "env_id, comm_dim, paper_comm_dim",
-    [("traffic_junction_v1-easy", 16, 8), ("grid_meet_v1-8x8", 16, 8), ("grid_meet_v1-16x16", 16, 8)],
-)
-def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(
-    env_id: str, comm_dim: int, paper_comm_dim: int
-):
+@pytest.mark.parametrize("env_id", ["traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16"])
+def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(env_id: str):
+    comm_dim, paper_comm_dim = 16, 8
     shipped = team_arguments(load_hyperparams("fdmarl", env_id), "fdmarl").team_kwargs
     assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
     assert shipped["policy_kwargs"]["comm_log_std_init"] == -3.0
