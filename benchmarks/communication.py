@@ -76,6 +76,10 @@ the script prints one table per task and an estimate of the default full run's w
 ``--save-dir DIR`` keeps every trained team (``FDMARL.save``, as ``DIR/<task>_<method>_seed<seed>/``) for later
 analysis, e.g. by ``benchmarks/grid_meet_diagnosis.py``.
 ``--workers N`` trains in N processes (one torch thread each).
+``--curve-every N`` adds a learning curve to each training run (``benchmarks/learning_curve.py``): the task's
+metric (success, or team return on simple_reference) every N env steps, deterministic and sampled, on the first
+``--curve-episodes`` episodes of the final evaluation (live messages only; the channel and content values are
+measured at the end).
 """
 
 from __future__ import annotations
@@ -94,6 +98,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.evaluation import channel_values
@@ -119,6 +124,7 @@ from communication_setup import (  # noqa: E402
     eval_seed,
     method_problem,
 )
+from learning_curve import curve_callbacks, curve_record  # noqa: E402
 
 from zoo.utils import StoreDict  # noqa: E402  (communication_setup puts the repository root on the path)
 
@@ -157,11 +163,12 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     task = job_task(job)
     train_env, eval_env = env_fns(task)
     team = build_team(task, job["method"], job["seed"], train_env, overrides=job.get("overrides"))
-    callback = None
+    callbacks: list[BaseCallback] = []
     if task.curriculum_fraction is not None:
-        callback = ArrivalCurriculumCallback(curriculum_fraction=task.curriculum_fraction)
+        callbacks.append(ArrivalCurriculumCallback(curriculum_fraction=task.curriculum_fraction))
+    curve = curve_callbacks(eval_env, job.get("curve_every", 0), job.get("curve_episodes", 0), eval_seed(job["seed"]))
     start, start_cpu = time.perf_counter(), time.process_time()
-    team.learn(job["timesteps"], callback=callback)
+    team.learn(job["timesteps"], callback=CallbackList([*callbacks, *curve.values()]))
     train_wall, train_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     run: dict[str, Any] = {
         **job,
@@ -171,6 +178,8 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
         "train_cpu_s": round(train_cpu, 2),
         "env_steps_per_s": team.num_timesteps / train_wall,
     }
+    if curve:
+        run["curve"] = curve_record(curve, "return" if task.metric == "episode_return" else task.metric)
     if job.get("save_dir") is not None:
         run["saved_team"] = str(Path(job["save_dir"]) / f"{job['task']}_{job['method']}_seed{job['seed']}")
         team.save(run["saved_team"])
@@ -269,6 +278,15 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help=f"JSON file (default {DEFAULT_OUTPUT.name})")
     parser.add_argument("--quick", action="store_true", help=f"smoke test: {QUICK} unless given")
     parser.add_argument(
+        "--curve-every", type=int, default=0, metavar="N", help="also evaluate every N env steps of training (0: off)"
+    )
+    parser.add_argument(
+        "--curve-episodes",
+        type=int,
+        default=100,
+        help="episodes per learning-curve evaluation (the first ones of the final evaluation)",
+    )
+    parser.add_argument(
         "--save-dir", type=Path, default=None, help="save each trained team there, as <task>_<method>_seed<seed>/"
     )
     parser.add_argument(
@@ -292,6 +310,8 @@ def main() -> None:
     eval_episodes = args.eval_episodes or (QUICK["eval_episodes"] if args.quick else 200)
     if eval_episodes < 2:
         raise SystemExit("--eval-episodes must be >= 2 (the shuffle draws messages from other episodes)")
+    if args.curve_every > 0 and args.curve_episodes < 1:
+        raise SystemExit(f"--curve-episodes must be >= 1 with --curve-every, got {args.curve_episodes}")
     out = args.out or (QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
     budgets = parse_timesteps(args.timesteps, args.tasks, args.quick)
     methods, skipped = resolve_methods(args.methods)
@@ -312,6 +332,8 @@ def main() -> None:
                     timesteps=budgets[task_id],
                     overrides=args.hyperparams,
                     save_dir=None if args.save_dir is None else str(args.save_dir),
+                    curve_every=args.curve_every,
+                    curve_episodes=args.curve_episodes,
                 )
                 for name in methods
             ]

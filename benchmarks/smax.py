@@ -81,11 +81,11 @@ def train_and_evaluate(
     (``zoo.callbacks.TeamEvalCallback``, ``curve_episodes`` episodes, deterministic and sampled).
     """
     import torch as th
+    from learning_curve import curve_callbacks, curve_record
     from stable_baselines3.common.callbacks import CallbackList
 
     from sb3_fdmarl import FDMARL, channel_values
     from sb3_fdmarl.envs import make
-    from zoo.callbacks import TeamEvalCallback
     from zoo.hyperparams import load_hyperparams, team_arguments
 
     th.set_num_threads(1)
@@ -98,12 +98,7 @@ def train_and_evaluate(
 
     start, cpu_start = time.perf_counter(), time.process_time()
     team = FDMARL(env_fn=env_fn, seed=seed, **arguments.team_kwargs)
-    curve = {
-        mode: TeamEvalCallback(
-            env_fn, curve_episodes, curve_every, deterministic=mode == "deterministic", eval_seed=CURVE_SEED, verbose=0
-        )
-        for mode in (("deterministic", "sampled") if curve_every > 0 else ())
-    }
+    curve = curve_callbacks(env_fn, curve_every, curve_episodes, eval_seed=CURVE_SEED)
     team.learn(timesteps, callback=CallbackList(list(curve.values())) if curve else None)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     values = channel_values(
@@ -123,14 +118,7 @@ def train_and_evaluate(
         "hyperparams": {key: str(value) for key, value in hyperparams.items()},
     }
     if curve:
-        run["curve"] = {
-            "episodes": curve_episodes,
-            "env_steps": [int(step) for step in curve["deterministic"].evaluations["timesteps"]],
-            **{
-                f"win_rate_{mode}": [float(np.mean(wins)) for wins in callback.evaluations["successes"]]
-                for mode, callback in curve.items()
-            },
-        }
+        run["curve"] = curve_record(curve, "success", name="win_rate")
     return run
 
 

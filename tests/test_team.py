@@ -200,6 +200,10 @@ def test_load_rejects_mismatched_envs(tmp_path):
         (dict(comm_dim=-1), "comm_dim must be an integer >= 0"),
         (dict(comm_dim=2.5), "comm_dim must be an integer >= 0"),
         (dict(n_envs=0), "n_envs must be >= 1"),
+        (
+            dict(agent_kwargs=dict(n_steps=4, seed=3, comm_dim=4)),
+            r"agent_kwargs \['comm_dim', 'seed'\] are FDMARL's own arguments.*FDMARL\(policy, env_fn, comm_dim=...\)",
+        ),
     ],
 )
 def test_bad_arguments_are_rejected_early(kwargs, message):

@@ -27,6 +27,11 @@ from sb3_fdmarl.team.inference import TeamPredictor
 from sb3_fdmarl.team.rollout import TeamRollout
 from sb3_fdmarl.team.spaces import EnvFn, agent_input_space, channels_last_image, resolve_policy_class
 
+# CommA2C arguments the team sets for every agent (_make_agent): not allowed in ``agent_kwargs``
+TEAM_OWNED_AGENT_KWARGS = (
+    "policy", "env", "comm_dim", "influence_coef", "seed", "verbose", "tensorboard_log", "device", "policy_kwargs",
+)  # fmt: skip
+
 
 class FDMARL(TeamRollout):
     """
@@ -87,6 +92,12 @@ class FDMARL(TeamRollout):
         self.device = device
         self.policy_kwargs = dict(policy_kwargs or {})
         self.agent_kwargs = dict(agent_kwargs or {})
+        owned = sorted(set(self.agent_kwargs) & set(TEAM_OWNED_AGENT_KWARGS))
+        if owned:
+            raise ValueError(
+                f"agent_kwargs {owned} are FDMARL's own arguments (every agent gets the team's value): pass them to "
+                f"FDMARL(...) itself, e.g. FDMARL(policy, env_fn, {owned[0]}=...)"
+            )
         self.engine_name = engine
         self.window = int(self.policy_kwargs.get("window", self.policy_class.default_window))
         self.envs = [env_fn() for _ in range(n_envs)]
