@@ -5,6 +5,13 @@
 # grid_meet-8x8 follows the lead engineer's starting values; larger grids scale the budget only.
 # grid_meet uses distance_reward: true, the protocol of the paper's Table V numbers (both agents rewarded).
 
+# `default` (since 2026-12-18): the grounded channel of the traffic_junction_v1-easy and grid_meet_v1 entries, the
+#   best measured combination on the three benchmark tasks where a channel pays (README, "Headline"; on
+#   simple_reference_v3 no channel carried content, and its entry keeps the paper configuration). Each message is its sender's
+#   own code of its observation (message autoencoder, std fixed at exp(-3), no message policy gradient), 16 dims: an
+#   env whose observation needs more should raise comm_dim.
+# The paper configuration stays reachable (tests/test_zoo.py runs this line):
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 default:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -13,10 +20,15 @@ default:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 0.1
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
 
 grid_meet-8x8:
   n_timesteps: !!float 2e5

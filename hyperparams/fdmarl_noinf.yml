@@ -6,6 +6,7 @@
 # grid_meet-8x8 uses fdmarl's starting values; larger grids scale the budget only.
 # grid_meet uses distance_reward: true, the protocol of the paper's Table V numbers (both agents rewarded).
 
+# `default`: fdmarl.yml's `default` (the grounded channel) without the influence reward.
 default:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -14,9 +15,14 @@ default:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
+  comm_dim: 16
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
 
 grid_meet-8x8:
   n_timesteps: !!float 2e5

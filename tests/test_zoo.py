@@ -409,18 +409,21 @@ def _documented_paper_command(env_id: str) -> str:
     return documented.lstrip("# ").split("python -m zoo.train ... ")[1]
 
 
-@pytest.mark.parametrize("env_id", ["traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16"])
-def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(env_id: str):
+@pytest.mark.parametrize("entry", ["traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "default"])
+def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(entry: str):
     comm_dim, paper_comm_dim = 16, 8
-    shipped = team_arguments(load_hyperparams("fdmarl", env_id), "fdmarl").team_kwargs
+    # `default` is the entry of every id without its own (a user's env); a registered env builds its team here
+    env_id = "grid_meet_v1-8x8" if entry == "default" else entry
+    lookup_id = "a_user_env_v0" if entry == "default" else entry
+    shipped = team_arguments(load_hyperparams("fdmarl", lookup_id), "fdmarl").team_kwargs
     assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
     assert shipped["policy_kwargs"]["comm_log_std_init"] == -3.0
     assert shipped["agent_kwargs"]["comm_coef"] == 0.0 and shipped["agent_kwargs"]["message_autoencoder_coef"] == 1.0
     assert shipped["policy_kwargs"]["net_arch"] == [64, 64]
     assert shipped["agent_kwargs"]["learning_rate"] == 7e-4
     assert shipped["comm_dim"] == comm_dim
-    argv = ["--algo", "fdmarl", "--env", env_id, *shlex.split(_documented_paper_command(env_id))]
-    paper = team_arguments(load_hyperparams("fdmarl", env_id, overrides=parse_args(argv).hyperparams), "fdmarl")
+    argv = ["--algo", "fdmarl", "--env", lookup_id, *shlex.split(_documented_paper_command(entry))]
+    paper = team_arguments(load_hyperparams("fdmarl", lookup_id, overrides=parse_args(argv).hyperparams), "fdmarl")
     assert paper.team_kwargs["policy_kwargs"] == {
         "net_arch": [64, 64],
         "learn_comm_std": True,
