@@ -82,7 +82,7 @@ grid_meet-32x32:
 # This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded -params comm_dim:16, as
 #   grid_meet_v1-16x16; 1M env steps): 92.5 / 93.0 / 95.5 % (content 55.5 / 57.0 / 58.5 points), independent A2C 72.0 / 82.0 / 78.5.
 #   At 500k: 90.5 / 92.5 / 91.5 % (independent A2C 69.5 / 78.0 / 79.0); learning curves (--curve-every 250000, seeds
-#   0 / 1): 87 / 91 % at 250k, this entry's 200k budget is the start of the plateau (87-98 % up to 3M).
+#   0 / 1): 87 / 91 % at 250k (just above this entry's 200k budget), 90 / 90 at 500k, 87-98 % from 750k to 3M.
 # The paper configuration stays reachable:
 # python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 grid_meet_v1-8x8:
