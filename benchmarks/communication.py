@@ -166,7 +166,7 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     callbacks: list[BaseCallback] = []
     if task.curriculum_fraction is not None:
         callbacks.append(ArrivalCurriculumCallback(curriculum_fraction=task.curriculum_fraction))
-    curve = curve_callbacks(eval_env, job.get("curve_every", 0), job.get("curve_episodes", 0), eval_seed(job["seed"]))
+    curve = curve_callbacks(eval_env, job["curve_every"], job["curve_episodes"], eval_seed(job["seed"]))
     start, start_cpu = time.perf_counter(), time.process_time()
     team.learn(job["timesteps"], callback=CallbackList([*callbacks, *curve.values()]))
     train_wall, train_cpu = time.perf_counter() - start, time.process_time() - start_cpu
