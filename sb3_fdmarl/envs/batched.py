@@ -23,6 +23,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from sb3_fdmarl.envs.aec_parallel_step import parallel_step_function
+
 
 class BatchedReset(NamedTuple):
     observations: dict[str, np.ndarray]
@@ -117,7 +119,11 @@ def env_action(action_space: spaces.Space, action: np.ndarray) -> Any:
 
 
 class ParallelEnvCopies(BatchedParallelEnv):
-    """The reference :class:`BatchedParallelEnv`: a Python loop over ordinary PettingZoo ``ParallelEnv`` copies."""
+    """
+    The reference :class:`BatchedParallelEnv`: a Python loop over ordinary PettingZoo ``ParallelEnv`` copies, each
+    stepped by :func:`~sb3_fdmarl.envs.aec_parallel_step.parallel_step_function` (``env.step``, or its leaner
+    equivalent for mpe2 envs).
+    """
 
     def __init__(self, copies: Sequence[ParallelEnv]):
         super().__init__(copies)
@@ -127,6 +133,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
         self._masks_detected = False
         # PettingZoo's API: action_space(agent) returns the same space on every call (its docs ask for a cached one).
         self._action_spaces = [{a: env.action_space(a) for a in self.possible_agents} for env in copies]
+        self._step_functions = [parallel_step_function(env) for env in copies]
 
     def _record_masks(self, index: int, infos: dict, present: np.ndarray) -> None:
         """Keep copy ``index``'s ``infos[agent]["action_mask"]`` (all ones where absent or not reported)."""
@@ -188,7 +195,7 @@ class ParallelEnvCopies(BatchedParallelEnv):
             self._check_agent_ids(acting, "env.agents")
             spaces_of_copy = self._action_spaces[index]
             env_actions = {a: env_action(spaces_of_copy[a], actions[a][index]) for a in acting}
-            env_obs, env_rewards, terminations, truncations, infos = env.step(env_actions)
+            env_obs, env_rewards, terminations, truncations, infos = self._step_functions[index](env_actions)
             self._check_agent_ids(env_obs, "step()")
             remaining = set(env.agents)
             for slot, agent_id in enumerate(self.possible_agents):
