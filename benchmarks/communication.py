@@ -65,7 +65,12 @@ Tasks (``TASKS``):
   partner's observation, and drives to it from the first step), ``env_channel`` (no privileged data: each agent
   says its partner's goal with mpe2's own discrete ``say`` action and drives to the goal it hears, to the median
   before; what the env's built-in channel allows, which ``ia2c`` can also use), ``random``;
-- ``<task>-partners`` for the four tasks above: privileged (centralized) references, not in the default run: every
+- ``simple_speaker_listener_v4`` (mpe2, discrete actions, 25 steps; not one of issue 8's tasks): only the speaker
+  sees the goal, only the listener moves, both are paid minus the listener's squared distance to it. References:
+  ``no_comm`` (the listener drives to the landmarks' centroid), ``env_channel`` (the speaker names the goal with
+  mpe2's ``say`` action, which ``ia2c`` can also learn; the listener drives to the landmark it hears), ``random``;
+- ``<task>-partners`` for the first four tasks above (speaker and listener observe different spaces, so none):
+  privileged (centralized) references, not in the default run: every
   agent's input also holds every partner's current observation (``PartnerObservations``), what a learner could do
   with a perfect channel; the task's targets are not checked on them.
 

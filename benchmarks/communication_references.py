@@ -124,6 +124,37 @@ class MpeEnvChannel(Scripted):
         return actions
 
 
+# simple_speaker_listener_v4: the speaker observes the goal landmark's colour (3; landmark k's colour plus 0.45, so
+# argmax is k) and says one of 3 words (Discrete(3)); the listener observes [self_vel (2), landmark_rel_pos (3 x 2),
+# the speaker's word (3, one-hot after the first step)] and moves (Discrete(5), as above). Both are paid minus the
+# listener's squared distance to the goal.
+def listener_target(listener_obs: np.ndarray) -> np.ndarray:
+    """The landmark the speaker's word names, or the landmarks' centroid (least expected squared distance) before."""
+    heard = listener_obs[8:11]
+    landmarks = mpe_landmarks(listener_obs)
+    return landmarks[int(np.argmax(heard))] if heard.any() else landmarks.mean(axis=0)
+
+
+class SpeakerListenerNoComm(Scripted):
+    """The speaker says word 0 whatever the goal; the listener drives to the landmarks' centroid."""
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        actions = {}
+        for agent, obs in observations.items():
+            actions[agent] = 0 if agent.startswith("speaker") else mpe_drive(obs, mpe_landmarks(obs).mean(axis=0))
+        return actions
+
+
+class SpeakerListenerEnvChannel(Scripted):
+    """The speaker names the goal with mpe2's ``say`` action; the listener drives to the landmark it hears."""
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        actions = {}
+        for agent, obs in observations.items():
+            actions[agent] = int(np.argmax(obs)) if agent.startswith("speaker") else mpe_drive(obs, listener_target(obs))
+        return actions
+
+
 class UniformRandom(Scripted):
     def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
         return {agent: int(rng.integers(env.action_space(agent).n)) for agent in env.agents}
@@ -141,4 +172,9 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-16x16-partners": {},
     "simple_reference_v3-partners": {},
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
+    "simple_speaker_listener_v4": {
+        "no_comm": SpeakerListenerNoComm,
+        "env_channel": SpeakerListenerEnvChannel,
+        "random": UniformRandom,
+    },
 }

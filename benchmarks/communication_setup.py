@@ -148,6 +148,14 @@ TASKS: dict[str, Task] = {
         metric="episode_return",
         target="FD-MARL return above ia2c's, content value (return) > 0",
     ),
+    # not one of issue 8's tasks: mpe2's classic task that needs a channel (only the speaker sees the goal)
+    "simple_speaker_listener_v4": Task(
+        "simple_speaker_listener_v4",
+        timesteps=1_000_000,  # the zoo entry's budget
+        agent_kwargs=MPE_AGENT_KWARGS,
+        metric="episode_return",
+        target="no target of issue 8; FD-MARL return above ia2c's, content value (return) > 0",
+    ),
 }
 
 

@@ -73,3 +73,14 @@ def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_grad
     assert not agent.policy.comm_log_std.requires_grad
     assert np.allclose(agent.policy.comm_log_std.detach().numpy(), -3.0)
     assert agent.positive_signalling_coef == agent.positive_listening_coef == 0.0
+
+
+def test_speaker_listener_references_order_by_what_the_listener_knows():
+    with benchmark_module("communication") as communication:
+        returns = {
+            name: communication.evaluate_reference(
+                dict(kind="reference", task="simple_speaker_listener_v4", method=name, seed=0, eval_episodes=20)
+            )["return"]
+            for name in ("env_channel", "no_comm", "random")
+        }
+    assert returns["env_channel"] > returns["no_comm"] + 5 > returns["random"] + 10
