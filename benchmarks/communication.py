@@ -58,6 +58,8 @@ Tasks (``TASKS``):
 - ``traffic_junction_v1-easy`` (vision 0), trained on the arrival curriculum 0.1 -> 0.2 over ``[0.125, 0.625]``
   of training (:class:`~sb3_fdmarl.curriculum.ArrivalCurriculumCallback`), evaluated at ``p_arrive=0.2``;
   references from ``benchmarks/traffic_junction.py``: ``always_gas``, ``random``;
+- ``traffic_junction_v1-medium`` (vision 0; not one of issue 8's tasks): 10 car slots, curriculum 0.02 -> 0.05 over
+  the same span, evaluated at ``p_arrive=0.05``; references ``informed``, ``always_gas``, ``random``;
 - ``simple_reference_v3`` (mpe2, discrete actions, 25 steps): each agent must reach the landmark its *partner*
   was told. No success flag: the channel and content values are in team return. References (written here):
   ``no_comm`` (each agent drives to the geometric median of the three landmarks, where its expected distance to

@@ -166,6 +166,9 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "traffic_junction_v1-easy": {
         name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
     },
+    "traffic_junction_v1-medium": {
+        name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
+    },
     # privileged learners' tasks: the references are those of the tasks they extend
     "traffic_junction_v1-easy-partners": {},
     "grid_meet_v1-8x8-partners": {},

@@ -73,12 +73,13 @@ def check_targets(task_id: str, rows: dict[str, dict[str, Any]]) -> dict[str, di
             criteria["content >= 30 pts"] = (content, 0.30)
             criteria["ia2c + 20 pts"] = (success, None if ia2c is None else ia2c + 0.20)
             criteria["centre + 20 pts"] = (success, None if centre is None else centre + 0.20)
-        elif task_id.startswith("traffic_junction"):
+        elif task_id == "traffic_junction_v1-easy":
             criteria["success >= 93 %"] = (success, 0.93)
             criteria["ia2c + 10 pts"] = (success, None if ia2c is None else ia2c + 0.10)
             criteria["content >= 15 pts"] = (content, 0.15)
-        else:
-            criteria["return > ia2c"] = (_mean(row, "return"), None if ia2c is None else ia2c + 1e-9)
+        else:  # simple_reference_v3's target, and the check of the tasks without one
+            metric = "success" if TASKS[task_id].metric == "success" else "return"
+            criteria[f"{metric} > ia2c"] = (_mean(row, metric), None if ia2c is None else ia2c + 1e-9)
             criteria["content > 0"] = (content, 1e-9)
         checks[method] = {
             name: {

@@ -91,6 +91,7 @@ GRID_AGENT_KWARGS = dict(n_steps=8, learning_rate=7e-4, gamma=0.99, ent_coef=0.0
 TJ_AGENT_KWARGS = dict(n_steps=10, learning_rate=7e-4, ent_coef=0.01, gamma=0.99, gae_lambda=1.0, vf_coef=0.5)  # as TJ bench
 MPE_AGENT_KWARGS = dict(n_steps=5, learning_rate=7e-4, gamma=0.95, ent_coef=0.01)  # hyperparams/fdmarl.yml
 TJ_EVAL_RATE = tj_benchmark.LAYOUTS["easy"].p_arrive[1]
+TJ_MEDIUM_EVAL_RATE = tj_benchmark.LAYOUTS["medium"].p_arrive[1]
 EVAL_SEED_OFFSET = 100_000
 QUICK = dict(timesteps=2_048, eval_episodes=4, seeds=[0, 1, 2])
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "communication.json"
@@ -140,6 +141,17 @@ TASKS: dict[str, Task] = {
         eval_env_kwargs=dict(p_arrive=(TJ_EVAL_RATE, TJ_EVAL_RATE)),
         curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
         target="FD-MARL success >= 93 % (paper 92.7), >= 10 points above ia2c, content value >= 15 points",
+    ),
+    # not one of issue 8's tasks: 10 car slots on two crossing two-way roads (14x14), curriculum 0.02 -> 0.05
+    "traffic_junction_v1-medium": Task(
+        "traffic_junction_v1-medium",
+        timesteps=2_000_000,
+        agent_kwargs=TJ_AGENT_KWARGS,
+        metric="success",
+        env_kwargs=dict(vision=0),
+        eval_env_kwargs=dict(p_arrive=(TJ_MEDIUM_EVAL_RATE, TJ_MEDIUM_EVAL_RATE)),
+        curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+        target="no target of issue 8; FD-MARL success above ia2c's, content value > 0",
     ),
     "simple_reference_v3": Task(
         "simple_reference_v3",
