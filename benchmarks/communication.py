@@ -99,11 +99,10 @@ import sys
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -112,8 +111,14 @@ from sb3_fdmarl.evaluation import channel_values
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import provenance  # noqa: E402  (benchmarks/ is not a package)
-from communication_references import REFERENCES  # noqa: E402
-from communication_report import check_targets, estimate_full_run, print_tables, summarize  # noqa: E402
+from communication_references import REFERENCES, evaluate_reference  # noqa: E402
+from communication_report import (  # noqa: E402
+    channel_summary,
+    check_targets,
+    estimate_full_run,
+    print_tables,
+    summarize,
+)
 from communication_setup import (  # noqa: E402
     DEFAULT_OUTPUT,
     DEFAULT_POLICY,
@@ -125,10 +130,10 @@ from communication_setup import (  # noqa: E402
     QUICK,
     QUICK_OUTPUT,
     TASKS,
-    Task,
     build_team,
     env_fns,
     eval_seed,
+    job_task,
     method_problem,
 )
 from learning_curve import curve_callbacks, curve_record  # noqa: E402
@@ -137,33 +142,6 @@ from zoo.utils import StoreDict  # noqa: E402  (communication_setup puts the rep
 
 
 # ---------------------------------------------------------------------------------------------------- runs
-def channel_summary(result: dict[str, Any]) -> dict[str, dict[str, float] | None]:
-    """Success and team return with live / zero / shuffled messages, and their channel and content values."""
-    out: dict[str, dict[str, float] | None] = {}
-    for name in ("success", "return"):
-        values = {}
-        for mode, evaluation in result["evaluations"].items():
-            if name == "return":
-                values[mode] = evaluation["episode_return"]["mean"]
-            elif "success" in evaluation["metrics"]:
-                values[mode] = evaluation["metrics"]["success"]["mean"]
-        if len(values) < 3:
-            out[name] = None
-            continue
-        out[name] = {
-            **values,
-            "channel_value": values["live"] - values["zero"],
-            "content_value": values["live"] - values["shuffle"],
-        }
-    return out
-
-
-def job_task(job: dict[str, Any]) -> Task:
-    """The job's task, with its ``--env-kwargs`` on top of the task's env kwargs (training and evaluation envs)."""
-    task = TASKS[job["task"]]
-    return replace(task, env_kwargs={**task.env_kwargs, **job.get("env_overrides", {})})
-
-
 def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     """Train one team for the job's budget, then evaluate it on the seed's evaluation episodes."""
     th.set_num_threads(1)
@@ -212,36 +190,6 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
         if channel[mode][metric] is not None:
             run["channel_value" + suffix] = channel[mode][metric]["channel_value"]
             run["content_value" + suffix] = channel[mode][metric]["content_value"]
-    return run
-
-
-def evaluate_reference(job: dict[str, Any]) -> dict[str, Any]:
-    """A scripted reference on the seed's evaluation episodes: success and team return."""
-    task = job_task(job)
-    env = env_fns(task)[1]()
-    policy = REFERENCES[job["task"]][job["method"]]()
-    rng = np.random.default_rng(eval_seed(job["seed"]))
-    start = time.perf_counter()
-    successes, returns = [], []
-    for episode in range(job["eval_episodes"]):
-        observations, _ = env.reset(seed=eval_seed(job["seed"]) + episode)
-        policy.reset(env)
-        previous, last_infos, team_return = None, {}, 0.0
-        while env.agents:
-            actions = policy.act(env, observations, previous, rng)
-            previous = observations
-            observations, rewards, _, _, infos = env.step(actions)
-            team_return += float(sum(rewards.values()))
-            last_infos.update({agent: info for agent, info in infos.items() if info})
-        reported = [info.get("success", info.get("is_success")) for info in last_infos.values()]
-        reported = [value for value in reported if value is not None]
-        if reported:
-            successes.append(float(reported[0]))
-        returns.append(team_return)
-    env.close()
-    run = {**job, "kind": "reference", "return": float(np.mean(returns)), "eval_wall_s": round(time.perf_counter() - start, 2)}
-    if successes:
-        run["success"] = float(np.mean(successes))
     return run
 
 

@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import functools
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pettingzoo import ParallelEnv
@@ -16,6 +18,7 @@ from pettingzoo import ParallelEnv
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import grid_meet_references  # noqa: E402  (benchmarks/ is not a package)
 import traffic_junction as tj_benchmark  # noqa: E402
+from communication_setup import env_fns, eval_seed, job_task  # noqa: E402
 
 Observations = dict[str, np.ndarray]
 
@@ -181,3 +184,33 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
         "random": UniformRandom,
     },
 }
+
+
+def evaluate_reference(job: dict[str, Any]) -> dict[str, Any]:
+    """A scripted reference on the seed's evaluation episodes: success and team return."""
+    task = job_task(job)
+    env = env_fns(task)[1]()
+    policy = REFERENCES[job["task"]][job["method"]]()
+    rng = np.random.default_rng(eval_seed(job["seed"]))
+    start = time.perf_counter()
+    successes, returns = [], []
+    for episode in range(job["eval_episodes"]):
+        observations, _ = env.reset(seed=eval_seed(job["seed"]) + episode)
+        policy.reset(env)
+        previous, last_infos, team_return = None, {}, 0.0
+        while env.agents:
+            actions = policy.act(env, observations, previous, rng)
+            previous = observations
+            observations, rewards, _, _, infos = env.step(actions)
+            team_return += float(sum(rewards.values()))
+            last_infos.update({agent: info for agent, info in infos.items() if info})
+        reported = [info.get("success", info.get("is_success")) for info in last_infos.values()]
+        reported = [value for value in reported if value is not None]
+        if reported:
+            successes.append(float(reported[0]))
+        returns.append(team_return)
+    env.close()
+    run = {**job, "kind": "reference", "return": float(np.mean(returns)), "eval_wall_s": round(time.perf_counter() - start, 2)}
+    if successes:
+        run["success"] = float(np.mean(successes))
+    return run

@@ -52,6 +52,27 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]
     return summary
 
 
+def channel_summary(result: dict[str, Any]) -> dict[str, dict[str, float] | None]:
+    """Success and team return with live / zero / shuffled messages, and their channel and content values."""
+    out: dict[str, dict[str, float] | None] = {}
+    for name in ("success", "return"):
+        values = {}
+        for mode, evaluation in result["evaluations"].items():
+            if name == "return":
+                values[mode] = evaluation["episode_return"]["mean"]
+            elif "success" in evaluation["metrics"]:
+                values[mode] = evaluation["metrics"]["success"]["mean"]
+        if len(values) < 3:
+            out[name] = None
+            continue
+        out[name] = {
+            **values,
+            "channel_value": values["live"] - values["zero"],
+            "content_value": values["live"] - values["shuffle"],
+        }
+    return out
+
+
 def _mean(row: dict[str, Any] | None, key: str) -> float | None:
     return None if row is None or key not in row else row[key]["mean"]
 

@@ -238,6 +238,12 @@ def env_fns(task: Task) -> tuple[Callable[[], ParallelEnv], Callable[[], Paralle
     return train, evaluation
 
 
+def job_task(job: dict[str, Any]) -> Task:
+    """The job's task, with its ``--env-kwargs`` on top of the task's env kwargs (training and evaluation envs)."""
+    task = TASKS[job["task"]]
+    return replace(task, env_kwargs={**task.env_kwargs, **job.get("env_overrides", {})})
+
+
 def eval_seed(seed: int) -> int:
     return EVAL_SEED_OFFSET + 1000 * seed
 

@@ -76,9 +76,9 @@ def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_grad
 
 
 def test_speaker_listener_references_order_by_what_the_listener_knows():
-    with benchmark_module("communication") as communication:
+    with benchmark_module("communication_references") as references:
         returns = {
-            name: communication.evaluate_reference(
+            name: references.evaluate_reference(
                 dict(kind="reference", task="simple_speaker_listener_v4", method=name, seed=0, eval_episodes=20)
             )["return"]
             for name in ("env_channel", "no_comm", "random")
