@@ -121,6 +121,12 @@ GRID_TASK: dict[str, Any] = dict(  # both grid_meet_v1 tasks, as the zoo entries
     env_kwargs=dict(distance_reward="potential"),
     target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
 )
+TJ_TASK: dict[str, Any] = dict(  # both Traffic Junction tasks: vision 0, trained on the arrival curriculum
+    agent_kwargs=TJ_AGENT_KWARGS,
+    metric="success",
+    env_kwargs=dict(vision=0),
+    curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+)
 TASKS: dict[str, Task] = {
     "grid_meet_v1-8x8": Task(
         "grid_meet_v1-8x8",
@@ -135,22 +141,16 @@ TASKS: dict[str, Task] = {
     "traffic_junction_v1-easy": Task(
         "traffic_junction_v1-easy",
         timesteps=1_500_000,  # issue 8's measurements (FD-MARL 83-90 %, ia2c 80-87.5 % on v0); IC3Net: ~160M
-        agent_kwargs=TJ_AGENT_KWARGS,
-        metric="success",
-        env_kwargs=dict(vision=0),
         eval_env_kwargs=dict(p_arrive=(TJ_EVAL_RATE, TJ_EVAL_RATE)),
-        curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+        **TJ_TASK,
         target="FD-MARL success >= 93 % (paper 92.7), >= 10 points above ia2c, content value >= 15 points",
     ),
     # not one of issue 8's tasks: 10 car slots on two crossing two-way roads (14x14), curriculum 0.02 -> 0.05
     "traffic_junction_v1-medium": Task(
         "traffic_junction_v1-medium",
         timesteps=2_000_000,
-        agent_kwargs=TJ_AGENT_KWARGS,
-        metric="success",
-        env_kwargs=dict(vision=0),
         eval_env_kwargs=dict(p_arrive=(TJ_MEDIUM_EVAL_RATE, TJ_MEDIUM_EVAL_RATE)),
-        curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+        **TJ_TASK,
         target="no target of issue 8; FD-MARL success above ia2c's, content value > 0",
     ),
     "simple_reference_v3": Task(
