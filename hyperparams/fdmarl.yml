@@ -296,6 +296,14 @@ cleanup:
     net_arch: []
 
 # mpe2 (25-step episodes).
+# This entry since 2026-12-18 (benchmarks/communication.py --tasks simple_speaker_listener_v4 --methods
+#   fdmarl_grounded -params comm_dim:16, 1M env steps, team return over 200 episodes): the grounded channel of the
+#   traffic_junction_v1-easy and grid_meet_v1 entries, -30.68 / -22.75 on seeds 0 / 1 (content value +10.9 / +13.2),
+#   -19.30 on seed 2 (+14.0), mean -24.24; the paper configuration -33.36 / -34.29 (seeds 0 / 1, content -0.2 / -0.3),
+#   independent A2C -33.24 / -33.90 / -30.19; no communication (the listener at the landmarks' centroid) -33.21, the
+#   speaker naming the goal with mpe2's own say action -15.26 (seed 0's episodes). The README has every seed.
+# The paper configuration stays reachable (tests/test_zoo.py runs this line):
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 simple_speaker_listener_v4:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -304,10 +312,15 @@ simple_speaker_listener_v4:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 0.1
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
 
 simple_reference_v3:
   n_timesteps: !!float 2e6

@@ -409,7 +409,9 @@ def _documented_paper_command(env_id: str) -> str:
     return documented.lstrip("# ").split("python -m zoo.train ... ")[1]
 
 
-@pytest.mark.parametrize("entry", ["traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "default"])
+@pytest.mark.parametrize(
+    "entry", ["traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "simple_speaker_listener_v4", "default"]
+)
 def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(entry: str):
     comm_dim, paper_comm_dim = 16, 8
     # `default` is the entry of every id without its own (a user's env); a registered env builds its team here
