@@ -163,15 +163,14 @@ class UniformRandom(Scripted):
         return {agent: int(rng.integers(env.action_space(agent).n)) for agent in env.agents}
 
 
+TJ_REFERENCES: dict[str, Callable[[], Scripted]] = {
+    name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
+}
 REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-8x8": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "grid_meet_v1-16x16": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
-    "traffic_junction_v1-easy": {
-        name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
-    },
-    "traffic_junction_v1-medium": {
-        name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
-    },
+    "traffic_junction_v1-easy": TJ_REFERENCES,
+    "traffic_junction_v1-medium": TJ_REFERENCES,
     # privileged learners' tasks: the references are those of the tasks they extend
     "traffic_junction_v1-easy-partners": {},
     "grid_meet_v1-8x8-partners": {},

@@ -28,7 +28,6 @@ def test_lean_mpe2_step_equals_pettingzoo_step(make_env):
     step = parallel_step_function(lean)
     assert step != lean.step  # the lean path applies to mpe2 behind aec_to_parallel
     rng = np.random.default_rng(0)
-    episodes = 0
     for seed in range(3):
         _assert_same_step(reference.reset(seed=seed), lean.reset(seed=seed))
         while reference.agents:
@@ -40,8 +39,6 @@ def test_lean_mpe2_step_equals_pettingzoo_step(make_env):
                 actions[agent] = space.sample()
             _assert_same_step(reference.step(actions), step(actions))
         assert lean.agents == reference.agents == []
-        episodes += 1
-    assert episodes == 3
 
 
 def test_lean_step_keeps_the_wrappers_checks():
