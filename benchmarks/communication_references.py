@@ -176,6 +176,8 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-8x8-partners": {},
     "grid_meet_v1-16x16-partners": {},
     "simple_reference_v3-partners": {},
+    "simple_reference_v3-moves-partners": {},
+    "simple_reference_v3-moves": {"no_comm": MpeNoComm, "oracle": MpeOracle, "random": UniformRandom},
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
     "simple_speaker_listener_v4": {
         "no_comm": SpeakerListenerNoComm,

@@ -160,6 +160,15 @@ TASKS: dict[str, Task] = {
         metric="episode_return",
         target="FD-MARL return above ia2c's, content value (return) > 0",
     ),
+    # the same task, each agent choosing one of the 5 moves instead of one of 50 (move, say) pairs: learners talk
+    # through their own channel only (sb3_fdmarl.envs.mpe_moves); the team return is the same quantity
+    "simple_reference_v3-moves": Task(
+        "simple_reference_v3-moves",
+        timesteps=2_000_000,
+        agent_kwargs=MPE_AGENT_KWARGS,
+        metric="episode_return",
+        target="FD-MARL return above ia2c's (with the env's say channel: simple_reference_v3), content value > 0",
+    ),
     # not one of issue 8's tasks: mpe2's classic task that needs a channel (only the speaker sees the goal)
     "simple_speaker_listener_v4": Task(
         "simple_speaker_listener_v4",
@@ -176,7 +185,7 @@ TASKS: dict[str, Task] = {
 # also shows a car that has just arrived, which has sent nothing yet).
 # On grid_meet it tells the partner's cell and window, on simple_reference the goal the partner was told (and the
 # partner's view), without delay: what a learner could reach with a perfect channel.
-for _name in ("traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "simple_reference_v3"):
+for _name in ("traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "simple_reference_v3", "simple_reference_v3-moves"):
     TASKS[f"{_name}-partners"] = replace(
         TASKS[_name],
         target="privileged reference (partners' observations in every agent's input), no target",

@@ -337,6 +337,21 @@ simple_reference_v3:
   policy_kwargs:
     net_arch: [64, 64]
 
+# the same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves): the
+# env's say channel out of the actions; untuned, simple_reference_v3's settings
+simple_reference_v3-moves:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: !!float 7e-4
+  gamma: 0.95
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
 # UNTUNED: A2C defaults near the TJ entries, not searched; invalid actions are masked (infos["action_mask"]).
 smax-3m:

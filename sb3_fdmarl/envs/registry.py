@@ -97,6 +97,8 @@ for _scenario in ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z"):  # the paper's SMAC
     register(f"smax-{_scenario}", "sb3_fdmarl.envs.smax_v0:parallel_env", scenario=_scenario)
 register("simple_speaker_listener_v4", "mpe2.simple_speaker_listener_v4:parallel_env", continuous_actions=False)
 register("simple_reference_v3", "mpe2.simple_reference_v3:parallel_env", continuous_actions=False)
+# the same task with the env's say channel out of the actions: five moves each (sb3_fdmarl.envs.mpe_moves)
+register("simple_reference_v3-moves", "sb3_fdmarl.envs.mpe_moves:simple_reference_moves")
 
 SHIPPED_IDS: tuple[str, ...] = tuple(registered_ids())
 """The ids this package registers itself (``register`` may add more at run time)."""
