@@ -67,12 +67,15 @@ Tasks (``TASKS``):
   partner's observation, and drives to it from the first step), ``env_channel`` (no privileged data: each agent
   says its partner's goal with mpe2's own discrete ``say`` action and drives to the goal it hears, to the median
   before; what the env's built-in channel allows, which ``ia2c`` can also use), ``random``;
+- ``simple_reference_v3-moves``: the same task with each agent choosing one of five moves instead of one of 50
+  (move, say) pairs (:class:`~sb3_fdmarl.envs.mpe_moves.MovesOnly`; ``ia2c`` has no channel there). References
+  ``no_comm``, ``oracle``, ``random``;
 - ``simple_speaker_listener_v4`` (mpe2, discrete actions, 25 steps; not one of issue 8's tasks): only the speaker
   sees the goal, only the listener moves, both are paid minus the listener's squared distance to it. References:
   ``no_comm`` (the listener drives to the landmarks' centroid), ``env_channel`` (the speaker names the goal with
   mpe2's ``say`` action, which ``ia2c`` can also learn; the listener drives to the landmark it hears), ``random``;
-- ``<task>-partners`` for the first four tasks above (speaker and listener observe different spaces, so none):
-  privileged (centralized) references, not in the default run: every
+- ``<task>-partners`` for the tasks above but TJ medium and speaker-listener (whose agents observe different
+  spaces): privileged (centralized) references, not in the default run: every
   agent's input also holds every partner's current observation (``PartnerObservations``), what a learner could do
   with a perfect channel; the task's targets are not checked on them.
 

@@ -37,12 +37,12 @@ class MovesOnly(BaseParallelWrapper):
         world = getattr(env.unwrapped, "world", None)
         if world is None or getattr(env.unwrapped, "continuous_actions", True):
             raise ValueError(f"MovesOnly needs an mpe2 env with continuous_actions=False, got {env}.")
+        if world.dim_p != 2:
+            raise ValueError(f"MovesOnly knows mpe2's {N_MOVES} moves in 2-D, got a world with dim_p={world.dim_p}.")
         if not 0 <= say < world.dim_c:
             raise ValueError(f"say={say} must be a symbol of the env's channel, 0 <= say < {world.dim_c}.")
         self.say = say
-        self.moving_speakers = {
-            agent.name for agent in world.agents if agent.movable and not agent.silent and world.dim_p == 2
-        }
+        self.moving_speakers = {agent.name for agent in world.agents if agent.movable and not agent.silent}
         if not self.moving_speakers:
             raise ValueError(f"No agent of {env} both moves and speaks: MovesOnly would change nothing.")
         self._move_space = spaces.Discrete(N_MOVES)
