@@ -185,7 +185,13 @@ TASKS: dict[str, Task] = {
 # also shows a car that has just arrived, which has sent nothing yet).
 # On grid_meet it tells the partner's cell and window, on simple_reference the goal the partner was told (and the
 # partner's view), without delay: what a learner could reach with a perfect channel.
-for _name in ("traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "simple_reference_v3", "simple_reference_v3-moves"):
+for _name in (
+    "traffic_junction_v1-easy",
+    "grid_meet_v1-8x8",
+    "grid_meet_v1-16x16",
+    "simple_reference_v3",
+    "simple_reference_v3-moves",
+):
     TASKS[f"{_name}-partners"] = replace(
         TASKS[_name],
         target="privileged reference (partners' observations in every agent's input), no target",

@@ -45,7 +45,7 @@ class MovesOnly(BaseParallelWrapper):
         self.moving_speakers = {agent.name for agent in world.agents if agent.movable and not agent.silent}
         if not self.moving_speakers:
             raise ValueError(f"No agent of {env} both moves and speaks: MovesOnly would change nothing.")
-        self._move_space = spaces.Discrete(N_MOVES)
+        self._move_space: spaces.Discrete = spaces.Discrete(N_MOVES)
         self._inner_step = parallel_step_function(env)
 
     def action_space(self, agent: str) -> spaces.Space:
