@@ -337,8 +337,16 @@ simple_reference_v3:
   policy_kwargs:
     net_arch: [64, 64]
 
-# the same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves): the
-# env's say channel out of the actions; untuned, simple_reference_v3's settings
+# The same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves; the env's say
+#   channel out of the actions) and mpe2's global reward alone (local_ratio 0: half of what an agent is paid is its
+#   own distance to its goal instead of a quarter; the team return is the same sum). This entry since 2026-12-18
+#   (benchmarks/communication.py --tasks simple_reference_v3-moves --methods fdmarl_grounded -params comm_dim:16
+#   --env-kwargs local_ratio:0.0, team return over 200 episodes): the grounded channel, 2M env steps -24.28 / -27.77
+#   (seeds 1 / 2, content value +12.9 / +8.2; seed 0 -24.5 on its curve), 6M -17.25 (seed 0, content +19.1), the
+#   goal-told oracle's level (-17.12 on those episodes); independent A2C with mpe2's say channel (simple_reference_v3,
+#   local_ratio 0) -35.38 at 6M; the grounded channel with the 50 actions -35.48 at 2M. The README has every run.
+# The paper configuration stays reachable (tests/test_zoo.py runs this line):
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
 simple_reference_v3-moves:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -347,10 +355,17 @@ simple_reference_v3-moves:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 0.1
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    local_ratio: 0.0
 
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
 # UNTUNED: A2C defaults near the TJ entries, not searched; invalid actions are masked (infos["action_mask"]).

@@ -267,8 +267,7 @@ simple_reference_v3:
   policy_kwargs:
     net_arch: [64, 64]
 
-# the same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves): the
-# env's say channel out of the actions; untuned, simple_reference_v3's settings
+# simple_reference_v3 with five moves per agent and local_ratio 0: fdmarl.yml's entry without the influence reward.
 simple_reference_v3-moves:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -277,9 +276,16 @@ simple_reference_v3-moves:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 8
+  comm_dim: 16
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    local_ratio: 0.0
 
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
 # UNTUNED: A2C defaults near the TJ entries, not searched; invalid actions are masked (infos["action_mask"]).

@@ -226,8 +226,9 @@ simple_reference_v3:
   policy_kwargs:
     net_arch: [64, 64]
 
-# the same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves): the
-# env's say channel out of the actions, so independent A2C has no channel at all here; simple_reference_v3's settings
+# simple_reference_v3 with five moves per agent (sb3_fdmarl.envs.mpe_moves) and local_ratio 0, as fdmarl.yml's entry:
+#   without the env's say channel independent A2C has no channel at all here (with it, simple_reference_v3 at
+#   local_ratio 0: -35.38 at 6M env steps, seed 0); simple_reference_v3's settings
 simple_reference_v3-moves:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -238,6 +239,8 @@ simple_reference_v3-moves:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [64, 64]
+  env_kwargs:
+    local_ratio: 0.0
 
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
 # UNTUNED: A2C defaults near the TJ entries, not searched; invalid actions are masked (infos["action_mask"]).

@@ -410,7 +410,15 @@ def _documented_paper_command(env_id: str) -> str:
 
 
 @pytest.mark.parametrize(
-    "entry", ["traffic_junction_v1-easy", "grid_meet_v1-8x8", "grid_meet_v1-16x16", "simple_speaker_listener_v4", "default"]
+    "entry",
+    [
+        "traffic_junction_v1-easy",
+        "grid_meet_v1-8x8",
+        "grid_meet_v1-16x16",
+        "simple_speaker_listener_v4",
+        "simple_reference_v3-moves",
+        "default",
+    ],
 )
 def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(entry: str):
     comm_dim, paper_comm_dim = 16, 8
