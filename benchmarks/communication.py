@@ -68,7 +68,8 @@ Tasks (``TASKS``):
   says its partner's goal with mpe2's own discrete ``say`` action and drives to the goal it hears, to the median
   before; what the env's built-in channel allows, which ``ia2c`` can also use), ``random``;
 - ``simple_reference_v3-moves``: the same task with each agent choosing one of five moves instead of one of 50
-  (move, say) pairs (:class:`~sb3_fdmarl.envs.mpe_moves.MovesOnly`; ``ia2c`` has no channel there). References
+  (move, say) pairs (:class:`~sb3_fdmarl.envs.mpe_moves.MovesOnly`; ``ia2c`` has no channel there) and
+  ``local_ratio=0`` (mpe2's global reward alone, as the zoo entry; the team return is the same sum). References
   ``no_comm``, ``oracle``, ``random``;
 - ``simple_speaker_listener_v4`` (mpe2, discrete actions, 25 steps; not one of issue 8's tasks): only the speaker
   sees the goal, only the listener moves, both are paid minus the listener's squared distance to it. References:

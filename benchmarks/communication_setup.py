@@ -161,12 +161,14 @@ TASKS: dict[str, Task] = {
         target="FD-MARL return above ia2c's, content value (return) > 0",
     ),
     # the same task, each agent choosing one of the 5 moves instead of one of 50 (move, say) pairs: learners talk
-    # through their own channel only (sb3_fdmarl.envs.mpe_moves); the team return is the same quantity
+    # through their own channel only (sb3_fdmarl.envs.mpe_moves); mpe2's global reward alone, as the zoo entry (the
+    # team return is the same sum for any local_ratio)
     "simple_reference_v3-moves": Task(
         "simple_reference_v3-moves",
         timesteps=2_000_000,
         agent_kwargs=MPE_AGENT_KWARGS,
         metric="episode_return",
+        env_kwargs=dict(local_ratio=0.0),
         target="FD-MARL return above ia2c's (with the env's say channel: simple_reference_v3), content value > 0",
     ),
     # not one of issue 8's tasks: mpe2's classic task that needs a channel (only the speaker sees the goal)
