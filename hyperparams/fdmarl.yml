@@ -342,8 +342,8 @@ simple_reference_v3:
 #   channel out of the actions) and mpe2's global reward alone (local_ratio 0: half of what an agent is paid is its
 #   own distance to its goal instead of a quarter; the team return is the same sum). This entry since 2026-12-18
 #   (benchmarks/communication.py --tasks simple_reference_v3-moves --methods fdmarl_grounded -params comm_dim:16
-#   --env-kwargs local_ratio:0.0, team return over 200 episodes): the grounded channel, 2M env steps -24.28 / -27.77
-#   (seeds 1 / 2, content value +12.9 / +8.2; seed 0 -24.5 on its curve), 6M -17.25 (seed 0, content +19.1), the
+#   --env-kwargs local_ratio:0.0, team return over 200 episodes): the grounded channel, 2M env steps -24.55 / -24.28 /
+#   -27.77 (seeds 0-2, content value +12.5 / +12.9 / +8.2), 6M -17.25 (seed 0, content +19.1), the
 #   goal-told oracle's level (-17.12 on those episodes); independent A2C with mpe2's say channel (simple_reference_v3,
 #   local_ratio 0) -35.38 at 6M; the grounded channel with the 50 actions -35.48 at 2M. The README has every run.
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):
