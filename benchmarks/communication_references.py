@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from sb3_fdmarl.envs.mpe_moves import N_MOVES
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import grid_meet_references  # noqa: E402  (benchmarks/ is not a package)
 import traffic_junction as tj_benchmark  # noqa: E402
@@ -61,7 +63,6 @@ class TrafficJunctionReference(Scripted):
 # has colour 0.75 on channel k and 0.25 elsewhere, so argmax(colour) is the landmark's index. Agent i's reward is the
 # distance of its *partner* to the landmark told to i: agent i's own goal is in its partner's observation.
 MPE_MOVES = np.array([[0.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
-MPE_N_MOVES = 5
 
 
 def mpe_landmarks(observation: np.ndarray) -> np.ndarray:
@@ -123,7 +124,7 @@ class MpeEnvChannel(Scripted):
         for agent, obs in observations.items():
             heard = obs[11:21]
             target = mpe_landmarks(obs)[int(np.argmax(heard))] if heard.any() else geometric_median(mpe_landmarks(obs))
-            actions[agent] = mpe_told_goal(obs) * MPE_N_MOVES + mpe_drive(obs, target)
+            actions[agent] = mpe_told_goal(obs) * N_MOVES + mpe_drive(obs, target)
         return actions
 
 
