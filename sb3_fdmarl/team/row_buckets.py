@@ -75,4 +75,7 @@ def bucket_weights(
     first_layer = next(iter(weights.values()))[0][0]
     if len(members) == len(first_layer) and bool((members == th.arange(len(members))).all()):
         return weights  # every agent in order: the stacked weights themselves
-    return {name: [(weight[members], bias[members]) for weight, bias in layers] for name, layers in weights.items()}
+    # type(layers): sigmoid-form weights stay marked as such
+    return {
+        name: type(layers)((weight[members], bias[members]) for weight, bias in layers) for name, layers in weights.items()
+    }

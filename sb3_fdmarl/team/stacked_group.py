@@ -168,9 +168,12 @@ class StackedGroup:
         return th.stack([agent.policy.comm_log_std for agent in self.agents]).unsqueeze(1)  # (N, 1, d)
 
     def start_rollout(self) -> None:
-        """Stack the agents' current weights for this rollout's no-grad calls (the weights change only in ``train``)."""
+        """
+        Stack the agents' current weights for this rollout's no-grad calls (the weights change only in ``train``),
+        tanh MLPs in their sigmoid form (:meth:`StackedSequential.stack_sigmoid_form`).
+        """
         with th.no_grad():
-            self._rollout_weights = self._stack(list(self.nets))
+            self._rollout_weights = {name: net.stack_sigmoid_form() for name, net in self.nets.items()}
             self._rollout_log_std = self._comm_log_std() if self.comm_dim > 0 else None
 
     def _optimizer_step(self, attribute: str) -> GroupOptimizerStep:
