@@ -61,6 +61,10 @@ def test_group_step_equals_each_agents_own_clip_and_step(optimizer_class, kwargs
     if optimizer_class is not th.optim.SGD and optimizer_class is not th.optim.Adagrad:
         first = [next(net.parameters()) for net in nets]
         assert [int(optimizers[k].state[p]["step"]) for k, p in enumerate(first)] == [5, 4, 4, 5]
+    if optimizer_class in (th.optim.Adam, th.optim.AdamW):  # torch's fused kernel, the others multi-tensor
+        assert all(group["fused"] for group in group._merged[optimizer_class].param_groups)
+    elif optimizer_class is not th.optim.Adagrad:
+        assert all(group["foreach"] for group in group._merged[optimizer_class].param_groups)
 
 
 def test_clip_uses_only_each_agents_own_gradients():
@@ -103,13 +107,13 @@ def test_a_learning_rate_schedule_reuses_one_optimizer_and_follows_every_rate():
         group.step(range(4))
         for optimizer in own:
             optimizer.step()
-    assert len(group._fused) == 1
-    (fused,) = group._fused.values()
-    assert len(fused.param_groups) == 2  # agents 0-2 share a rate, agent 3 has its own
+    assert len(group._merged) == 1
+    (merged,) = group._merged.values()
+    assert len(merged.param_groups) == 2  # agents 0-2 share a rate, agent 3 has its own
     for net, ref in zip(nets, reference, strict=True):
         for p, q in zip(net.parameters(), ref.parameters(), strict=True):
             assert th.allclose(p, q, atol=1e-7, rtol=0)
-    assert len(fused.state) == sum(len(optimizer.state) for optimizer in optimizers) == 16  # all of it the agents'
+    assert len(merged.state) == sum(len(optimizer.state) for optimizer in optimizers) == 16  # all of it the agents'
 
 
 def test_tensor_hyperparameters_are_stepped_one_by_one():

@@ -17,6 +17,9 @@ from torch.optim import SGD, Adam, AdamW, Optimizer, RMSprop
 
 FUSABLE_OPTIMIZERS = (RMSprop, Adam, AdamW, SGD)
 """Optimizer classes whose multi-tensor step keeps per-parameter state only (``self.state[p]``)."""
+FUSED_KERNEL_OPTIMIZERS = (Adam, AdamW)
+"""Classes stepped with torch's fused kernel (``fused=True``, on CPU too) instead of ``foreach``: the same update
+up to float rounding, a third of the time for a team's MOCs here (331 vs 997 us for five 64-64 MOCs)."""
 _UNFUSABLE_FLAGS = ("fused", "capturable", "differentiable")
 
 
@@ -95,6 +98,11 @@ def _fusable(optimizer: Optimizer) -> bool:
     return True
 
 
+def _kernel(optimizer_class: type) -> dict[str, Any]:
+    """The implementation flags of a merged step: torch's fused kernel where it has one, else ``foreach``."""
+    return dict(fused=True, foreach=None) if optimizer_class in FUSED_KERNEL_OPTIMIZERS else dict(foreach=True)
+
+
 class GroupOptimizerStep:
     """
     ``optimizers[k].step()`` for the chosen agents ``k`` in one multi-tensor step per optimizer class: one torch
@@ -110,7 +118,7 @@ class GroupOptimizerStep:
         self._owners = {
             p: optimizer for optimizer in self.optimizers for group in optimizer.param_groups for p in group["params"]
         }
-        self._fused: dict[type, Optimizer] = {}
+        self._merged: dict[type, Optimizer] = {}
 
     def step(self, members: Sequence[int]) -> None:
         """
@@ -118,24 +126,24 @@ class GroupOptimizerStep:
 
         :param members: the agents to step
         """
-        merged: dict[type, dict[tuple, dict[str, Any]]] = {}
+        groups_by_class: dict[type, dict[tuple, dict[str, Any]]] = {}
         for k in members:
             optimizer = self.optimizers[k]
             if not _fusable(optimizer):
                 optimizer.step()
                 continue
-            groups = merged.setdefault(type(optimizer), {})
+            groups = groups_by_class.setdefault(type(optimizer), {})
             for group in optimizer.param_groups:
                 key = _settings(group)
                 if key not in groups:
-                    groups[key] = dict(group, params=[], foreach=True)
+                    groups[key] = dict(group, params=[], **_kernel(type(optimizer)))
                 groups[key]["params"].extend(group["params"])
-        for optimizer_class, groups in merged.items():
-            fused = self._fused.get(optimizer_class)
-            if fused is None:
+        for optimizer_class, groups in groups_by_class.items():
+            merged = self._merged.get(optimizer_class)
+            if merged is None:
                 first = next(iter(groups.values()))
-                fused = optimizer_class(first["params"], lr=first["lr"])
-                fused.state = _RoutedState(self._owners)  # type: ignore[assignment]
-                self._fused[optimizer_class] = fused
-            fused.param_groups = list(groups.values())
-            fused.step()
+                merged = optimizer_class(first["params"], lr=first["lr"], **_kernel(optimizer_class))
+                merged.state = _RoutedState(self._owners)  # type: ignore[assignment]
+                self._merged[optimizer_class] = merged
+            merged.param_groups = list(groups.values())
+            merged.step()
