@@ -22,8 +22,8 @@ def group_influence(group: "StackedGroup") -> list[np.ndarray]:
     Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
     :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
 
-    Only steps that earn influence (the agent acted and its life goes on) go through the MOC, and only pairs
-    with a partner that can answer through the KL: the others are zero in both engines.
+    Only steps that earn influence (the agent acted and its life goes on) and have a partner that can answer go
+    through the MOC, and only those pairs through the KL: the others are zero in both engines.
     """
     if not group.has_moc:
         return [np.zeros_like(agent.rollout_buffer.rewards) for agent in group.agents]
@@ -34,8 +34,9 @@ def group_influence(group: "StackedGroup") -> list[np.ndarray]:
         "x": group.features([{key: obs[key] for key in group.obs_keys} for obs in current_obs]),
         **{field: th.stack([getattr(batch, field) for batch in batches]) for field in INFLUENCE_FIELDS},
     }
+    answered = (inputs["receivers"] > 0).any(-1).numpy()  # (N, B); a step nobody can answer has influence 0
     influence = th.zeros(valid.shape)
-    for bucket in row_buckets(valid):
+    for bucket in row_buckets(valid & answered):
         steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
         values = _influence_of_steps(group, steps, bucket)
         influence[bucket.members] = influence[bucket.members].scatter(1, bucket.rows, values)
