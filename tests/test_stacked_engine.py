@@ -47,9 +47,10 @@ ENVS = [
 ]
 
 
-def make_team(env_fn, engine, **overrides):
+def make_team(env_fn, engine, policy_overrides=None, **overrides):
     settings = copy.deepcopy(SETTINGS)
     settings["agent_kwargs"].update(overrides)
+    settings["policy_kwargs"].update(policy_overrides or {})
     team = FDMARL("MlpCommPolicy", env_fn, engine=engine, **settings)
     team.learn(0)  # loggers and env state, no update
     return team
@@ -165,10 +166,15 @@ def test_three_updates_equal_the_loop_engine(env_fn):
         assert agent._n_updates == reference._n_updates == 3
 
 
-def test_influence_equals_each_agents_own_estimate():
+@pytest.mark.parametrize(
+    "policy_overrides",
+    [{}, dict(moc_net_arch=[]), dict(moc_net_arch=[8], activation_fn=th.nn.ReLU)],
+    ids=["tanh_moc", "moc_without_hidden_layers", "relu_moc"],
+)
+def test_influence_equals_each_agents_own_estimate(policy_overrides):
     # Messages sent with noise; then near-zero noise makes the counterfactuals deterministic (the message means),
     # and the moment-matched KL has no sampling: both engines must give the same numbers.
-    team = make_team(traffic_junction_env, "stacked", kl_estimator="moment")
+    team = make_team(traffic_junction_env, "stacked", policy_overrides, kl_estimator="moment")
     collect_rollout(team)
     for agent in team.agents.values():
         with th.no_grad():
