@@ -1,0 +1,153 @@
+"""Training throughput of two checkouts side by side: the same Traffic Junction cases, interleaved processes.
+
+Usage::
+
+    python benchmarks/throughput_commits.py --base 6b8ef47 [--head WORKTREE] [--difficulties easy hard]
+        [--methods fdmarl ia2c] [--repeats 5] [--timesteps 10240] [--out PATH]
+
+What it measures: for every case (difficulty x method, ``benchmarks/throughput.py``'s settings: 16 env copies,
+stacked engine, n_steps 8, 64-64 networks, comm 8 and influence 0.1 for ``fdmarl``), env steps per second of
+process CPU time of ``learn(timesteps)`` after a warm-up ``learn`` (neither construction nor warm-up is timed), one
+fresh process per measurement with one torch thread. ``--base`` is checked out in a temporary ``git worktree``;
+``--head`` (default: this checkout, uncommitted edits included) is used as it is. The two alternate in every repeat
+(base first on even repeats, head first on odd ones), so each ratio compares measurements taken minutes apart at
+most; the reported ratio is the median of the per-repeat ratios head / base (CPU time, fair on a shared machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUTPUT_DIR = ROOT / "benchmarks" / "results"
+METHODS: dict[str, dict[str, Any]] = dict(fdmarl=dict(comm_dim=8, influence_coef=0.1), ia2c=dict(comm_dim=0, influence_coef=0.0))
+AGENT_KWARGS: dict[str, Any] = dict(n_steps=8, learning_rate=7e-4, ent_coef=0.01, gamma=0.99)  # as throughput.py
+WARMUP_TIMESTEPS = 2048
+
+
+def measure(difficulty: str, method: str, timesteps: int) -> dict[str, Any]:
+    """One measurement in this process, with whatever ``sb3_fdmarl`` the import path holds."""
+    import time
+
+    import torch as th
+
+    import sb3_fdmarl
+    from sb3_fdmarl import FDMARL
+    from sb3_fdmarl.envs import traffic_junction_v0
+
+    th.set_num_threads(1)
+    team = FDMARL(
+        "MlpCommPolicy",
+        lambda: traffic_junction_v0.parallel_env(difficulty=difficulty),
+        n_envs=16,
+        seed=0,
+        engine="stacked",
+        policy_kwargs=dict(net_arch=[64, 64]),
+        agent_kwargs=dict(AGENT_KWARGS),
+        **METHODS[method],
+    )
+    team.learn(WARMUP_TIMESTEPS)
+    start = time.process_time()
+    team.learn(timesteps, reset_num_timesteps=False)
+    return dict(env_steps_per_cpu_s=timesteps / (time.process_time() - start), sb3_fdmarl_path=sb3_fdmarl.__file__)
+
+
+def run_measurement(checkout: Path, difficulty: str, method: str, timesteps: int) -> dict[str, Any]:
+    env = dict(os.environ, PYTHONPATH=str(checkout), OMP_NUM_THREADS="1")
+    command = [sys.executable, str(Path(__file__).resolve()), "--measure", difficulty, method, str(timesteps)]
+    done = subprocess.run(command, env=env, cwd=checkout, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"measurement at {checkout} failed:\n{done.stderr[-2000:]}")
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if not result["sb3_fdmarl_path"].startswith(str(checkout)):
+        raise RuntimeError(f"measured {result['sb3_fdmarl_path']}, not the checkout {checkout}")
+    return result
+
+
+def git(*args: str, cwd: Path = ROOT) -> str:
+    return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True, text=True).stdout.strip()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", help="git revision to compare against (required)")
+    parser.add_argument("--head", type=Path, default=ROOT, help="checkout to measure (default: this one, as it is)")
+    parser.add_argument("--difficulties", nargs="+", default=["easy"], choices=["easy", "medium", "hard"])
+    parser.add_argument("--methods", nargs="+", default=["fdmarl", "ia2c"], choices=list(METHODS))
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--timesteps", type=int, default=10240)
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--measure", nargs=3, metavar=("DIFFICULTY", "METHOD", "TIMESTEPS"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.measure:
+        difficulty, method, timesteps = args.measure
+        print(json.dumps(measure(difficulty, method, int(timesteps))))
+        return
+    if args.base is None:
+        raise SystemExit("--base is required: the git revision to compare against")
+    if args.repeats < 1 or args.timesteps < 1:
+        raise SystemExit(f"--repeats and --timesteps must be >= 1, got {args.repeats} and {args.timesteps}")
+    base_commit = git("rev-parse", "--verify", f"{args.base}^{{commit}}")
+    head = args.head.resolve()
+    head_commit, head_dirty = git("rev-parse", "HEAD", cwd=head), bool(git("status", "--porcelain", "sb3_fdmarl", cwd=head))
+    cases = [(difficulty, method) for difficulty in args.difficulties for method in args.methods]
+    rates: dict[str, dict[str, list[float]]] = {f"{d}/{m}": dict(base=[], head=[]) for d, m in cases}
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        git("worktree", "add", "--detach", str(base), base_commit)
+        try:
+            for repeat in range(args.repeats):
+                for difficulty, method in cases:
+                    order = [("base", base), ("head", head)]
+                    for name, checkout in order if repeat % 2 == 0 else reversed(order):
+                        rate = run_measurement(checkout, difficulty, method, args.timesteps)["env_steps_per_cpu_s"]
+                        rates[f"{difficulty}/{method}"][name].append(rate)
+                        print(f"repeat {repeat} {difficulty}/{method} {name}: {rate:,.0f} env steps/CPU-s", flush=True)
+        finally:
+            git("worktree", "remove", "--force", str(base))
+    summary = {
+        case: dict(
+            base_median=statistics.median(pair["base"]),
+            head_median=statistics.median(pair["head"]),
+            head_over_base=statistics.median([h / b for b, h in zip(pair["base"], pair["head"], strict=True)]),
+            **pair,
+        )
+        for case, pair in rates.items()
+    }
+    report = dict(
+        benchmark="throughput_commits",
+        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        base=base_commit,
+        head=head_commit,
+        head_has_uncommitted_sb3_fdmarl_edits=head_dirty,
+        settings=dict(
+            repeats=args.repeats,
+            timesteps=args.timesteps,
+            warmup_timesteps=WARMUP_TIMESTEPS,
+            agent_kwargs=AGENT_KWARGS,
+            methods=METHODS,
+            n_envs=16,
+            engine="stacked",
+        ),
+        load_average_at_end=list(os.getloadavg()),
+        cases=summary,
+    )
+    out = args.out or DEFAULT_OUTPUT_DIR / f"throughput_commits_{base_commit[:7]}_{head_commit[:7]}.json"
+    out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"{'case':16s} {'base':>8s} {'head':>8s} {'head/base':>9s}")
+    for case, row in summary.items():
+        print(f"{case:16s} {row['base_median']:8,.0f} {row['head_median']:8,.0f} {row['head_over_base']:9.3f}")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
