@@ -84,8 +84,12 @@ grid_meet-32x32:
 #   grid_meet_v1-16x16; 1M env steps): 92.5 / 93.0 / 95.5 % (content 55.5 / 57.0 / 58.5 points), independent A2C 72.0 / 82.0 / 78.5.
 #   At 500k: 90.5 / 92.5 / 91.5 % (independent A2C 69.5 / 78.0 / 79.0); learning curves (--curve-every 250000, seeds
 #   0 / 1): 87 / 91 % at 250k (just above this entry's 200k budget), 90 / 90 at 500k, 87-98 % from 750k to 3M.
+# Since 2026-12-18 the decoder also reconstructs the action the message was sent with (message_decoder_target:
+#   observation_and_action; heard one step late, the message then says where its sender is now): seeds 0 / 1 / 2 at
+#   250k 91.5 / 93.0 / 95.5 % (86.5 / 91.0 / 87.0 without; independent A2C 69.5 / 76.5 / 79.5), at 1M 93.5 / 96.5 /
+#   96.5 % (92.5 / 93.0 / 95.5 without; independent A2C 72.0 / 81.0 / 78.0), content values 56-62 points.
 # The paper configuration stays reachable:
-# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true}"
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true, message_decoder_target: observation}"
 grid_meet_v1-8x8:
   n_timesteps: !!float 2e5
   policy: MlpCommPolicy
@@ -103,6 +107,7 @@ grid_meet_v1-8x8:
     learn_comm_std: false
     comm_log_std_init: -3.0
     message_sees_inbox: false
+    message_decoder_target: observation_and_action
   env_kwargs:
     distance_reward: potential
 

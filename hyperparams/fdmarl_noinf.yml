@@ -84,6 +84,7 @@ grid_meet_v1-8x8:
     learn_comm_std: false
     comm_log_std_init: -3.0
     message_sees_inbox: false
+    message_decoder_target: observation_and_action
   env_kwargs:
     distance_reward: potential
 

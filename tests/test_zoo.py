@@ -432,9 +432,14 @@ def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configu
     assert shipped["policy_kwargs"]["net_arch"] == [64, 64]
     assert shipped["agent_kwargs"]["learning_rate"] == 7e-4
     assert shipped["comm_dim"] == comm_dim
+    # grid_meet_v1-8x8 measured best with the sent action reconstructed too; the others ship the observation only
+    decoder_target = "observation_and_action" if entry == "grid_meet_v1-8x8" else "observation"
+    assert shipped["policy_kwargs"].get("message_decoder_target", "observation") == decoder_target
     argv = ["--algo", "fdmarl", "--env", lookup_id, *shlex.split(_documented_paper_command(entry))]
     paper = team_arguments(load_hyperparams("fdmarl", lookup_id, overrides=parse_args(argv).hyperparams), "fdmarl")
-    assert paper.team_kwargs["policy_kwargs"] == {
+    paper_policy_kwargs = dict(paper.team_kwargs["policy_kwargs"])
+    assert paper_policy_kwargs.pop("message_decoder_target", "observation") == "observation"  # the policy's default
+    assert paper_policy_kwargs == {
         "net_arch": [64, 64],
         "learn_comm_std": True,
         "comm_log_std_init": 0.0,
