@@ -23,7 +23,8 @@ from zoo.enjoy import evaluation_env, read_yaml
 ENV_ID = "grid_meet_v1-8x8"
 DEMO_SLACK = 1
 """Where the channel shows at the demo's budget: 250k env steps, seeds 0 / 1 / 2, FD-MARL (the entry's grounded channel)
-79.5 / 80.0 / 84.5 % against independent A2C's 52.5 / 54.0 / 57.5 % (benchmarks/results/demo_slack1_250k_grounded.json)."""
+89.0 / 87.5 / 90.5 % against independent A2C's 57.5 / 53.0 / 56.5 %
+(benchmarks/results/demo_slack1_250k_grounded_actiontarget.json)."""
 ALGOS = {"fdmarl": "FD-MARL (the entry's grounded channel)", "ia2c": "independent A2C (no channel)"}
 
 
