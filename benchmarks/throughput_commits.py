@@ -29,7 +29,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUTPUT_DIR = ROOT / "benchmarks" / "results"
-METHODS: dict[str, dict[str, Any]] = dict(fdmarl=dict(comm_dim=8, influence_coef=0.1), ia2c=dict(comm_dim=0, influence_coef=0.0))
+METHODS: dict[str, dict[str, Any]] = dict(
+    fdmarl=dict(comm_dim=8, influence_coef=0.1), ia2c=dict(comm_dim=0, influence_coef=0.0)
+)
 AGENT_KWARGS: dict[str, Any] = dict(n_steps=8, learning_rate=7e-4, ent_coef=0.01, gamma=0.99)  # as throughput.py
 WARMUP_TIMESTEPS = 2048
 
