@@ -27,12 +27,11 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from throughput import POLICY_KWARGS, TJ_AGENT_KWARGS
+from throughput_report import TJ_METHODS as METHODS
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUTPUT_DIR = ROOT / "benchmarks" / "results"
-METHODS: dict[str, dict[str, Any]] = dict(
-    fdmarl=dict(comm_dim=8, influence_coef=0.1), ia2c=dict(comm_dim=0, influence_coef=0.0)
-)
-AGENT_KWARGS: dict[str, Any] = dict(n_steps=8, learning_rate=7e-4, ent_coef=0.01, gamma=0.99)  # as throughput.py
 WARMUP_TIMESTEPS = 2048
 
 
@@ -53,8 +52,8 @@ def measure(difficulty: str, method: str, timesteps: int) -> dict[str, Any]:
         n_envs=16,
         seed=0,
         engine="stacked",
-        policy_kwargs=dict(net_arch=[64, 64]),
-        agent_kwargs=dict(AGENT_KWARGS),
+        policy_kwargs=dict(POLICY_KWARGS),
+        agent_kwargs=dict(TJ_AGENT_KWARGS),
         **METHODS[method],
     )
     team.learn(WARMUP_TIMESTEPS)
@@ -135,7 +134,8 @@ def main() -> None:
             repeats=args.repeats,
             timesteps=args.timesteps,
             warmup_timesteps=WARMUP_TIMESTEPS,
-            agent_kwargs=AGENT_KWARGS,
+            agent_kwargs=TJ_AGENT_KWARGS,
+            policy_kwargs=POLICY_KWARGS,
             methods=METHODS,
             n_envs=16,
             engine="stacked",
