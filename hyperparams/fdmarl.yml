@@ -212,7 +212,7 @@ traffic_junction-hard:
 # as the v0 entries above (UNTUNED).
 # Measured with benchmarks/communication.py's settings (n_steps 10, constant learning rate unless said; evaluated at
 # p_arrive 0.2), 2M env steps, success % per seed (content value, points):
-#   paper configuration (v1 medium and hard keep it): 52.0 / 57.0 / - (0.5 / 0); at 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0)
+#   paper configuration (v1 hard keeps it): 52.0 / 57.0 / - (0.5 / 0); at 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0)
 #   fixed std 1 + positive signalling 0.1 + positive listening 0.1: 55.5 / 66.0 / 57.5 (8.0 / 22.0 / 6.0)
 #   the same with message_sees_inbox false, net [64, 64] (this entry): 83.0 / 59.0 / 76.0 / 62.0 / 69.0 / 66.0 / 75.0
 #   (seeds 0-6; content 45.5 / 8.0 / 30.0 / 19.5 / 15.0 / 15.0 / 28.0), mean 70.0; independent A2C 66.5 / 45.5 / 67.0 /
@@ -253,18 +253,28 @@ traffic_junction_v1-easy:
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
+# traffic_junction_v1-medium since 2026-12-20: the grounded channel of traffic_junction_v1-easy (its settings, 16 message
+#   dims), measured with benchmarks/communication.py --tasks traffic_junction_v1-medium --methods fdmarl_grounded
+#   -params comm_dim:16 (2M env steps, evaluated at p_arrive 0.05, success % seeds 0 / 1): 74.0 / 84.0 (content 3.5 /
+#   6.0 points) against the paper configuration's 71.0 / 78.0 (content 0 / 0) and independent A2C's 71.5 / 78.0 with
+#   the same settings. The paper configuration stays reachable with the line above traffic_junction_v1-easy.
 traffic_junction_v1-medium:
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
   n_envs: 16
-  n_steps: 8
-  learning_rate: lin_7e-4
+  n_steps: 10
+  learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 0.1
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
-    net_arch: [128, 128]
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
