@@ -74,6 +74,7 @@ POLICY_OPTIONS = (
     "moc_net_arch",
     "moc_learning_rate",
     "message_decoder_target",
+    "action_factors",
     "net_arch",
 )
 TEAM_OPTIONS = tuple(

@@ -20,6 +20,7 @@ from sb3_fdmarl.agent_inputs import (  # noqa: F401 (re-exported)
     check_agent_observation_space,
     check_comm_dim,
 )
+from sb3_fdmarl.factored_actions import FactoredActionNet, check_action_factors
 from sb3_fdmarl.learning_aids import listening, resent_message, shuffled_inbox
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
@@ -69,6 +70,10 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         ``"observation_and_action"``, the observation followed by the encoded action the message was sent with, so
         that the message also says what its sender just did (a message is heard one step late: with the action the
         receiver knows where the sender is now, not only where it was)
+    :param action_factors: sizes of the sub-actions a ``Discrete`` action encodes, most significant first (mpe2's
+        moving speakers: ``[dim_c, 5]`` for ``say * 5 + move``): the action head is then one categorical per factor
+        (:class:`~sb3_fdmarl.factored_actions.FactoredActionNet`, as SB3's ``MultiCategoricalDistribution``), and
+        what it learns about one sub-action carries over every value of the others; ``None``: one flat categorical
     :param window: number of past inputs the features extractor sees (1 for MLP trunks)
     :param kwargs: forwarded to ``ActorCriticPolicy``
     """
@@ -90,6 +95,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         moc_learning_rate: float = 1e-3,
         message_decoder_net_arch: list[int] | None = None,
         message_decoder_target: str = "observation",
+        action_factors: list[int] | None = None,
         window: int | None = None,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
         **kwargs: Any,
@@ -113,6 +119,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 f"message_decoder_target must be one of {MESSAGE_DECODER_TARGETS}, got {message_decoder_target!r}"
             )
         self.message_decoder_target = message_decoder_target
+        self.action_factors = None if action_factors is None else check_action_factors(action_factors, action_space)
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
@@ -173,6 +180,10 @@ class CommActorCriticPolicy(ActorCriticPolicy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
+        if self.action_factors is not None:
+            self.action_net = FactoredActionNet(self.mlp_extractor.latent_dim_pi, self.action_factors)
+            if self.ortho_init:
+                self.action_net.apply(lambda module: self.init_weights(module, gain=0.01))  # SB3's action-net gain
         self.moc: ModelOfOtherCommunication | None = None
         self.message_decoder: nn.Sequential | None = None
         if self.has_channel:
@@ -234,6 +245,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 moc_learning_rate=self.moc_learning_rate,
                 message_decoder_net_arch=self.message_decoder_net_arch,
                 message_decoder_target=self.message_decoder_target,
+                action_factors=self.action_factors,
                 window=self.window,
                 share_features_extractor=self.share_features_extractor,  # SB3 leaves it out
             )

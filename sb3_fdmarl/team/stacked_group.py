@@ -23,6 +23,7 @@ from torch import nn
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.comm_batches import MocStats
+from sb3_fdmarl.factored_actions import FactoredActionNet, joint_log_probs
 from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import marginal_gaussian_nll
 from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
@@ -75,7 +76,8 @@ def _stackable_modules(policy: CommActorCriticPolicy) -> dict[str, nn.Module]:
     modules: dict[str, nn.Module] = {
         "pi": policy.mlp_extractor.policy_net,
         "vf": policy.mlp_extractor.value_net,
-        "action": policy.action_net,
+        # a factored head stacks its linear layer; the group forms the joint log-probabilities (_action_log_probs)
+        "action": policy.action_net.linear if isinstance(policy.action_net, FactoredActionNet) else policy.action_net,
         "value": policy.value_net,
     }
     if policy.has_channel:
@@ -116,6 +118,7 @@ def stack_key(agent: CommA2C) -> tuple | None:
         str(agent.device),
         policy.message_sees_inbox,
         policy.message_decoder_target,
+        None if policy.action_factors is None else tuple(policy.action_factors),
         tuple(getattr(agent, name) for name in TRAINING_SETTINGS),
     )
 
@@ -145,6 +148,7 @@ class StackedGroup:
         own_width = widths[self.obs_keys.index(OBS_KEY)]
         self._own_observation_columns = slice(offsets[OBS_KEY], offsets[OBS_KEY] + own_width)
         self.n_actions = int(first.action_space.n)  # type: ignore[attr-defined]
+        self.action_factors = first.policy.action_factors
         self.comm_dim = first.comm_dim
         self.n_other_agents = first.policy.n_other_agents
         self.has_moc = first.policy.moc is not None
@@ -205,6 +209,8 @@ class StackedGroup:
     ) -> th.Tensor:
         """Log-probabilities of every action, masked as sb3-contrib's ``MaskableCategoricalDistribution``."""
         logits = self.nets["action"](latent_pi, weights["action"])
+        if self.action_factors is not None:
+            logits = joint_log_probs(logits, self.action_factors)
         if masks is not None:
             logits = logits.masked_fill(~masks, MASKED_LOGIT)
         return logits.log_softmax(-1)
