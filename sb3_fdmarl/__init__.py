@@ -4,8 +4,9 @@ from sb3_fdmarl.buffers import CommRolloutBuffer
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.evaluation import channel_values, evaluate_team
+from sb3_fdmarl.lstm_policy import LstmCommPolicy
 from sb3_fdmarl.moc import ModelOfOtherCommunication
-from sb3_fdmarl.policies import CommActorCriticPolicy, LstmCommPolicy, MlpCommPolicy
+from sb3_fdmarl.policies import CommActorCriticPolicy, MlpCommPolicy
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team import FDMARL
 

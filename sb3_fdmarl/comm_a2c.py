@@ -16,7 +16,8 @@ from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explaine
 from sb3_fdmarl.comm_options import check_comm_options
 from sb3_fdmarl.influence import KLEstimator, influence_reward, unsquash_messages
 from sb3_fdmarl.learning_aids import learning_aid_loss, marginal_gaussian_nll, masked_mean
-from sb3_fdmarl.policies import CommActorCriticPolicy, LstmCommPolicy
+from sb3_fdmarl.lstm_policy import LstmCommPolicy
+from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.safe_loading import SafeLoadingMixin
 
 
