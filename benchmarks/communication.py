@@ -55,6 +55,8 @@ Tasks (``TASKS``):
 - ``grid_meet_v1-8x8``, ``grid_meet_v1-16x16`` (``distance_reward="potential"``, as the zoo entries); references
   from ``benchmarks/grid_meet_references.py``: ``informed`` (greedy towards the partner's position one step late:
   what a perfect channel allows), ``centre`` (go-to-centre, no messages), ``random``;
+- ``grid_meet_v1-32x32`` (not one of issue 8's tasks; its check: success above ``ia2c``'s, content value > 0), the
+  same references;
 - ``traffic_junction_v1-easy`` (vision 0), trained on the arrival curriculum 0.1 -> 0.2 over ``[0.125, 0.625]``
   of training (:class:`~sb3_fdmarl.curriculum.ArrivalCurriculumCallback`), evaluated at ``p_arrive=0.2``;
   references from ``benchmarks/traffic_junction.py``: ``always_gas``, ``random``;

@@ -170,6 +170,7 @@ TJ_REFERENCES: dict[str, Callable[[], Scripted]] = {
 REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-8x8": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "grid_meet_v1-16x16": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
+    "grid_meet_v1-32x32": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "traffic_junction_v1-easy": TJ_REFERENCES,
     "traffic_junction_v1-medium": TJ_REFERENCES,
     # privileged learners' tasks: the references are those of the tasks they extend

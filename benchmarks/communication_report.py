@@ -88,7 +88,7 @@ def check_targets(task_id: str, rows: dict[str, dict[str, Any]]) -> dict[str, di
             continue
         success, content = _mean(row, "success"), _mean(row, "content_value")
         criteria: dict[str, tuple[float | None, float | None]] = {}  # name: (value, threshold)
-        if task_id.startswith("grid_meet_v1"):
+        if task_id in ("grid_meet_v1-8x8", "grid_meet_v1-16x16"):
             informed, centre = _mean(rows.get("informed"), "success"), _mean(rows.get("centre"), "success")
             criteria["success >= 0.9 informed"] = (success, None if informed is None else 0.9 * informed)
             criteria["content >= 30 pts"] = (content, 0.30)

@@ -139,6 +139,12 @@ TASKS: dict[str, Task] = {
         timesteps=3_000_000,  # 3x the zoo entry's 1M: a 4x larger grid
         **GRID_TASK,
     ),
+    # not one of issue 8's tasks: the largest layout, to choose its zoo entry's channel
+    "grid_meet_v1-32x32": Task(
+        "grid_meet_v1-32x32",
+        timesteps=2_000_000,  # the zoo entry's budget
+        **dict(GRID_TASK, target="no target of issue 8; FD-MARL success above ia2c's, content value > 0"),
+    ),
     "traffic_junction_v1-easy": Task(
         "traffic_junction_v1-easy",
         timesteps=1_500_000,  # issue 8's measurements (FD-MARL 83-90 %, ia2c 80-87.5 % on v0); IC3Net: ~160M
