@@ -69,7 +69,7 @@ def compute_gae(
 
 
 def _as_array(values: th.Tensor | np.ndarray) -> np.ndarray:
-    return values.cpu().numpy() if isinstance(values, th.Tensor) else np.asarray(values)
+    return values.detach().cpu().numpy() if isinstance(values, th.Tensor) else np.asarray(values)
 
 
 class CommRolloutBuffer(DictRolloutBuffer):
@@ -125,8 +125,8 @@ class CommRolloutBuffer(DictRolloutBuffer):
         action: np.ndarray,
         reward: np.ndarray,
         episode_start: np.ndarray,
-        value: th.Tensor,
-        log_prob: th.Tensor,
+        value: th.Tensor | np.ndarray,
+        log_prob: th.Tensor | np.ndarray,
         *,
         active: np.ndarray,
         comm_reward: np.ndarray | None = None,
@@ -153,7 +153,17 @@ class CommRolloutBuffer(DictRolloutBuffer):
             self.comm_rewards[pos] = comm_reward
         if self.n_other_agents > 0 and inbox_present is not None:
             self.inbox_present[pos] = inbox_present
-        super().add(obs, action, reward, episode_start, value, log_prob)
+        # SB3's DictRolloutBuffer.add without its copies (this runs once per agent and env step)
+        for key, observations in self.observations.items():
+            observations[pos] = np.reshape(obs[key], (self.n_envs, *self.obs_shape[key]))
+        self.actions[pos] = np.reshape(action, (self.n_envs, self.action_dim))
+        self.rewards[pos] = reward
+        self.episode_starts[pos] = episode_start
+        self.values[pos] = _as_array(value).reshape(self.n_envs)
+        self.log_probs[pos] = _as_array(log_prob).reshape(self.n_envs)
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
 
     def set_final_observation(self, obs: dict[str, np.ndarray], inbox_present: np.ndarray | None = None) -> None:
         """Keep the inputs that follow the last stored step (the influence of that step needs them)."""
@@ -176,15 +186,16 @@ class CommRolloutBuffer(DictRolloutBuffer):
         self, last_values: th.Tensor, dones: np.ndarray, last_comm_values: th.Tensor | None = None
     ) -> None:
         """GAE for the env head and, with a channel, for the comm head."""
-        self.last_values = last_values.clone().cpu().numpy().flatten()
+        self.set_last_values(_as_array(last_values), dones, None if last_comm_values is None else _as_array(last_comm_values))
+        compute_returns_of_buffers([self])
+
+    def set_last_values(self, last_values: np.ndarray, dones: np.ndarray, last_comm_values: np.ndarray | None) -> None:
+        """Keep the values of the state after the last stored step and its done flags (the GAE's bootstrap)."""
+        self.last_values = np.asarray(last_values, dtype=np.float32).reshape(self.n_envs)
         self.last_dones = np.asarray(dones, dtype=np.float32)
-        self.advantages, self.returns = compute_gae(
-            self.rewards, self.values, self.episode_starts, self.last_values, self.last_dones, self.gamma, self.gae_lambda
-        )
         if self.comm_dim > 0:
             assert last_comm_values is not None
-            self.last_comm_values = last_comm_values.clone().cpu().numpy().flatten()
-            self.compute_comm_returns_and_advantage()
+            self.last_comm_values = np.asarray(last_comm_values, dtype=np.float32).reshape(self.n_envs)
 
     def compute_comm_returns_and_advantage(self) -> None:
         """(Re)compute the comm head's returns and advantages only, e.g. after influence was added."""
@@ -241,3 +252,33 @@ class CommRolloutBuffer(DictRolloutBuffer):
             comm_returns=self.to_torch(self.comm_returns[batch_inds].flatten()),
             active=self.to_torch(self.active[batch_inds].flatten()),
         )
+
+
+def compute_returns_of_buffers(buffers: list[CommRolloutBuffer]) -> None:
+    """
+    Every buffer's GAE for the env head and, with a channel, the comm head, after :meth:`CommRolloutBuffer.set_last_values`:
+    as :meth:`CommRolloutBuffer.compute_returns_and_advantage` of each, in one :func:`compute_gae` call per
+    ``(gamma, gae_lambda, n_steps)`` (the arithmetic is elementwise, so the results are the same to the bit). Each
+    buffer gets arrays of its own (copies, not views on the stacked ones).
+    """
+    heads: dict[tuple[float, float, int], list[tuple[CommRolloutBuffer, tuple[str, ...]]]] = {}
+    for buffer in buffers:
+        members = heads.setdefault((buffer.gamma, buffer.gae_lambda, buffer.buffer_size), [])
+        members.append((buffer, _ENV_HEAD))
+        if buffer.comm_dim > 0:
+            members.append((buffer, _COMM_HEAD))
+    for (gamma, gae_lambda, _), members in heads.items():
+        rewards, values, last_values = (
+            np.stack([getattr(buffer, names[field]) for buffer, names in members], axis=axis)
+            for field, axis in ((0, 1), (1, 1), (2, 0))  # (T, K, n_envs), (T, K, n_envs), (K, n_envs)
+        )
+        starts = np.stack([buffer.episode_starts for buffer, _ in members], axis=1)
+        dones = np.stack([buffer.last_dones for buffer, _ in members])
+        advantages, returns = compute_gae(rewards, values, starts, last_values, dones, gamma, gae_lambda)
+        for k, (buffer, names) in enumerate(members):
+            setattr(buffer, names[3], advantages[:, k].copy())
+            setattr(buffer, names[4], returns[:, k].copy())
+
+
+_ENV_HEAD = ("rewards", "values", "last_values", "advantages", "returns")
+_COMM_HEAD = ("comm_rewards", "comm_values", "last_comm_values", "comm_advantages", "comm_returns")

@@ -5,10 +5,10 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from helpers import collect_rollout, counting_team
-from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 
 from sb3_fdmarl import FDMARL, InfluenceRewardCallback
-from sb3_fdmarl.buffers import CommRolloutBuffer, compute_gae
+from sb3_fdmarl.buffers import CommRolloutBuffer, compute_gae, compute_returns_of_buffers
 from sb3_fdmarl.envs import grid_meet_v0
 
 
@@ -35,6 +35,67 @@ def test_env_gae_is_sb3s():
     advantages, returns = compute_gae(rewards, values, starts, last_values, dones, 0.97, 0.9)
     np.testing.assert_array_equal(advantages, reference.advantages)
     np.testing.assert_array_equal(returns, reference.returns)
+
+
+def _random_buffer(rng, gamma, gae_lambda, comm_dim=2, n_steps=5, n_envs=3) -> tuple[CommRolloutBuffer, DictRolloutBuffer]:
+    """A filled CommRolloutBuffer and SB3's DictRolloutBuffer given the same steps."""
+    space = spaces.Dict({"obs": spaces.Box(-1, 1, (2,)), "cell": spaces.Discrete(4), "inbox": spaces.Box(-1, 1, (2,))})
+    kwargs = dict(gamma=gamma, gae_lambda=gae_lambda, n_envs=n_envs)
+    buffer = CommRolloutBuffer(n_steps, space, spaces.Discrete(3), comm_dim=comm_dim, n_other_agents=1, **kwargs)
+    reference = DictRolloutBuffer(n_steps, space, spaces.Discrete(3), **kwargs)
+    for _ in range(n_steps):
+        obs = {"obs": rng.normal(size=(n_envs, 2)), "cell": rng.integers(0, 4, n_envs), "inbox": rng.normal(size=(n_envs, 2))}
+        step = [rng.integers(0, 3, (n_envs, 1)), rng.normal(size=n_envs), (rng.random(n_envs) < 0.3).astype(np.float32)]
+        value, log_prob = th.as_tensor(rng.normal(size=n_envs)), th.as_tensor(rng.normal(size=n_envs))
+        buffer.add(
+            obs,
+            *step,
+            value.numpy(),
+            log_prob,
+            active=np.ones(n_envs),
+            comm_reward=rng.normal(size=n_envs),
+            message=rng.normal(size=(n_envs, comm_dim)),
+            comm_value=rng.normal(size=n_envs),
+            comm_log_prob=rng.normal(size=n_envs),
+            inbox_present=np.ones((n_envs, 1)),
+        )
+        reference.add(obs, *step, value, log_prob)
+    return buffer, reference
+
+
+def test_stored_steps_are_sb3s():
+    buffer, reference = _random_buffer(np.random.default_rng(1), 0.99, 0.95)
+    assert buffer.full and reference.full and buffer.pos == reference.pos
+    for key in reference.observations:
+        np.testing.assert_array_equal(buffer.observations[key], reference.observations[key])
+    for name in ("actions", "rewards", "episode_starts", "values", "log_probs"):
+        np.testing.assert_array_equal(getattr(buffer, name), getattr(reference, name))
+
+
+def test_gae_of_several_buffers_at_once_is_each_buffers_own():
+    rng = np.random.default_rng(2)
+    settings = [(0.99, 0.95, 2), (0.99, 0.95, 0), (0.9, 1.0, 2), (0.99, 0.95, 2)]  # (gamma, gae_lambda, comm_dim)
+    buffers = [_random_buffer(rng, gamma, lam, comm_dim)[0] for gamma, lam, comm_dim in settings]
+    for k, buffer in enumerate(buffers):
+        last = np.random.default_rng(k).normal(size=(2, buffer.n_envs))
+        buffer.set_last_values(last[0], np.array([True, False, False]), last[1] if buffer.comm_dim else None)
+    compute_returns_of_buffers(buffers)
+    for buffer in buffers:
+        heads = [("", buffer.last_values)] + ([("comm_", buffer.last_comm_values)] if buffer.comm_dim else [])
+        for prefix, last_values in heads:
+            own = compute_gae(
+                getattr(buffer, f"{prefix}rewards"),
+                getattr(buffer, f"{prefix}values"),
+                buffer.episode_starts,
+                last_values,
+                buffer.last_dones,
+                buffer.gamma,
+                buffer.gae_lambda,
+            )
+            for name, expected in zip(("advantages", "returns"), own, strict=True):
+                np.testing.assert_array_equal(getattr(buffer, prefix + name), expected)
+                assert getattr(buffer, prefix + name).base is None  # its own array, not a view on the stacked one
+    np.testing.assert_array_equal(buffers[1].comm_advantages, 0.0)  # no channel: the comm head is left alone
 
 
 def test_comm_gae_matches_a_hand_computation():

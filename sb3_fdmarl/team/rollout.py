@@ -8,11 +8,11 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
+from sb3_fdmarl.buffers import compute_returns_of_buffers
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep, check_agent_ids
 from sb3_fdmarl.input_window import InputWindow
@@ -217,8 +217,8 @@ class TeamRollout:
             actions,
             rewards,
             self._episode_starts[slot],
-            th.as_tensor(decision.values * active),
-            th.as_tensor(decision.log_probs),
+            decision.values * active,
+            decision.log_probs,
             active=active,
             comm_reward=comm_rewards,
             message=decision.messages,
@@ -254,11 +254,8 @@ class TeamRollout:
             env_values, comm_values = values[agent_id]
             buffer = agent.rollout_buffer
             buffer.set_final_observation(final[agent_id], self._inbox_present(agent_id))
-            buffer.compute_returns_and_advantage(
-                th.as_tensor(env_values),
-                self._episode_starts[slot],
-                None if comm_values is None else th.as_tensor(comm_values),
-            )
+            buffer.set_last_values(env_values, self._episode_starts[slot], comm_values)
+        compute_returns_of_buffers([agent.rollout_buffer for agent in self.agents.values()])
         self._influence = self.engine.compute_influence()
         for agent_id in self.possible_agents:
             agent_callbacks[agent_id].on_rollout_end()
