@@ -214,17 +214,24 @@ traffic_junction_v1-medium:
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
+# traffic_junction_v1-hard since 2026-12-20: fdmarl's grounded channel (see fdmarl.yml; not measured on hard) minus
+#   the influence reward
 traffic_junction_v1-hard:
   n_timesteps: !!float 1e7
   policy: MlpCommPolicy
   n_envs: 16
-  n_steps: 16
-  learning_rate: lin_7e-4
+  n_steps: 10
+  learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 18
+  comm_dim: 16
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
-    net_arch: [128, 128]
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
