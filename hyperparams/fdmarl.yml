@@ -142,6 +142,10 @@ grid_meet_v1-16x16:
   env_kwargs:
     distance_reward: potential
 
+# grid_meet_v1-32x32 since 2026-12-20: the grounded channel of grid_meet_v1-16x16 (benchmarks/communication.py --tasks
+#   grid_meet_v1-32x32 --methods fdmarl_grounded -params comm_dim:16, 2M env steps, seed 0, 200 episodes): 63.5 %
+#   success (content value 63.0 points) against 16.0 % with the paper configuration this entry had (content 15.5);
+#   informed reference 88.0, go-to-centre 12.0. The paper configuration stays reachable with the 16x16 entry's line.
 grid_meet_v1-32x32:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -150,10 +154,15 @@ grid_meet_v1-32x32:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
-  influence_coef: 0.1
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 

@@ -107,6 +107,7 @@ grid_meet_v1-16x16:
   env_kwargs:
     distance_reward: potential
 
+# grid_meet_v1-32x32 since 2026-12-20: fdmarl's grounded channel (see fdmarl.yml) minus the influence reward
 grid_meet_v1-32x32:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -115,9 +116,14 @@ grid_meet_v1-32x32:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 8
+  comm_dim: 16
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 
