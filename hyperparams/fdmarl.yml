@@ -356,6 +356,12 @@ simple_speaker_listener_v4:
     comm_log_std_init: -3.0
     message_sees_inbox: false
 
+# simple_reference_v3 (mpe2's 50 actions, say * 5 + move) since 2026-12-20: the grounded channel with a factored action
+#   head (policy_kwargs action_factors [10, 5]: one categorical for the say, one for the move) and mpe2's global reward
+#   alone (local_ratio 0, as simple_reference_v3-moves; the team return is the same sum). README, "simple_reference_v3".
+#   The paper configuration this entry had (comm_dim 8, influence 0.1): 2M env steps, seed 0, return -36.15 (influence
+#   1.0: -35.88), content value ~0, independent A2C -36.50. It stays reachable:
+# python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true, action_factors: null}" --env-kwargs local_ratio:0.5
 simple_reference_v3:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -364,12 +370,18 @@ simple_reference_v3:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 8
-  # benchmarks/communication.py, 2M env steps, seed 0: 0.1 -> return -36.15, 1.0 (grid_meet's value) -> -35.88,
-  # within seed noise, content value ~0 with both (independent A2C -36.50): the paper's 0.1 stays.
-  influence_coef: 0.1
+  comm_dim: 16
+  influence_coef: 0.1  # trains no message here (comm_coef 0): kept so that fdmarl_noinf stays this entry minus it
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+    action_factors: [10, 5]
+  env_kwargs:
+    local_ratio: 0.0
 
 # The same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves; the env's say
 #   channel out of the actions) and mpe2's global reward alone (local_ratio 0: half of what an agent is paid is its

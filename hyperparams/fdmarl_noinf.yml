@@ -275,6 +275,8 @@ simple_speaker_listener_v4:
     comm_log_std_init: -3.0
     message_sees_inbox: false
 
+# simple_reference_v3 since 2026-12-20: fdmarl's grounded channel with the factored action head (see fdmarl.yml) minus
+#   the influence reward
 simple_reference_v3:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -283,9 +285,17 @@ simple_reference_v3:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 8
+  comm_dim: 16
+  comm_coef: 0.0
+  message_autoencoder_coef: 1.0
   policy_kwargs:
     net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+    action_factors: [10, 5]
+  env_kwargs:
+    local_ratio: 0.0
 
 # simple_reference_v3 with five moves per agent and local_ratio 0: fdmarl.yml's entry without the influence reward.
 simple_reference_v3-moves:
