@@ -6,9 +6,8 @@
 # grid_meet uses distance_reward: true, the protocol of the paper's Table V numbers (both agents rewarded).
 
 # `default` (since 2026-12-18): the grounded channel of the traffic_junction_v1-easy and grid_meet_v1 entries, the
-#   best measured combination on the three benchmark tasks where a channel pays (README, "Headline"; on
-#   simple_reference_v3 no channel carried content, and its entry keeps the paper configuration; on
-#   simple_reference_v3-moves, since, it does, below). Each message is its sender's
+#   best measured combination on the three benchmark tasks where a channel pays (README, "Headline"; since, also on
+#   simple_reference_v3-moves and, with a factored action head, simple_reference_v3, below). Each message is its sender's
 #   own code of its observation (message autoencoder, std fixed at exp(-3), no message policy gradient), 16 dims: an
 #   env whose observation needs more should raise comm_dim.
 # The paper configuration stays reachable (tests/test_zoo.py runs this line):

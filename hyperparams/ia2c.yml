@@ -215,6 +215,9 @@ simple_speaker_listener_v4:
   policy_kwargs:
     net_arch: [64, 64]
 
+# simple_reference_v3: with fdmarl's factored action head and local_ratio 0 (-params "action_factors:[10,5]"
+#   --env-kwargs local_ratio:0.0) -36.32 / -36.76 / -34.86 at 2M (seeds 0-2), against -36.50 (seed 0) with these
+#   settings: no clear gain, so this entry stays as it was.
 simple_reference_v3:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
