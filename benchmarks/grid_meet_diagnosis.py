@@ -19,6 +19,10 @@ trains). The episodes of a team trained with seed ``s`` are those of ``communica
 3. **How the team fails**: deterministic success with live messages; for the failed episodes, the Manhattan
    distance between the agents at the last step they act on before the deadline; and the share of moves that bring
    an agent closer to the partner's previous cell (what the informed agents do), with live and shuffled messages.
+   With live messages, each failed episode is also classified: its shortest meeting time, whether the informed
+   reference with wall memory (``informed_memory``) meets on the same layout, and whether the team's two cells
+   repeated a pair within the episode (the deterministic policies went round a cycle, e.g. both agents stepping
+   onto each other's last cells again and again).
 
 Reading: if the team's success sits near the noisy reference's at the sigma its probe error shows, the precision
 of the messages explains the plateau; if the messages are precise and the team still fails, the receivers' use of
@@ -37,7 +41,7 @@ from typing import Any
 import numpy as np
 import torch as th
 from communication import eval_seed
-from grid_meet_references import InformedGreedy, own_cell, success_rate
+from grid_meet_references import InformedGreedy, InformedMemory, own_cell, play_reference, success_rate
 from provenance import git_commit, machine_info, write_report
 
 from sb3_fdmarl import FDMARL
@@ -91,6 +95,36 @@ def towards_partner_share(episodes: list[list[tuple[dict[str, np.ndarray], dict[
     return closer / max(moves, 1)
 
 
+def classify_failures(
+    recorded: list[list[tuple[dict[str, np.ndarray], dict[str, int]]]],
+    episodes: list[dict[str, Any]],
+    size: int,
+    first_seed: int,
+) -> dict[str, Any]:
+    """
+    The failed episodes by shortest meeting time, with how many of them the informed reference with wall memory
+    meets on the same layout and how many went round a cycle of the two agents' cells.
+    """
+    env, rng = parallel_env(size=size), np.random.default_rng(12345)
+    by_optimal: dict[str, int] = {}
+    informed_memory_meets, cycles = 0, 0
+    for index, (steps, episode) in enumerate(zip(recorded, episodes, strict=True)):
+        if episode["metrics"].get("success", 0.0):
+            continue
+        reference = play_reference(InformedMemory(), env, first_seed + index, rng)
+        optimal = str(int(reference["optimal_steps"]))
+        by_optimal[optimal] = by_optimal.get(optimal, 0) + 1
+        informed_memory_meets += int(reference["success"])
+        cells = [tuple(np.concatenate([own_cell(obs[agent], size) for agent in AGENTS]).tolist()) for obs, _ in steps]
+        cycles += int(len(set(cells)) < len(cells))
+    return {
+        "failed": sum(by_optimal.values()),
+        "by_optimal_steps": dict(sorted(by_optimal.items(), key=lambda item: int(item[0]))),
+        "informed_memory_meets": informed_memory_meets,
+        "cycled": cycles,
+    }
+
+
 def quadratic_features(messages: np.ndarray) -> np.ndarray:
     rows, cols = np.triu_indices(messages.shape[1])
     return np.concatenate([messages, messages[:, rows] * messages[:, cols]], axis=1)
@@ -132,6 +166,8 @@ def diagnose_team(path: Path, size: int, episodes: int) -> dict[str, Any]:
                 str(distance): failed_distances.count(distance) for distance in sorted(set(failed_distances))
             },
         }
+        if mode == "live":
+            report[mode]["failures"] = classify_failures(recorded, result["episodes"], size, seed)
     for name, deterministic in (("probe", True), ("probe_sampled", False)):
         samples = collect_messages(
             team, env_fn, lambda agent, observation: own_cell(observation, size).astype(float), episodes, seed, deterministic
@@ -189,8 +225,8 @@ def main() -> None:
         print(
             f"{path.name}: success {live['success']:.3f} (shuffled {shuffled['success']:.3f}), moves towards the "
             f"partner {live['towards_partner_share']:.3f} (shuffled {shuffled['towards_partner_share']:.3f}), "
-            f"failed episodes' final distance {live['failed_final_distance']}, probe error (cells) "
-            + ", ".join(f"{sender} {np.round(error, 2).tolist()}" for sender, error in errors.items()),
+            f"failed episodes' final distance {live['failed_final_distance']}, failures {live['failures']}, "
+            "probe error (cells) " + ", ".join(f"{sender} {np.round(error, 2).tolist()}" for sender, error in errors.items()),
             flush=True,
         )
     write_report(report, args.out, start)

@@ -198,6 +198,18 @@ REFERENCES: dict[str, type[Reference]] = {
 }
 
 
+def play_reference(policy: Reference, env: GridMeetV1Env, seed: int, rng: np.random.Generator) -> dict[str, Any]:
+    """One episode of ``policy`` on the layout of ``seed``; the last infos of alpha (``success``, ``optimal_steps``)."""
+    observations, _ = env.reset(seed=seed)
+    policy.reset(env.size)
+    previous, infos = None, {}
+    while env.agents:
+        actions = policy.act(env, observations, previous, rng)
+        previous = observations
+        observations, _, _, _, infos = env.step(actions)
+    return infos["alpha"]
+
+
 def success_rate(policy: Reference, size: int, slack: int | None, episodes: int, first_seed: int = 0) -> dict[str, float]:
     """
     Success rate of ``policy`` over the layouts of seeds ``first_seed .. first_seed + episodes - 1``, with its
@@ -205,19 +217,10 @@ def success_rate(policy: Reference, size: int, slack: int | None, episodes: int,
     """
     env = parallel_env(size=size) if slack is None else parallel_env(size=size, slack=slack)
     rng = np.random.default_rng(12345)
-    successes, optimal = [], []
-    for episode in range(episodes):
-        observations, _ = env.reset(seed=first_seed + episode)
-        policy.reset(size)
-        previous, infos = None, {}
-        while env.agents:
-            actions = policy.act(env, observations, previous, rng)
-            previous = observations
-            observations, _, _, _, infos = env.step(actions)
-        successes.append(infos["alpha"]["success"])
-        optimal.append(infos["alpha"]["optimal_steps"])
-    rate = float(np.mean(successes))
-    return {"success": rate, "stderr": float(np.sqrt(rate * (1 - rate) / episodes)), "optimal_steps": float(np.mean(optimal))}
+    last_infos = [play_reference(policy, env.unwrapped, first_seed + episode, rng) for episode in range(episodes)]
+    rate = float(np.mean([info["success"] for info in last_infos]))
+    optimal = float(np.mean([info["optimal_steps"] for info in last_infos]))
+    return {"success": rate, "stderr": float(np.sqrt(rate * (1 - rate) / episodes)), "optimal_steps": optimal}
 
 
 def smallest_slack(
