@@ -1,12 +1,14 @@
-"""Training throughput of two checkouts side by side: the same Traffic Junction cases, interleaved processes.
+"""Training throughput of two checkouts side by side: Traffic Junction and grid_meet_v1 cases, interleaved processes.
 
 Usage::
 
     python benchmarks/throughput_commits.py --base 6b8ef47 [--head WORKTREE] [--difficulties easy hard]
-        [--methods fdmarl ia2c] [--repeats 5] [--timesteps 10240] [--out PATH]
+        [--grid-meet-v1 8 16 32] [--methods fdmarl ia2c] [--repeats 5] [--timesteps 10240] [--out PATH]
 
-What it measures: for every case (difficulty x method, ``benchmarks/throughput.py``'s settings: 16 env copies,
-stacked engine, n_steps 8, 64-64 networks, comm 8 and influence 0.1 for ``fdmarl``), env steps per second of
+What it measures: for every case (env x method, ``benchmarks/throughput.py``'s settings: 16 env copies,
+stacked engine, n_steps 8, 64-64 networks, comm 8 and influence 0.1 for ``fdmarl``; the envs are Traffic Junction v0
+at each of ``--difficulties`` and grid_meet_v1 at each of ``--grid-meet-v1`` sizes, with ``distance_reward="potential"``
+as the zoo entries; ``--difficulties`` with no value measures no Traffic Junction case), env steps per second of
 process CPU time of ``learn(timesteps)`` after a warm-up ``learn`` (neither construction nor warm-up is timed), one
 fresh process per measurement with one torch thread. ``--base`` is checked out in a temporary ``git worktree``;
 ``--head`` (default: this checkout, uncommitted edits included) is used as it is. The two alternate in every repeat
@@ -33,22 +35,33 @@ from throughput_report import TJ_METHODS as METHODS
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUTPUT_DIR = ROOT / "benchmarks" / "results"
 WARMUP_TIMESTEPS = 2048
+GRID_MEET_V1 = "grid_meet_v1-"
 
 
-def measure(difficulty: str, method: str, timesteps: int) -> dict[str, Any]:
-    """One measurement in this process, with whatever ``sb3_fdmarl`` the import path holds."""
+def measure(env_name: str, method: str, timesteps: int) -> dict[str, Any]:
+    """
+    One measurement in this process, with whatever ``sb3_fdmarl`` the import path holds.
+
+    :param env_name: a Traffic Junction difficulty or ``grid_meet_v1-<size>x<size>``
+    """
     import time
 
     import torch as th
 
     import sb3_fdmarl
     from sb3_fdmarl import FDMARL
-    from sb3_fdmarl.envs import traffic_junction_v0
+    from sb3_fdmarl.envs import grid_meet_v1, traffic_junction_v0
+
+    def env_fn() -> Any:
+        if env_name.startswith(GRID_MEET_V1):
+            size = int(env_name[len(GRID_MEET_V1) :].split("x")[0])
+            return grid_meet_v1.parallel_env(size=size, distance_reward="potential")
+        return traffic_junction_v0.parallel_env(difficulty=env_name)
 
     th.set_num_threads(1)
     team = FDMARL(
         "MlpCommPolicy",
-        lambda: traffic_junction_v0.parallel_env(difficulty=difficulty),
+        env_fn,
         n_envs=16,
         seed=0,
         engine="stacked",
@@ -62,9 +75,9 @@ def measure(difficulty: str, method: str, timesteps: int) -> dict[str, Any]:
     return dict(env_steps_per_cpu_s=timesteps / (time.process_time() - start), sb3_fdmarl_path=sb3_fdmarl.__file__)
 
 
-def run_measurement(checkout: Path, difficulty: str, method: str, timesteps: int) -> dict[str, Any]:
+def run_measurement(checkout: Path, env_name: str, method: str, timesteps: int) -> dict[str, Any]:
     env = dict(os.environ, PYTHONPATH=str(checkout), OMP_NUM_THREADS="1")
-    command = [sys.executable, str(Path(__file__).resolve()), "--measure", difficulty, method, str(timesteps)]
+    command = [sys.executable, str(Path(__file__).resolve()), "--measure", env_name, method, str(timesteps)]
     done = subprocess.run(command, env=env, cwd=checkout, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"measurement at {checkout} failed:\n{done.stderr[-2000:]}")
@@ -82,16 +95,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", help="git revision to compare against (required)")
     parser.add_argument("--head", type=Path, default=ROOT, help="checkout to measure (default: this one, as it is)")
-    parser.add_argument("--difficulties", nargs="+", default=["easy"], choices=["easy", "medium", "hard"])
+    parser.add_argument("--difficulties", nargs="*", default=["easy"], choices=["easy", "medium", "hard"])
+    parser.add_argument("--grid-meet-v1", nargs="*", type=int, default=[], choices=[8, 16, 32], help="grid sizes")
     parser.add_argument("--methods", nargs="+", default=["fdmarl", "ia2c"], choices=list(METHODS))
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=10240)
     parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--measure", nargs=3, metavar=("DIFFICULTY", "METHOD", "TIMESTEPS"), help=argparse.SUPPRESS)
+    parser.add_argument("--measure", nargs=3, metavar=("ENV", "METHOD", "TIMESTEPS"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.measure:
-        difficulty, method, timesteps = args.measure
-        print(json.dumps(measure(difficulty, method, int(timesteps))))
+        env_name, method, timesteps = args.measure
+        print(json.dumps(measure(env_name, method, int(timesteps))))
         return
     if args.base is None:
         raise SystemExit("--base is required: the git revision to compare against")
@@ -100,19 +114,22 @@ def main() -> None:
     base_commit = git("rev-parse", "--verify", f"{args.base}^{{commit}}")
     head = args.head.resolve()
     head_commit, head_dirty = git("rev-parse", "HEAD", cwd=head), bool(git("status", "--porcelain", "sb3_fdmarl", cwd=head))
-    cases = [(difficulty, method) for difficulty in args.difficulties for method in args.methods]
+    env_names = [*args.difficulties, *(f"{GRID_MEET_V1}{size}x{size}" for size in args.grid_meet_v1)]
+    if not env_names:
+        raise SystemExit("nothing to measure: give --difficulties or --grid-meet-v1")
+    cases = [(env_name, method) for env_name in env_names for method in args.methods]
     rates: dict[str, dict[str, list[float]]] = {f"{d}/{m}": dict(base=[], head=[]) for d, m in cases}
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
         git("worktree", "add", "--detach", str(base), base_commit)
         try:
             for repeat in range(args.repeats):
-                for difficulty, method in cases:
+                for env_name, method in cases:
                     order = [("base", base), ("head", head)]
                     for name, checkout in order if repeat % 2 == 0 else reversed(order):
-                        rate = run_measurement(checkout, difficulty, method, args.timesteps)["env_steps_per_cpu_s"]
-                        rates[f"{difficulty}/{method}"][name].append(rate)
-                        print(f"repeat {repeat} {difficulty}/{method} {name}: {rate:,.0f} env steps/CPU-s", flush=True)
+                        rate = run_measurement(checkout, env_name, method, args.timesteps)["env_steps_per_cpu_s"]
+                        rates[f"{env_name}/{method}"][name].append(rate)
+                        print(f"repeat {repeat} {env_name}/{method} {name}: {rate:,.0f} env steps/CPU-s", flush=True)
         finally:
             git("worktree", "remove", "--force", str(base))
     summary = {
@@ -145,9 +162,9 @@ def main() -> None:
     )
     out = args.out or DEFAULT_OUTPUT_DIR / f"throughput_commits_{base_commit[:7]}_{head_commit[:7]}.json"
     out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"{'case':16s} {'base':>8s} {'head':>8s} {'head/base':>9s}")
+    print(f"{'case':26s} {'base':>8s} {'head':>8s} {'head/base':>9s}")
     for case, row in summary.items():
-        print(f"{case:16s} {row['base_median']:8,.0f} {row['head_median']:8,.0f} {row['head_over_base']:9.3f}")
+        print(f"{case:26s} {row['base_median']:8,.0f} {row['head_median']:8,.0f} {row['head_over_base']:9.3f}")
     print(f"wrote {out}")
 
 

@@ -7,7 +7,7 @@ import pytest
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from toy_envs import CountingEnv
 
-from sb3_fdmarl.envs import cleanup_v0, grid_meet_v0, traffic_junction_v0, traffic_junction_v1
+from sb3_fdmarl.envs import cleanup_v0, grid_meet_v0, grid_meet_v1, traffic_junction_v0, traffic_junction_v1
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, ParallelEnvCopies, batched_env
 from sb3_fdmarl.envs.cleanup_batched import BatchedCleanup
 from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
@@ -183,6 +183,23 @@ def test_batched_env_falls_back_to_the_loop():
 def test_grid_meet_matches_loop(kwargs):
     _, _, ended = compare(lambda: grid_meet_v0.parallel_env(size=8, **kwargs), 1000, BatchedGridMeet)
     assert ended >= N_ENVS * 1000 // 32
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"distance_reward": "potential"},
+        {"distance_reward": "potential", "distance_scale": 0.5, "rewarded_agents": "alpha", "slack": 0},
+        {"distance_reward": "paper", "slack": 4, "wall_prob": 0.3},
+        {},
+    ],
+)
+@pytest.mark.parametrize("size", [8, 32])
+def test_grid_meet_v1_matches_loop(kwargs, size):
+    make_env = lambda: grid_meet_v1.parallel_env(size=size, **kwargs)  # noqa: E731
+    copies, twins, ended = compare(make_env, 1000, BatchedGridMeet)
+    assert ended >= N_ENVS * 1000 // (4 * size)  # the deadline ends episodes early
+    assert [(env.max_steps, env.optimal_steps) for env in copies] == [(env.max_steps, env.optimal_steps) for env in twins]
 
 
 def test_grid_meet_settings_changed_on_the_copies():

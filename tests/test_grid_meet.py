@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from sb3_fdmarl.envs import grid_meet_v0
+from sb3_fdmarl.envs import grid_bitboard, grid_meet_v0
 from sb3_fdmarl.envs.grid_meet_v0 import bfs_distances, shortest_meeting_time
 
 STAY, NORTH, EAST, SOUTH, WEST = range(5)
@@ -43,6 +43,33 @@ def test_bfs_and_meeting_time_on_a_walled_layout():
             for x in cells
             for y in cells
             if np.abs(x - y).sum() <= 1 and d_a[tuple(x)] >= 0 and d_b[tuple(y)] >= 0
+        )
+        assert shortest_meeting_time(free, alpha, beta) == best
+
+
+@pytest.mark.parametrize("shape", [(8, 8), (16, 16), (32, 32), (5, 9)])
+def test_bitboards_match_cell_by_cell_bfs(shape):
+    """Reachable regions and meeting times of the bitboards against BFS distances on random layouts."""
+    rng = np.random.default_rng(0)
+    rows, cols = shape
+    for _ in range(30):
+        free = rng.random(shape) >= 0.3
+        cells = np.argwhere(free)
+        alpha, beta = (tuple(cells[rng.integers(len(cells))]) for _ in range(2))
+        bits = grid_bitboard.to_bits(free)
+        np.testing.assert_array_equal(grid_bitboard.to_cells(bits, rows, cols), free)
+        region = grid_bitboard.reachable(bits, grid_bitboard.cell_bit(alpha, cols), rows, cols)
+        d_a, d_b = bfs_distances(free, alpha), bfs_distances(free, beta)
+        np.testing.assert_array_equal(grid_bitboard.to_cells(region, rows, cols), d_a >= 0)
+        if d_a[beta] < 0:
+            with pytest.raises(ValueError, match="not in one connected region"):
+                shortest_meeting_time(free, alpha, beta)
+            continue
+        best = min(
+            max(d_a[tuple(x)], d_b[tuple(x + move)])
+            for x in np.argwhere(d_a >= 0)
+            for move in grid_meet_v0.MOVES
+            if 0 <= x[0] + move[0] < rows and 0 <= x[1] + move[1] < cols and d_b[tuple(x + move)] >= 0
         )
         assert shortest_meeting_time(free, alpha, beta) == best
 

@@ -6,6 +6,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from sb3_fdmarl.envs import grid_meet_v0, grid_meet_v1, make
 from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env
+from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
 from sb3_fdmarl.envs.grid_meet_v0 import shortest_meeting_time
 
 STAY, NORTH, EAST, SOUTH, WEST = range(5)
@@ -186,6 +187,10 @@ def test_registered_ids(size):
     assert make(f"grid_meet_v1-{size}x{size}").slack == grid_meet_v1.DEFAULT_SLACK
 
 
-def test_batched_stepping_uses_the_per_copy_loop():
+def test_batched_stepping_is_native_for_one_version():
     copies = [grid_meet_v1.parallel_env(size=8, distance_reward="potential") for _ in range(2)]
-    assert isinstance(batched_env(copies), ParallelEnvCopies)  # v0's native batch knows neither deadline info nor shaping
+    assert isinstance(batched_env(copies), BatchedGridMeet)
+    mixed = [grid_meet_v1.parallel_env(size=8), grid_meet_v0.parallel_env(size=8)]
+    assert isinstance(batched_env(mixed), ParallelEnvCopies)
+    with pytest.raises(ValueError, match="one version and size"):
+        BatchedGridMeet(mixed)

@@ -1,4 +1,6 @@
-"""Native batched stepping of :class:`~sb3_fdmarl.envs.grid_meet_v0.GridMeetEnv` copies.
+"""Native batched stepping of grid_meet copies (:class:`~sb3_fdmarl.envs.grid_meet_v0.GridMeetEnv` and
+:class:`~sb3_fdmarl.envs.grid_meet_v1.GridMeetV1Env`: v1's deadline is each copy's ``max_steps``, its potential
+shaping each copy's :meth:`~sb3_fdmarl.envs.grid_meet_v0.GridMeetEnv.shaping_scale`).
 
 Steps are vectorised over the copies; a reset goes through the copy's own ``reset`` (its layout sampling, with
 its own generator), whose layout and positions then join the shared arrays. Each copy's ``free`` and
@@ -13,6 +15,9 @@ import numpy as np
 
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedReset, BatchedStep
 from sb3_fdmarl.envs.grid_meet_v0 import BUMP_REWARD, MEET_REWARD, MOVES, STEP_REWARD, GridMeetEnv
+from sb3_fdmarl.envs.grid_meet_v1 import GridMeetV1Env
+
+NATIVE_TYPES = (GridMeetEnv, GridMeetV1Env)  # subclasses may step differently: they keep the per-copy loop
 
 _WINDOW = np.stack(np.divmod(np.arange(9), 3), axis=1)  # (d_row, d_col) of the 3x3 window, row-major
 
@@ -22,18 +27,22 @@ class BatchedGridMeet(BatchedParallelEnv):
     ``n_envs`` grid_meet copies stepped together; gives the trajectory of
     :class:`~sb3_fdmarl.envs.batched.ParallelEnvCopies` over the same copies.
 
-    Each step reads ``distance_reward``, ``rewarded_agents`` and ``max_steps`` from every copy and keeps its
-    ``steps`` counter up to date. Step the copies only through this object once it is reset.
+    Each step reads ``distance_reward``, ``rewarded_agents``, ``max_steps`` and ``shaping_scale()`` from every
+    copy and keeps its ``steps`` counter up to date. Step the copies only through this object once it is reset.
 
-    :param copies: grid_meet envs of one size
+    :param copies: grid_meet envs of one version and one size
     """
 
     def __init__(self, copies: Sequence[GridMeetEnv]):
         super().__init__(copies)
         self.envs: list[GridMeetEnv] = list(copies)
         self.size = self.envs[0].size
-        if any(type(env) is not GridMeetEnv or env.size != self.size for env in self.envs):
-            raise ValueError("batched grid_meet copies must share one size")
+        version = type(self.envs[0])
+        if version not in NATIVE_TYPES or any(type(env) is not version or env.size != self.size for env in self.envs):
+            raise ValueError(
+                f"batched grid_meet copies must be of one of {[kind.__name__ for kind in NATIVE_TYPES]} and share one "
+                f"version and size, got {sorted({(type(env).__name__, env.size) for env in self.envs})}"
+            )
         self.free = np.ones((self.n_envs, self.size, self.size), dtype=bool)
         self.walls = np.ones((self.n_envs, self.size + 2, self.size + 2), dtype=bool)  # padded with border walls
         self.positions = np.zeros((self.n_envs, 2, 2), dtype=np.int64)
@@ -67,6 +76,8 @@ class BatchedGridMeet(BatchedParallelEnv):
         distance_reward = np.array([copy.distance_reward for copy in self.envs])
         alpha_only = np.array([copy.rewarded_agents == "alpha" for copy in self.envs])
         max_steps = np.array([copy.max_steps for copy in self.envs])
+        shaping_scale = np.array([copy.shaping_scale() for copy in self.envs])
+        distance_before = np.abs(self.positions[:, 0] - self.positions[:, 1]).sum(axis=1)
 
         target = self.positions + MOVES[act]
         env_index = np.arange(self.n_envs)[:, None]
@@ -81,6 +92,7 @@ class BatchedGridMeet(BatchedParallelEnv):
         met = distance <= 1
         rewards += np.where(met, MEET_REWARD, 0.0)[:, None]
         rewards += np.where(distance_reward, self.size / np.maximum(distance, 1), 0.0)[:, None]
+        rewards += (shaping_scale * (distance_before - distance))[:, None]
         rewards[alpha_only, 1] = 0.0
         truncated = ~met & (self.steps >= max_steps)
         ended = met | truncated

@@ -23,6 +23,8 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_fdmarl.envs import grid_bitboard
+
 if TYPE_CHECKING:
     from sb3_fdmarl.envs.batched import BatchedParallelEnv
 
@@ -65,21 +67,13 @@ def shortest_meeting_time(free: np.ndarray, alpha: tuple[int, int], beta: tuple[
     Fewest simultaneous steps after which the agents are at Manhattan distance <= 1 (staying is allowed):
     the minimum over cell pairs ``(x, y)`` with ``|x - y|_1 <= 1`` of ``max(d_alpha(x), d_beta(y))``.
     """
-    d_alpha = bfs_distances(free, alpha).astype(np.float64)
-    d_beta = bfs_distances(free, beta).astype(np.float64)
-    d_alpha[d_alpha < 0] = np.inf
-    d_beta[d_beta < 0] = np.inf
-    best = np.maximum(d_alpha, d_beta).min()
-    for d_row, d_col in MOVES[1:]:
-        shifted = np.full_like(d_beta, np.inf)
-        rows, cols = free.shape
-        src_r = slice(max(d_row, 0), rows + min(d_row, 0))
-        dst_r = slice(max(-d_row, 0), rows + min(-d_row, 0))
-        src_c = slice(max(d_col, 0), cols + min(d_col, 0))
-        dst_c = slice(max(-d_col, 0), cols + min(-d_col, 0))
-        shifted[dst_r, dst_c] = d_beta[src_r, src_c]
-        best = min(best, np.maximum(d_alpha, shifted).min())
-    return int(best)
+    rows, cols = free.shape
+    steps = grid_bitboard.meeting_time(
+        grid_bitboard.to_bits(free), grid_bitboard.cell_bit(alpha, cols), grid_bitboard.cell_bit(beta, cols), rows, cols
+    )
+    if steps == float("inf"):
+        raise ValueError(f"the agents on {alpha} and {beta} are not in one connected region of free cells")
+    return int(steps)
 
 
 class GridMeetEnv(ParallelEnv):
@@ -131,6 +125,10 @@ class GridMeetEnv(ParallelEnv):
 
         return BatchedGridMeet(copies)
 
+    def shaping_scale(self) -> float:
+        """Scale of a potential-based distance shaping (v0 has none: 0)."""
+        return 0.0
+
     def observation_space(self, agent: str) -> spaces.Space:
         return self._observation_space
 
@@ -142,7 +140,10 @@ class GridMeetEnv(ParallelEnv):
             free = self._rng.random((self.size, self.size)) >= self.wall_prob
             cells = np.argwhere(free)
             alpha = tuple(cells[self._rng.integers(len(cells))])
-            reachable = np.argwhere(bfs_distances(free, alpha) >= 0)
+            region = grid_bitboard.reachable(
+                grid_bitboard.to_bits(free), grid_bitboard.cell_bit(alpha, self.size), self.size, self.size
+            )
+            reachable = np.argwhere(grid_bitboard.to_cells(region, self.size, self.size))
             far = reachable[np.abs(reachable - np.array(alpha)).sum(axis=1) > 1]
             if len(far) == 0:
                 continue

@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 from pettingzoo.utils import parallel_to_aec
 
-from sb3_fdmarl.envs.batched import BatchedParallelEnv, ParallelEnvCopies
+from sb3_fdmarl.envs.batched import BatchedParallelEnv
 from sb3_fdmarl.envs.grid_meet_v0 import AGENTS, GridMeetEnv, bfs_distances, shortest_meeting_time
 
 DEFAULT_SLACK = 2
@@ -115,8 +115,14 @@ class GridMeetV1Env(GridMeetEnv):
 
     @classmethod
     def batched(cls, copies: Sequence[GridMeetEnv]) -> BatchedParallelEnv:
-        """The per-copy loop (:class:`~sb3_fdmarl.envs.batched.ParallelEnvCopies`): v0's native batch has no v1 rewards."""
-        return ParallelEnvCopies(copies)
+        """All ``copies`` stepped in one NumPy call (:class:`.grid_meet_batched.BatchedGridMeet`)."""
+        from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
+
+        return BatchedGridMeet(copies)
+
+    def shaping_scale(self) -> float:
+        """``distance_scale`` in the ``"potential"`` mode, else 0."""
+        return self.distance_scale if self.distance_reward_mode == "potential" else 0.0
 
     def _sample_layout(self) -> None:
         if self._layout_option is None:
