@@ -131,7 +131,7 @@ TJ_TASK: dict[str, Any] = dict(  # both Traffic Junction tasks: vision 0, traine
 TASKS: dict[str, Task] = {
     "grid_meet_v1-8x8": Task(
         "grid_meet_v1-8x8",
-        timesteps=1_000_000,  # 5x the zoo entry's 200k (at which v0 showed no channel use)
+        timesteps=1_000_000,  # the zoo entry trains 300k (where issue 8's targets were met, README); 1M for the curves
         **GRID_TASK,
     ),
     "grid_meet_v1-16x16": Task(

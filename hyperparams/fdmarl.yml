@@ -87,10 +87,12 @@ grid_meet-32x32:
 #   observation_and_action; heard one step late, the message then says where its sender is now): seeds 0 / 1 / 2 at
 #   250k 91.5 / 93.0 / 95.5 % (86.5 / 91.0 / 87.0 without; independent A2C 69.5 / 76.5 / 79.5), at 1M 93.5 / 96.5 /
 #   96.5 % (92.5 / 93.0 / 95.5 without; independent A2C 72.0 / 81.0 / 78.0), content values 56-62 points.
+# Budget 300k since 2026-12-20 (was 200k): issue 8's targets met there on 9 seeds (README): 93.9 % (content 57.4 points)
+#   against independent A2C's 72.1 % (the ia2c entry's budget is the same), go-to-centre 71.1, informed 94.9.
 # The paper configuration stays reachable:
 # python -m zoo.train ... -params comm_dim:8 comm_coef:1.0 message_autoencoder_coef:0.0 "policy_kwargs:{net_arch: [64, 64], learn_comm_std: true, comm_log_std_init: 0.0, message_sees_inbox: true, message_decoder_target: observation}"
 grid_meet_v1-8x8:
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 3e5
   policy: MlpCommPolicy
   n_envs: 16
   n_steps: 8

@@ -69,7 +69,7 @@ grid_meet-32x32:
 # grid_meet_v1: episodes end at the shortest meeting time + slack (default 2), potential-based distance shaping;
 # same starting values as grid_meet (UNTUNED).
 grid_meet_v1-8x8:
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 3e5
   policy: MlpCommPolicy
   n_envs: 16
   n_steps: 8
