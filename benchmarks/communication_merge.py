@@ -29,20 +29,26 @@ def load_runs(paths: list[Path]) -> list[dict[str, Any]]:
     for path in paths:
         for run in json.loads(path.read_text()).get("runs", []):
             key = (run["task"], run["kind"], run["method"], run["seed"])
-            seen = {name: value for name, value in runs.get(key, {}).items() if name != "file"}
-            if seen and run["kind"] == "learner" and seen != run:
+            run = {**run, "file": run.get("file", str(path))}
+            seen = runs.get(key)
+            if seen is not None and {**seen, "file": None} != {**run, "file": None}:
                 raise SystemExit(f"two different runs of {key}, one in {path}: merge them apart")
-            runs[key] = {**run, "file": str(path)} if run["kind"] == "learner" else run
+            runs[key] = run
     return list(runs.values())
 
 
 def check_consistent(runs: list[dict[str, Any]]) -> dict[str, int]:
     """
-    The budget of every task; exits when the runs of one (task, method) differ in budget, ``-params`` or
-    ``--env-kwargs``.
+    The budget of every task; exits when the runs of one task differ in ``--env-kwargs``, or those of one
+    (task, method) in budget or ``-params``.
     """
     settings: dict[tuple[str, str], tuple[int, str, str]] = {}
     budgets: dict[str, int] = {}
+    env_overrides: dict[str, str] = {}
+    for run in runs:
+        overrides = json.dumps(run.get("env_overrides") or {}, sort_keys=True)
+        if env_overrides.setdefault(run["task"], overrides) != overrides:
+            raise SystemExit(f"{run['task']}: runs with --env-kwargs {env_overrides[run['task']]} and {overrides}")
     for run in (run for run in runs if run["kind"] == "learner"):
         setting = (
             run["timesteps"],
@@ -68,12 +74,12 @@ def main() -> None:
     if not learners:
         raise SystemExit(f"no learner runs in {[str(path) for path in args.files]}")
     budgets = check_consistent(runs)
-    episodes = {run["eval_episodes"] for run in learners}
+    episodes = {run["eval_episodes"] for run in runs}
     if len(episodes) != 1:
         raise SystemExit(f"the runs were evaluated on different numbers of episodes: {sorted(episodes)}")
     if args.references:
         runs = [run for run in runs if run["kind"] == "learner"]
-        env_overrides = {run["task"]: run.get("env_overrides") or {} for run in learners}
+        env_overrides = {run["task"]: run.get("env_overrides") or {} for run in learners}  # one per task: checked
         for task, seed in sorted({(run["task"], run["seed"]) for run in learners}):
             common = dict(task=task, seed=seed, eval_episodes=next(iter(episodes)), env_overrides=env_overrides[task])
             runs += [evaluate_reference(dict(common, kind="reference", method=name)) for name in REFERENCES[task]]

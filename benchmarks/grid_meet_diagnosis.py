@@ -105,13 +105,14 @@ def classify_failures(
     The failed episodes by shortest meeting time, with how many of them the informed reference with wall memory
     meets on the same layout and how many went round a cycle of the two agents' cells.
     """
-    env, rng = parallel_env(size=size), np.random.default_rng(12345)
+    env = parallel_env(size=size)
     by_optimal: dict[str, int] = {}
     informed_memory_meets, cycles = 0, 0
     for index, (steps, episode) in enumerate(zip(recorded, episodes, strict=True)):
         if episode["metrics"].get("success", 0.0):
             continue
-        reference = play_reference(InformedMemory(), env, first_seed + index, rng)
+        episode_seed = first_seed + index  # the reference's tie-breaks too: a property of the layout alone
+        reference = play_reference(InformedMemory(), env, episode_seed, np.random.default_rng(episode_seed))
         optimal = str(int(reference["optimal_steps"]))
         by_optimal[optimal] = by_optimal.get(optimal, 0) + 1
         informed_memory_meets += int(reference["success"])

@@ -156,6 +156,7 @@ def main() -> None:
             methods=METHODS,
             n_envs=16,
             engine="stacked",
+            grid_meet_v1_env_kwargs=dict(distance_reward="potential"),
         ),
         load_average_at_end=list(os.getloadavg()),
         cases=summary,

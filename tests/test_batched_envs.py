@@ -191,15 +191,17 @@ def test_grid_meet_matches_loop(kwargs):
         {"distance_reward": "potential"},
         {"distance_reward": "potential", "distance_scale": 0.5, "rewarded_agents": "alpha", "slack": 0},
         {"distance_reward": "paper", "slack": 4, "wall_prob": 0.3},
-        {},
+        {"render_mode": "ansi"},
     ],
 )
 @pytest.mark.parametrize("size", [8, 32])
 def test_grid_meet_v1_matches_loop(kwargs, size):
     make_env = lambda: grid_meet_v1.parallel_env(size=size, **kwargs)  # noqa: E731
     copies, twins, ended = compare(make_env, 1000, BatchedGridMeet)
-    assert ended >= N_ENVS * 1000 // (4 * size)  # the deadline ends episodes early
+    # random walkers rarely meet: most episodes end at the deadline, far sooner than v0's 4 * size steps
+    assert ended >= N_ENVS * 1000 // (size + 4)
     assert [(env.max_steps, env.optimal_steps) for env in copies] == [(env.max_steps, env.optimal_steps) for env in twins]
+    assert all(env.max_steps == env.optimal_steps + env.slack for env in copies)
 
 
 def test_grid_meet_settings_changed_on_the_copies():

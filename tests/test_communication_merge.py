@@ -40,6 +40,19 @@ def test_runs_with_other_settings_are_refused(merge, tmp_path, other):
         merge.check_consistent(runs)
 
 
+def test_a_merged_report_merges_again_with_its_sources(merge, tmp_path):
+    source = write(tmp_path, "a.json", [learner(0)])
+    merged = write(tmp_path, "merged.json", merge.load_runs([source]))
+    assert len(merge.load_runs([merged, source])) == 1
+
+
+def test_runs_of_one_task_with_other_env_kwargs_are_refused(merge, tmp_path):
+    other = dict(learner(1, method="fdmarl_grounded"), env_overrides={"slack": 1})
+    runs = merge.load_runs([write(tmp_path, "a.json", [learner(0), other])])
+    with pytest.raises(SystemExit, match="env-kwargs"):
+        merge.check_consistent(runs)
+
+
 def test_two_different_runs_of_one_seed_are_refused(merge, tmp_path):
     files = [write(tmp_path, "a.json", [learner(0, success=0.4)]), write(tmp_path, "b.json", [learner(0, success=0.6)])]
     with pytest.raises(SystemExit, match="two different runs"):

@@ -194,3 +194,8 @@ def test_batched_stepping_is_native_for_one_version():
     assert isinstance(batched_env(mixed), ParallelEnvCopies)
     with pytest.raises(ValueError, match="one version and size"):
         BatchedGridMeet(mixed)
+
+    class Variant(grid_meet_v1.GridMeetV1Env):  # a subclass may step differently: the per-copy loop
+        pass
+
+    assert isinstance(batched_env([Variant(size=8) for _ in range(2)]), ParallelEnvCopies)

@@ -19,7 +19,7 @@ def _masks(rows: int, cols: int) -> tuple[int, int, int]:
 
 
 def to_bits(cells: np.ndarray) -> int:
-    """The boolean ``(rows, cols)`` array ``cells`` as a bitboard."""
+    """The boolean ``(rows, cols)`` array ``cells`` as a bitboard (``np.packbits`` needs a bool or integer array)."""
     return int.from_bytes(np.packbits(cells.ravel(), bitorder="little").tobytes(), "little")
 
 
@@ -42,7 +42,10 @@ def spread(bits: int, rows: int, cols: int) -> int:
 
 
 def reachable(free: int, start: int, rows: int, cols: int) -> int:
-    """The free cells connected to the cells of ``start`` (themselves free) by moves between free cells."""
+    """
+    The free cells connected to the cells of ``start`` by moves between free cells (``start`` is taken as reached
+    whether or not its cells are free).
+    """
     reached = frontier = start
     while frontier:
         frontier = spread(frontier, rows, cols) & free & ~reached
@@ -53,7 +56,7 @@ def reachable(free: int, start: int, rows: int, cols: int) -> int:
 def meeting_time(free: int, alpha: int, beta: int, rows: int, cols: int) -> float:
     """
     Fewest simultaneous steps (staying allowed) after which an agent starting on ``alpha`` and one starting on
-    ``beta`` can stand at Manhattan distance <= 1 on free cells; ``inf`` if they never can.
+    ``beta`` (single free cells) can stand at Manhattan distance <= 1 on free cells; ``inf`` if they never can.
     """
     within_alpha, within_beta, steps = alpha, beta, 0
     while not within_alpha & spread(within_beta, rows, cols):

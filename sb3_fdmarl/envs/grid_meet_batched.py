@@ -17,7 +17,7 @@ from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedReset, BatchedSte
 from sb3_fdmarl.envs.grid_meet_v0 import BUMP_REWARD, MEET_REWARD, MOVES, STEP_REWARD, GridMeetEnv
 from sb3_fdmarl.envs.grid_meet_v1 import GridMeetV1Env
 
-NATIVE_TYPES = (GridMeetEnv, GridMeetV1Env)  # subclasses may step differently: they keep the per-copy loop
+NATIVE_TYPES = (GridMeetEnv, GridMeetV1Env)  # GridMeetEnv.batched sends any other subclass to the per-copy loop
 
 _WINDOW = np.stack(np.divmod(np.arange(9), 3), axis=1)  # (d_row, d_col) of the 3x3 window, row-major
 

@@ -120,10 +120,14 @@ class GridMeetEnv(ParallelEnv):
 
     @classmethod
     def batched(cls, copies: Sequence["GridMeetEnv"]) -> "BatchedParallelEnv":
-        """All ``copies`` stepped in one NumPy call (:class:`.grid_meet_batched.BatchedGridMeet`)."""
-        from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
+        """
+        All ``copies`` stepped in one NumPy call (:class:`.grid_meet_batched.BatchedGridMeet`) for v0 and v1; a
+        subclass may step differently, so its copies go through the per-copy loop.
+        """
+        from sb3_fdmarl.envs.batched import ParallelEnvCopies
+        from sb3_fdmarl.envs.grid_meet_batched import NATIVE_TYPES, BatchedGridMeet
 
-        return BatchedGridMeet(copies)
+        return BatchedGridMeet(copies) if cls in NATIVE_TYPES else ParallelEnvCopies(copies)
 
     def shaping_scale(self) -> float:
         """Scale of a potential-based distance shaping (v0 has none: 0)."""

@@ -52,13 +52,11 @@ A fixed layout can be given at reset: ``env.reset(options={"layout": (free, alph
 one cell apart). Infos of the last step add ``deadline`` (``optimal_steps + slack``) to v0's.
 """
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from pettingzoo.utils import parallel_to_aec
 
-from sb3_fdmarl.envs.batched import BatchedParallelEnv
 from sb3_fdmarl.envs.grid_meet_v0 import AGENTS, GridMeetEnv, bfs_distances, shortest_meeting_time
 
 DEFAULT_SLACK = 2
@@ -112,13 +110,6 @@ class GridMeetV1Env(GridMeetEnv):
         self.slack = int(slack)
         self.distance_scale = float(distance_scale)
         self._layout_option: tuple[np.ndarray, tuple[int, int], tuple[int, int]] | None = None
-
-    @classmethod
-    def batched(cls, copies: Sequence[GridMeetEnv]) -> BatchedParallelEnv:
-        """All ``copies`` stepped in one NumPy call (:class:`.grid_meet_batched.BatchedGridMeet`)."""
-        from sb3_fdmarl.envs.grid_meet_batched import BatchedGridMeet
-
-        return BatchedGridMeet(copies)
 
     def shaping_scale(self) -> float:
         """``distance_scale`` in the ``"potential"`` mode, else 0."""
