@@ -152,8 +152,8 @@ class GridMeetV1Env(GridMeetEnv):
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         distance_before = self._manhattan()
         observations, rewards, terminations, truncations, infos = super().step(actions)
-        if self.distance_reward_mode == "potential":
-            shaping = self.distance_scale * (distance_before - self._manhattan())
+        if scale := self.shaping_scale():  # one rule for this step and the batched one
+            shaping = scale * (distance_before - self._manhattan())
             for agent in AGENTS:
                 if self.rewarded_agents == "both" or agent == "alpha":
                     rewards[agent] += shaping
