@@ -3,6 +3,8 @@
 import numpy as np
 from gymnasium import spaces
 
+from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY
+
 
 def windowed_space(space: spaces.Space, window: int) -> spaces.Box:
     """``Box`` with a leading window axis (oldest input first)."""
@@ -16,6 +18,7 @@ def windowed_space(space: spaces.Space, window: int) -> spaces.Box:
 class InputWindow:
     """
     The last ``window`` inputs of one agent in each env copy; a new life of the agent empties its window.
+    The action mask is not windowed: only the latest one says what the agent may do now, so it passes through.
 
     :param input_space: ``Dict`` space of one input
     :param window: number of inputs kept
@@ -26,6 +29,7 @@ class InputWindow:
         self.history = {
             key: np.zeros((n_envs, window, *space.shape), dtype=space.dtype)  # type: ignore[misc]
             for key, space in input_space.spaces.items()
+            if key != ACTION_MASK_KEY
         }
 
     def push(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
@@ -34,7 +38,7 @@ class InputWindow:
             history[new_life.astype(bool)] = 0
             history[:, :-1] = history[:, 1:]
             history[:, -1] = inputs[key]
-        return {key: history.copy() for key, history in self.history.items()}
+        return self._with_mask({key: history.copy() for key, history in self.history.items()}, inputs)
 
     def peek(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
         """The windows that ``push(inputs, new_life)`` would give, without changing the state."""
@@ -43,4 +47,10 @@ class InputWindow:
             older = history[:, 1:].copy()
             older[new_life.astype(bool)] = 0
             peeked[key] = np.concatenate([older, inputs[key][:, None]], axis=1)
-        return peeked
+        return self._with_mask(peeked, inputs)
+
+    @staticmethod
+    def _with_mask(windows: dict[str, np.ndarray], inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if ACTION_MASK_KEY in inputs:
+            windows[ACTION_MASK_KEY] = inputs[ACTION_MASK_KEY]
+        return windows

@@ -32,8 +32,9 @@ class WindowedLstmExtractor(BaseFeaturesExtractor):
         self.lstm = nn.LSTM(input_size, hidden_size, batch_first=True)
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
-        steps = [
-            value.float().reshape(value.shape[0], self.window, -1) * self.scales[key] for key, value in observations.items()
+        steps = [  # only the keys it was built on: an agent's action mask is not a feature
+            observations[key].float().reshape(observations[key].shape[0], self.window, -1) * scale
+            for key, scale in self.scales.items()
         ]
         output, _ = self.lstm(th.cat(steps, dim=-1))
         return output[:, -1]

@@ -8,6 +8,8 @@ from stable_baselines3.common.utils import ConstantSchedule
 
 from sb3_fdmarl import CommA2C, CommActorCriticPolicy, LstmCommPolicy
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
+from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY
+from sb3_fdmarl.input_window import InputWindow
 
 INPUT_SPACE = spaces.Dict({"obs": spaces.Box(-1, 1, (4,), np.float32), "inbox": spaces.Box(-1, 1, (6,), np.float32)})
 ACTION_SPACES = [spaces.Discrete(3), spaces.MultiDiscrete([2, 4]), spaces.Box(-2, 2, (2,), np.float32), spaces.MultiBinary(3)]
@@ -66,6 +68,49 @@ def test_lstm_policy_runs_over_a_window():
     changed = {key: value.clone() for key, value in batch.items()}
     changed["obs"][:, 0] += 1.0
     assert not th.allclose(policy.predict_values(batch), policy.predict_values(changed))
+
+
+def test_lstm_policy_masks_actions_with_the_latest_mask_only():
+    window_space = spaces.Dict(
+        {
+            **{key: spaces.Box(-1, 1, (4, *space.shape), np.float32) for key, space in INPUT_SPACE.spaces.items()},
+            ACTION_MASK_KEY: spaces.Box(0.0, 1.0, (5,), np.float32),
+        }
+    )
+    policy = LstmCommPolicy(window_space, spaces.Discrete(5), ConstantSchedule(1e-3), comm_dim=3, net_arch=[16])
+    assert ACTION_MASK_KEY not in policy.pi_features_extractor.scales  # the mask is not a feature
+    rng = np.random.default_rng(0)
+    n = 2048
+    masks = (rng.random((n, 5)) < 0.4).astype(np.float32)
+    masks[np.arange(n), rng.integers(0, 5, n)] = 1.0
+    batch = {key: th.as_tensor(np.stack([window_space[key].sample() for _ in range(n)])) for key in INPUT_SPACE.spaces}
+    batch[ACTION_MASK_KEY] = th.as_tensor(masks)
+    with th.no_grad():
+        for deterministic in (False, True):
+            actions = policy.forward_with_messages(batch, deterministic=deterministic)[0].numpy().astype(int)
+            assert (masks[np.arange(n), actions] > 0).all()
+        features = {key: value for key, value in batch.items() if key != ACTION_MASK_KEY}
+        unmasked = policy.get_distribution({**features, ACTION_MASK_KEY: th.ones(n, 5)}).distribution.probs
+        masked = policy.get_distribution(batch).distribution.probs
+    expected = unmasked * th.as_tensor(masks)
+    th.testing.assert_close(masked, expected / expected.sum(-1, keepdim=True))
+
+
+def test_input_window_passes_the_latest_action_mask_through():
+    input_space = spaces.Dict(
+        {"obs": spaces.Box(-1, 1, (2,), np.float32), ACTION_MASK_KEY: spaces.Box(0.0, 1.0, (3,), np.float32)}
+    )
+    window = InputWindow(input_space, window=3, n_envs=2)
+    assert ACTION_MASK_KEY not in window.history
+    for step in range(4):
+        inputs = {"obs": np.full((2, 2), step, np.float32), ACTION_MASK_KEY: np.eye(3, dtype=np.float32)[[step % 3, 0]]}
+        peeked = window.peek(inputs, new_life=np.array([0, 1]))
+        pushed = window.push(inputs, new_life=np.zeros(2))
+        for got in (peeked, pushed):
+            np.testing.assert_array_equal(got[ACTION_MASK_KEY], inputs[ACTION_MASK_KEY])
+        assert pushed["obs"].shape == (2, 3, 2)
+    np.testing.assert_array_equal(pushed["obs"][0, :, 0], [1, 2, 3])
+    np.testing.assert_array_equal(peeked["obs"][1, :, 0], [0, 0, 3])  # a new life empties the window
 
 
 @pytest.mark.parametrize("share", [None, True])

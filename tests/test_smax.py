@@ -210,6 +210,27 @@ def test_predict_and_evaluation_use_the_masks(team):
     assert 0.0 <= result["metrics"]["success"]["mean"] <= 1.0  # SMAX's won flag, as the win rate
 
 
+def test_windowed_lstm_agents_act_on_the_latest_mask():
+    team = FDMARL("LstmCommPolicy", env_fn, n_envs=4, comm_dim=2, seed=0, agent_kwargs=dict(n_steps=8))
+    assert team.engine.stacked_agents == []  # LstmCommPolicy runs on the loop engine
+    space = team.agents["ally_0"].observation_space
+    assert space[ACTION_MASK_KEY].shape == (8,) and space["obs"].shape == (4, 75)
+    team.learn(4 * 8 * 6)
+    for agent in team.agents.values():
+        buffer = agent.rollout_buffer
+        masks = buffer.observations[ACTION_MASK_KEY].reshape(-1, 8)
+        actions = buffer.actions.reshape(-1).astype(int)
+        assert (masks[np.arange(len(actions)), actions] > 0).all()
+    env = env_fn()
+    observations, _ = env.reset(seed=0)
+    only_stop = {agent: np.eye(8, dtype=np.int8)[4] for agent in observations}
+    for deterministic in (False, True):
+        actions, _ = team.predict(observations, action_masks=only_stop, deterministic=deterministic, episode_start=True)
+        assert set(actions.values()) == {4}
+    result = evaluate_team(team, env_fn, n_episodes=2, seed=0)
+    assert 0.0 <= result["metrics"]["success"]["mean"] <= 1.0
+
+
 def test_missing_jaxmarl_is_a_one_line_error_with_the_install_command():
     code = (
         "import sys; sys.modules['jaxmarl'] = None\n"

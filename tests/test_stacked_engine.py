@@ -93,7 +93,6 @@ def test_groups_follow_architectures(env_fn):
     assert sizes == expected[env_fn]
     if env_fn is smax_env:
         assert all(group.has_action_mask for _, group in team.engine.groups)
-        return  # windowed LSTM policies with action masks are refused
     lstm = FDMARL("LstmCommPolicy", env_fn, engine="stacked", **SETTINGS)
     assert lstm.engine.groups == [] and sorted(lstm.engine.loop.agents) == sorted(lstm.possible_agents)
 

@@ -26,7 +26,7 @@ def agent_input_space(
 ) -> spaces.Dict:
     """
     What one agent sees: its own observation and, with a channel, its inbox (optionally windowed), plus its
-    action mask (``n_masked_actions`` entries) when its env reports one.
+    action mask (``n_masked_actions`` entries, never windowed: only the latest applies) when its env reports one.
 
     Channels-last images are transposed to channels-first, as SB3's ``VecTransposeImage`` does.
     """
@@ -38,8 +38,6 @@ def agent_input_space(
     if comm_dim > 0:
         inputs[INBOX_KEY] = spaces.Box(-1.0, 1.0, (n_other_agents * comm_dim,), dtype=np.float32)
     if window > 1:
-        if n_masked_actions is not None:
-            raise ValueError("action masks with a windowed policy (LstmCommPolicy) are not supported yet; use MlpCommPolicy")
         inputs = {key: windowed_space(space, window) for key, space in inputs.items()}
     if n_masked_actions is not None:
         inputs[ACTION_MASK_KEY] = spaces.Box(0.0, 1.0, (n_masked_actions,), dtype=np.float32)
