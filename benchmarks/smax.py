@@ -14,7 +14,8 @@ then plays ``--eval-episodes`` deterministic episodes (episode ``i`` of seed ``s
 i``), with live messages and with shuffled content for FD-MARL (``channel_values``). The win rate is SMAX's ``won``
 flag (every enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run:
 the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env
-steps of training (its train times then include these evaluations). The adapter speed is env steps/s of random masked
+steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps every trained team
+(``FDMARL.save``) for ``smax_diagnosis.py``. The adapter speed is env steps/s of random masked
 actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop. The JSON
 (``--out``, default ``benchmarks/results/smax.json``) is rewritten after every finished run.
 """
@@ -74,11 +75,13 @@ def train_and_evaluate(
     overrides: dict[str, Any] | None = None,
     curve_every: int = 0,
     curve_episodes: int = 50,
+    save_dir: str | None = None,
 ) -> dict[str, Any]:
     """
     One training run and its evaluation (runs in a worker process with one torch thread); ``overrides`` as
     ``-params``. ``curve_every > 0`` also evaluates every ``curve_every`` env steps during training
-    (``zoo.callbacks.TeamEvalCallback``, ``curve_episodes`` episodes, deterministic and sampled).
+    (``zoo.callbacks.TeamEvalCallback``, ``curve_episodes`` episodes, deterministic and sampled). With ``save_dir``
+    the trained team is saved as ``<save_dir>/<map>_<method>_seed<seed>/``.
     """
     import torch as th
     from learning_curve import curve_callbacks, curve_record
@@ -119,6 +122,9 @@ def train_and_evaluate(
     }
     if curve:
         run["curve"] = curve_record(curve, "success", name="win_rate")
+    if save_dir is not None:
+        run["saved_team"] = str(Path(save_dir) / f"{scenario}_{method}_seed{seed}")
+        team.save(run["saved_team"])
     return run
 
 
@@ -167,6 +173,9 @@ def main() -> None:
     parser.add_argument("--curve-episodes", type=int, default=50, help="episodes per learning-curve evaluation")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--speed-only", action="store_true")
+    parser.add_argument(
+        "--save-dir", type=Path, default=None, help="save each trained team there, as <map>_<method>_seed<seed>/"
+    )
     parser.add_argument(
         "-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="override the YAML entries: k:v ..."
     )
@@ -220,6 +229,7 @@ def main() -> None:
                 args.hyperparams,
                 args.curve_every,
                 args.curve_episodes,
+                None if args.save_dir is None else str(args.save_dir),
             )
             for job in jobs
         ]
