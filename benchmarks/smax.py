@@ -189,7 +189,7 @@ def main() -> None:
         "modified_tracked_files": provenance.git("status", "--porcelain", "--untracked-files=no").splitlines(),
         "machine": provenance.machine_info(torch_threads_per_worker=1),
         "command": " ".join(["benchmarks/smax.py", *sys.argv[1:]]),
-        "settings": {key: value for key, value in vars(args).items() if key != "out"} | {"out": str(args.out)},
+        "settings": {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()},
         "adapter_speed_16_copies": {},
         "random_win_rate": {},
         "focus_fire_win_rate": {},

@@ -14,7 +14,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
 
 from sb3_fdmarl import FDMARL, evaluate_team  # noqa: E402
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY  # noqa: E402
-from sb3_fdmarl.envs import make  # noqa: E402
+from sb3_fdmarl.envs import make, smax_v0  # noqa: E402
 from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env  # noqa: E402
 
 ENV_ID = "smax-3m"
@@ -47,8 +47,9 @@ def test_registry_has_the_papers_maps_but_2c_vs_64zg():
         make(ENV_ID, scenario="2c_vs_64zg")
 
 
-def test_trajectory_equals_jaxmarls_own_stepping():
-    env = env_fn()
+@pytest.mark.parametrize("dead_allies_stay", [True, False])
+def test_trajectory_equals_jaxmarls_own_stepping(dead_allies_stay):
+    env = make(ENV_ID, dead_allies_stay=dead_allies_stay)
     reference = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario("3m"))
     key = jax.random.PRNGKey(11)
     key, reset_key = jax.random.split(key)
@@ -69,17 +70,20 @@ def test_trajectory_equals_jaxmarls_own_stepping():
         )
         observations, rewards, terminations, truncations, infos = env.step(actions)
         for i, agent in enumerate(env.possible_agents):
-            assert rewards[agent] == pytest.approx(float(ref_rewards[agent]) * alive[i])
-            assert infos[agent]["alive"] == bool(ref_state.state.unit_alive[i])
+            # JaxMARL rewards the dead allies too; without dead_allies_stay their slot ends with reward 0.
+            assert rewards[agent] == pytest.approx(float(ref_rewards[agent]) * (alive[i] or dead_allies_stay))
+            assert infos[agent]["unit_alive"] == bool(ref_state.state.unit_alive[i])
+            assert infos[agent]["alive"] == (dead_allies_stay or bool(ref_state.state.unit_alive[i]))
         if bool(ref_dones["__all__"]):
             assert not env.agents and all(terminations.values()) or all(truncations.values())
             break
 
 
-def test_batched_stepping_equals_the_per_copy_loop():
+@pytest.mark.parametrize("dead_allies_stay", [True, False])
+def test_batched_stepping_equals_the_per_copy_loop(dead_allies_stay):
     n_envs = 4
-    loop = ParallelEnvCopies([env_fn() for _ in range(n_envs)])
-    native = batched_env([env_fn() for _ in range(n_envs)])
+    loop = ParallelEnvCopies([make(ENV_ID, dead_allies_stay=dead_allies_stay) for _ in range(n_envs)])
+    native = batched_env([make(ENV_ID, dead_allies_stay=dead_allies_stay) for _ in range(n_envs)])
     assert type(native).__name__ == "SmaxBatched"
     first, second = loop.reset(seed=5), native.reset(seed=5)
     masks, rng, ended = first.action_masks, np.random.default_rng(1), 0
@@ -92,6 +96,15 @@ def test_batched_stepping_equals_the_per_copy_loop():
             _assert_same(getattr(expected, field), getattr(got, field), field)
         masks, ended = expected.action_masks, ended + int(expected.episode_ended.sum())
     assert ended >= 4  # auto-resets happened
+
+
+def test_batched_copies_must_share_their_settings():
+    with pytest.raises(ValueError, match="must share one scenario, max_steps and dead_allies_stay"):
+        batched_env([env_fn(), make(ENV_ID, dead_allies_stay=False)])
+    with pytest.raises(ValueError, match="dead_allies_stay=1 must be bool"):
+        make(ENV_ID, dead_allies_stay=1)
+    with pytest.raises(ValueError, match="dead_allies_stay must be True or False, got 1"):
+        smax_v0.parallel_env(dead_allies_stay=1)
 
 
 def _assert_same(expected, got, field):
@@ -138,7 +151,7 @@ def test_stacked_sampling_never_picks_a_masked_action_at_the_edges_of_the_draw(t
     assert np.take_along_axis(masks, actions[..., None], -1).all()
 
 
-def test_rollouts_take_only_available_actions_and_skip_dead_allies(team):
+def test_rollouts_take_only_available_actions_and_keep_dead_allies_in_the_team(team):
     dead_steps = 0
     for _ in range(3):
         team.learn(8 * 16, reset_num_timesteps=False)
@@ -147,8 +160,29 @@ def test_rollouts_take_only_available_actions_and_skip_dead_allies(team):
             masks = buffer.observations[ACTION_MASK_KEY].reshape(-1, 8)
             actions = buffer.actions.reshape(-1).astype(int)
             assert (masks[np.arange(len(actions)), actions] > 0).all()
+            assert (buffer.active > 0).all()  # dead allies stay in the updates (dead_allies_stay)
+            dead = np.abs(buffer.observations["obs"].reshape(len(actions), -1)).sum(axis=1) == 0
+            assert (actions[dead] == 4).all() and (masks[dead].sum(axis=1) == 1).all()  # a dead ally can only stop
+            dead_steps += int(dead.sum())
+    assert dead_steps > 0
+
+
+def test_without_dead_allies_stay_dead_allies_are_skipped():
+    team = FDMARL(
+        "MlpCommPolicy",
+        lambda: make(ENV_ID, dead_allies_stay=False),
+        n_envs=8,
+        comm_dim=2,
+        seed=0,
+        agent_kwargs=dict(n_steps=16),
+    )
+    dead_steps = 0
+    for _ in range(3):
+        team.learn(8 * 16, reset_num_timesteps=False)
+        for agent in team.agents.values():
+            buffer = agent.rollout_buffer
             active = buffer.active.reshape(-1) > 0
-            observed = np.abs(buffer.observations["obs"].reshape(len(actions), -1)).sum(axis=1) > 0
+            observed = np.abs(buffer.observations["obs"].reshape(len(active), -1)).sum(axis=1) > 0
             assert (observed[active]).all()  # an active step is an alive ally (dead ones see zeros)
             dead_steps += int((~active).sum())
     assert dead_steps > 0  # allies died and their steps are masked out of the updates

@@ -17,16 +17,14 @@ class SmaxBatched(BatchedParallelEnv):
     :class:`~sb3_fdmarl.envs.batched.ParallelEnvCopies` over the same copies and seeds (each copy keeps its own
     PRNG key, split exactly as :meth:`SmaxEnv.reset` and :meth:`SmaxEnv.step` split it).
 
-    :param copies: SMAX envs of one scenario and ``max_steps``
+    :param copies: SMAX envs of one scenario, ``max_steps`` and ``dead_allies_stay``
     """
 
     def __init__(self, copies: Sequence[SmaxEnv]):
         super().__init__(copies)
         first = copies[0]
-        if any(
-            type(env) is not SmaxEnv or (env.scenario, env.max_steps) != (first.scenario, first.max_steps) for env in copies
-        ):
-            raise ValueError("batched SMAX copies must share one scenario and max_steps")
+        if any(type(env) is not SmaxEnv or _settings(env) != _settings(first) for env in copies):
+            raise ValueError("batched SMAX copies must share one scenario, max_steps and dead_allies_stay")
         self.core, self.max_steps = first.core, first.max_steps
         self.n_actions = int(first.action_space(first.possible_agents[0]).n)  # type: ignore[attr-defined]
         self._keys: Any = None
@@ -79,3 +77,7 @@ class SmaxBatched(BatchedParallelEnv):
     def _per_agent(self, stacked: np.ndarray) -> dict[str, np.ndarray]:
         """``(n_envs, n_agents, ...)`` arrays as ``{agent: (n_envs, ...)}``."""
         return {agent: np.ascontiguousarray(stacked[:, index]) for index, agent in enumerate(self.possible_agents)}
+
+
+def _settings(env: SmaxEnv) -> tuple[str, int, bool]:
+    return env.scenario, env.max_steps, env.dead_allies_stay

@@ -6,9 +6,13 @@ Scenarios: any SMAX map name (``map_name_to_scenario``); the paper's maps 3m, 2s
 registered as ``smax-<map>``. The paper's fifth map, 2c_vs_64zg, has **no SMAX counterpart** (SMAX has no colossi).
 
 Per agent: the SMAX unit-list observation (``Box(-1, 1)``), ``Discrete`` actions (4 moves, stop, one attack per
-enemy), and ``infos[agent]["action_mask"]`` (int8, 1 = available). A dead ally stays in ``agents`` with
-``infos["alive"] = False``, a zero observation, reward 0 and only "stop" available, until the episode ends (the
-team trainer's convention for dead slots). The episode ends when one side is dead (``terminations``) or at
+enemy), and ``infos[agent]["action_mask"]`` (int8, 1 = available); ``infos[agent]["unit_alive"]`` says whether its
+unit lives. A dead ally sees a zero observation and has only "stop" available until the episode ends. By default
+(``dead_allies_stay=True``, JaxMARL's and SMAC's convention: SMAX's agents "still get reward when they are dead to
+allow for noble sacrifice") it keeps receiving the team's reward and stays an acting slot (``infos["alive"]`` stays
+True), so the advantages of its last actions see how the battle ends; with ``dead_allies_stay=False`` its slot ends
+at its death (``infos["alive"] = False``, reward 0: the team trainer's convention for dead slots), which measured on
+3m cost most of the win rate (see the README). The episode ends when one side is dead (``terminations``) or at
 ``max_steps`` (``truncations``); the last infos give ``won`` (every enemy dead) and ``success`` (the same).
 Randomness: ``reset(seed)`` starts a ``jax.random.PRNGKey(seed)`` that each reset and step splits, so a copy's
 trajectory is a function of its seed. :meth:`SmaxEnv.batched` steps many copies in one jitted, vmapped call.
@@ -42,11 +46,14 @@ class SmaxCore:
     The jitted SMAX functions one scenario needs, on arrays: ``reset(key)`` and ``step(key, state, actions,
     max_steps)``, plus their vmapped, auto-resetting batch version ``batch_step``. Shared by the per-copy env and
     the batch. The time limit is an argument (SMAX's own is set out of reach), so one compilation serves them all.
+    Their ``alive`` outputs are the acting slots: every ally while the battle lasts with ``dead_allies_stay``.
 
     :param scenario: an SMAX map name
+    :param dead_allies_stay: dead allies keep their slot and the team's reward (see the module docstring)
     """
 
-    def __init__(self, scenario: str):
+    def __init__(self, scenario: str, dead_allies_stay: bool = True):
+        self.dead_allies_stay = dead_allies_stay
         self.env = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario(scenario), max_steps=2**30)
         self.agents: list[str] = list(self.env.agents)
         self.n_allies = len(self.agents)
@@ -60,7 +67,10 @@ class SmaxCore:
         observations = jnp.stack([obs[agent] for agent in self.agents]) * alive[:, None]
         avail = self.env.get_avail_actions(state)
         masks = jnp.stack([avail[agent] for agent in self.agents]).astype(jnp.uint8)
-        return observations, masks, alive
+        return observations, masks, self._acting(alive)
+
+    def _acting(self, alive: Any) -> Any:
+        return jnp.ones_like(alive) if self.dead_allies_stay else alive
 
     def _reset(self, key: Any) -> tuple[Any, ...]:
         key, reset_key = jax.random.split(key)
@@ -70,11 +80,11 @@ class SmaxCore:
 
     def _step(self, key: Any, state: Any, actions: Any, max_steps: Any) -> tuple[Any, ...]:
         key, step_key = jax.random.split(key)
-        was_alive = state.state.unit_alive[: self.n_allies]
+        was_acting = self._acting(state.state.unit_alive[: self.n_allies])
         obs, state, rewards, _, _ = self.env.step_env(step_key, state, dict(zip(self.agents, actions, strict=True)))
         observations, masks, alive = self._arrays(state, obs)
-        rewards = jnp.stack([rewards[agent] for agent in self.agents]) * was_alive
-        allies_dead = ~jnp.any(alive)
+        rewards = jnp.stack([rewards[agent] for agent in self.agents]) * was_acting
+        allies_dead = ~jnp.any(state.state.unit_alive[: self.n_allies])
         enemies_dead = ~jnp.any(state.state.unit_alive[self.n_allies :])
         decided = allies_dead | enemies_dead
         timed_out = (state.state.step >= max_steps) & ~decided
@@ -95,14 +105,14 @@ def prng_key(seed: int | None) -> Any:
     return jax.random.PRNGKey(int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed))
 
 
-_cores: dict[str, SmaxCore] = {}
+_cores: dict[tuple[str, bool], SmaxCore] = {}
 
 
-def smax_core(scenario: str) -> SmaxCore:
-    """One compiled :class:`SmaxCore` per scenario in this process."""
-    if scenario not in _cores:
-        _cores[scenario] = SmaxCore(scenario)
-    return _cores[scenario]
+def smax_core(scenario: str, dead_allies_stay: bool = True) -> SmaxCore:
+    """One compiled :class:`SmaxCore` per scenario and dead-ally convention in this process."""
+    if (scenario, dead_allies_stay) not in _cores:
+        _cores[scenario, dead_allies_stay] = SmaxCore(scenario, dead_allies_stay)
+    return _cores[scenario, dead_allies_stay]
 
 
 class SmaxEnv(ParallelEnv):
@@ -111,12 +121,16 @@ class SmaxEnv(ParallelEnv):
 
     :param scenario: an SMAX map name, e.g. ``"3m"`` (the paper's: 3m, 2s3z, 5m_vs_6m, 3s5z_vs_3s6z)
     :param max_steps: episode length limit (SMAX's default 100)
+    :param dead_allies_stay: a dead ally keeps its slot and the team's reward until the battle ends (default, as in
+        JaxMARL and SMAC); ``False`` ends its slot at its death (see the module docstring)
     :param render_mode: not supported (``None``)
     """
 
     metadata = {"name": "smax_v0", "render_modes": [], "is_parallelizable": True}
 
-    def __init__(self, scenario: str = "3m", max_steps: int = 100, render_mode: str | None = None):
+    def __init__(
+        self, scenario: str = "3m", max_steps: int = 100, dead_allies_stay: bool = True, render_mode: str | None = None
+    ):
         if scenario in NO_SMAX_COUNTERPART:
             raise ValueError(
                 f"scenario {scenario!r} has no SMAX counterpart (SMAX has no colossi); allowed: {sorted(MAP_NAME_TO_SCENARIO)}"
@@ -125,10 +139,13 @@ class SmaxEnv(ParallelEnv):
             raise ValueError(f"unknown SMAX scenario {scenario!r}; allowed: {sorted(MAP_NAME_TO_SCENARIO)}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        if not isinstance(dead_allies_stay, bool):
+            raise ValueError(f"dead_allies_stay must be True or False, got {dead_allies_stay!r}")
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported by smax_v0: use None")
         self.scenario, self.max_steps, self.render_mode = scenario, int(max_steps), render_mode
-        self.core = smax_core(scenario)
+        self.dead_allies_stay = dead_allies_stay
+        self.core = smax_core(scenario, dead_allies_stay)
         self.possible_agents = list(self.core.agents)
         self.agents: list[str] = []
         jax_space = self.core.env.observation_spaces[self.possible_agents[0]]
@@ -147,7 +164,11 @@ class SmaxEnv(ParallelEnv):
         observations, masks, alive = np.asarray(observations, dtype=np.float32), np.asarray(masks), np.asarray(alive)
         obs = {agent: observations[i] for i, agent in enumerate(self.possible_agents)}
         masks = masks.astype(np.int8)  # the dtype gymnasium's Discrete.sample(mask=...) takes
-        infos = {agent: {"alive": bool(alive[i]), "action_mask": masks[i]} for i, agent in enumerate(self.possible_agents)}
+        unit_alive = np.asarray(self._state.state.unit_alive)
+        infos = {
+            agent: {"alive": bool(alive[i]), "unit_alive": bool(unit_alive[i]), "action_mask": masks[i]}
+            for i, agent in enumerate(self.possible_agents)
+        }
         return obs, infos
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
