@@ -97,7 +97,7 @@ def train_and_evaluate(
     arguments = team_arguments({**hyperparams, "n_timesteps": timesteps}, method)
 
     def env_fn():
-        return make(env_id)
+        return make(env_id, **arguments.env_kwargs)  # e.g. -params "env_kwargs:{dead_allies_stay: false}"
 
     start, cpu_start = time.perf_counter(), time.process_time()
     team = FDMARL(env_fn=env_fn, seed=seed, **arguments.team_kwargs)
