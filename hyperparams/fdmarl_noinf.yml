@@ -318,15 +318,17 @@ simple_reference_v3-moves:
     local_ratio: 0.0
 
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
-# UNTUNED: A2C defaults near the TJ entries, not searched; invalid actions are masked (infos["action_mask"]).
+# Learner settings from one-seed comparisons of independent A2C on 3m (README, SMAX section): 256 copies, n_steps 16,
+# linear learning-rate decay from 4e-3, GAE 0.95, entropy 0.001; untuned on the other maps. Invalid actions are masked.
 smax-3m:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
-  n_envs: 16
-  n_steps: 8
-  learning_rate: !!float 5e-4
+  n_envs: 256
+  n_steps: 16
+  learning_rate: lin_0.004
   gamma: 0.99
-  ent_coef: 0.01
+  gae_lambda: 0.95
+  ent_coef: 0.001
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
@@ -334,11 +336,12 @@ smax-3m:
 smax-2s3z:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
-  n_envs: 16
-  n_steps: 8
-  learning_rate: !!float 5e-4
+  n_envs: 256
+  n_steps: 16
+  learning_rate: lin_0.004
   gamma: 0.99
-  ent_coef: 0.01
+  gae_lambda: 0.95
+  ent_coef: 0.001
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
@@ -346,11 +349,12 @@ smax-2s3z:
 smax-5m_vs_6m:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
-  n_envs: 16
-  n_steps: 8
-  learning_rate: !!float 5e-4
+  n_envs: 256
+  n_steps: 16
+  learning_rate: lin_0.004
   gamma: 0.99
-  ent_coef: 0.01
+  gae_lambda: 0.95
+  ent_coef: 0.001
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
@@ -358,11 +362,12 @@ smax-5m_vs_6m:
 smax-3s5z_vs_3s6z:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
-  n_envs: 16
-  n_steps: 8
-  learning_rate: !!float 5e-4
+  n_envs: 256
+  n_steps: 16
+  learning_rate: lin_0.004
   gamma: 0.99
-  ent_coef: 0.01
+  gae_lambda: 0.95
+  ent_coef: 0.001
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
