@@ -23,6 +23,7 @@ import argparse
 import json
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -80,7 +81,7 @@ def play(env: Any, policy: Policy, episodes: int) -> dict[str, float]:
     """The measures of the module docstring for ``policy`` over ``episodes`` episodes of ``env`` (``smax_v0``)."""
     smax = env.core.env
     n_allies = smax.num_allies
-    totals: dict[str, float] = {}
+    totals: Counter[str] = Counter()
     ends = {"won": 0, "lost": 0, "timed_out": 0}
     lengths = []
     for episode in range(episodes):
@@ -91,33 +92,33 @@ def play(env: Any, policy: Policy, episodes: int) -> dict[str, float]:
             acting = [agent for agent in env.agents if infos[agent]["alive"]]
             masks = {agent: infos[agent]["action_mask"] for agent in acting}
             actions = policy({agent: observations[agent] for agent in acting}, masks, length == 0)
-            for name, count in firing_counts(actions, masks, health[n_allies:]).items():
-                totals[name] = totals.get(name, 0) + count
-            observations, _, terminations, truncations, infos = env.step(actions)
+            totals.update(firing_counts(actions, masks, health[n_allies:]))
+            observations, _, _, truncations, infos = env.step(actions)
             _, alive_after, positions = unit_state(env)
             died = alive[:n_allies] & ~alive_after[:n_allies]
             at_walls = touching_walls(positions[:n_allies], smax.map_width, smax.map_height)
-            totals["wall_deaths"] = totals.get("wall_deaths", 0) + int((died & at_walls).sum())
-            totals["combat_deaths"] = totals.get("combat_deaths", 0) + int((died & ~at_walls).sum())
-            totals["enemies_killed"] = totals.get("enemies_killed", 0) + int(
-                (alive[n_allies:] & ~alive_after[n_allies:]).sum()
-            )
+            totals["wall_deaths"] += int((died & at_walls).sum())
+            totals["combat_deaths"] += int((died & ~at_walls).sum())
+            totals["enemies_killed"] += int((alive[n_allies:] & ~alive_after[n_allies:]).sum())
             length += 1
         first = env.possible_agents[0]
         won = bool(infos[first]["won"])
         ends["won" if won else "timed_out" if truncations[first] else "lost"] += 1
         lengths.append(length)
-    share = lambda part, whole: float(totals.get(part, 0) / whole) if whole else float("nan")  # noqa: E731
+
+    def share(part: str, whole: str) -> float:
+        return totals[part] / totals[whole] if totals[whole] else float("nan")
+
     return {
         **{name: count / episodes for name, count in ends.items()},
         "episodes": episodes,
         "mean_length": float(np.mean(lengths)),
-        "ally_deaths_by_walls": totals.get("wall_deaths", 0) / episodes,
-        "ally_deaths_in_combat": totals.get("combat_deaths", 0) / episodes,
-        "enemies_killed": totals.get("enemies_killed", 0) / episodes,
-        "fires_when_able": share("fired", totals.get("able", 0)),
-        "same_target": share("same_target_steps", totals.get("multi_attack_steps", 0)),
-        "weakest_target": share("weakest", totals.get("attacks", 0)),
+        "ally_deaths_by_walls": totals["wall_deaths"] / episodes,
+        "ally_deaths_in_combat": totals["combat_deaths"] / episodes,
+        "enemies_killed": totals["enemies_killed"] / episodes,
+        "fires_when_able": share("fired", "able"),
+        "same_target": share("same_target_steps", "multi_attack_steps"),
+        "weakest_target": share("weakest", "attacks"),
     }
 
 
