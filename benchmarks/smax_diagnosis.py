@@ -58,7 +58,7 @@ def firing_counts(actions: dict[str, int], masks: dict[str, np.ndarray], enemy_h
     :param masks: their available actions (attack ``i`` is action ``FIRST_ATTACK + i``)
     :param enemy_health: every enemy's health before the step
     """
-    counts = dict.fromkeys(("able", "fired", "attacks", "weakest", "multi_attack_steps", "same_target_steps"), 0)
+    counts = dict.fromkeys(("able", "fired", "weakest", "multi_attack_steps", "same_target_steps"), 0)
     targets = []
     for agent, action in actions.items():
         in_range = np.flatnonzero(masks[agent][FIRST_ATTACK:])
@@ -68,7 +68,6 @@ def firing_counts(actions: dict[str, int], masks: dict[str, np.ndarray], enemy_h
         if action >= FIRST_ATTACK:
             target = action - FIRST_ATTACK
             counts["fired"] += 1
-            counts["attacks"] += 1
             counts["weakest"] += int(enemy_health[target] <= enemy_health[in_range].min())
             targets.append(target)
     if len(targets) >= 2:
@@ -118,7 +117,7 @@ def play(env: Any, policy: Policy, episodes: int) -> dict[str, float]:
         "enemies_killed": totals["enemies_killed"] / episodes,
         "fires_when_able": share("fired", "able"),
         "same_target": share("same_target_steps", "multi_attack_steps"),
-        "weakest_target": share("weakest", "attacks"),
+        "weakest_target": share("weakest", "fired"),
     }
 
 

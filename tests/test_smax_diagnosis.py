@@ -25,10 +25,10 @@ def test_firing_counts_on_known_steps(diagnosis):
     masks = {"a": mask(0, 1), "b": mask(1), "c": mask()}
     # a attacks the weaker of its two enemies, b the only one in range, c cannot fire (and moves).
     counts = diagnosis.firing_counts({"a": FIRST_ATTACK + 1, "b": FIRST_ATTACK + 1, "c": 1}, masks, health)
-    assert counts == {"able": 2, "fired": 2, "attacks": 2, "weakest": 2, "multi_attack_steps": 1, "same_target_steps": 1}
+    assert counts == {"able": 2, "fired": 2, "weakest": 2, "multi_attack_steps": 1, "same_target_steps": 1}
     # a attacks the stronger one, b stops although it could fire: one attack, not a multi-attack step.
     counts = diagnosis.firing_counts({"a": FIRST_ATTACK, "b": 4, "c": 1}, masks, health)
-    assert counts == {"able": 2, "fired": 1, "attacks": 1, "weakest": 0, "multi_attack_steps": 0, "same_target_steps": 0}
+    assert counts == {"able": 2, "fired": 1, "weakest": 0, "multi_attack_steps": 0, "same_target_steps": 0}
     masks = {"a": mask(0, 1), "b": mask(0, 1)}
     counts = diagnosis.firing_counts({"a": FIRST_ATTACK, "b": FIRST_ATTACK + 1}, masks, health)
     assert (counts["multi_attack_steps"], counts["same_target_steps"], counts["weakest"]) == (1, 0, 1)
