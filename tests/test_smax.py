@@ -47,10 +47,10 @@ def test_registry_has_the_papers_maps_but_2c_vs_64zg():
         make(ENV_ID, scenario="2c_vs_64zg")
 
 
-@pytest.mark.parametrize("dead_allies_stay", [True, False])
-def test_trajectory_equals_jaxmarls_own_stepping(dead_allies_stay):
-    env = make(ENV_ID, dead_allies_stay=dead_allies_stay)
-    reference = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario("3m"))
+@pytest.mark.parametrize("dead_allies_stay, walls_cause_death", [(True, True), (False, True), (True, False)])
+def test_trajectory_equals_jaxmarls_own_stepping(dead_allies_stay, walls_cause_death):
+    env = make(ENV_ID, dead_allies_stay=dead_allies_stay, walls_cause_death=walls_cause_death)
+    reference = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario("3m"), walls_cause_death=walls_cause_death)
     key = jax.random.PRNGKey(11)
     key, reset_key = jax.random.split(key)
     ref_obs, ref_state = reference.reset(reset_key)
@@ -98,9 +98,25 @@ def test_batched_stepping_equals_the_per_copy_loop(dead_allies_stay):
     assert ended >= 4  # auto-resets happened
 
 
+@pytest.mark.parametrize("walls_cause_death", [True, False])
+def test_walking_into_the_west_edge_kills_only_under_smaxs_wall_rule(walls_cause_death):
+    env = make(ENV_ID, walls_cause_death=walls_cause_death)
+    _, infos = env.reset(seed=3)
+    west, stop, walker = 3, 4, env.possible_agents[0]
+    for _ in range(8):  # a marine starts about 9 units from the west edge and walks about 1.6 per step
+        actions = {agent: stop for agent in env.agents}
+        actions[walker] = west if infos[walker]["action_mask"][west] else stop
+        _, _, _, _, infos = env.step(actions)
+    assert float(env._state.state.unit_positions[0, 0]) == 0.0
+    assert infos[walker]["unit_alive"] == (not walls_cause_death)
+
+
 def test_batched_copies_must_share_their_settings():
-    with pytest.raises(ValueError, match="must share one scenario, max_steps and dead_allies_stay"):
+    match = "must share one scenario, max_steps, dead_allies_stay and walls_cause_death"
+    with pytest.raises(ValueError, match=match):
         batched_env([env_fn(), make(ENV_ID, dead_allies_stay=False)])
+    with pytest.raises(ValueError, match=match):
+        batched_env([env_fn(), make(ENV_ID, walls_cause_death=False)])
     with pytest.raises(ValueError, match="dead_allies_stay=1 must be bool"):
         make(ENV_ID, dead_allies_stay=1)
     with pytest.raises(ValueError, match="dead_allies_stay must be True or False, got 1"):

@@ -12,7 +12,9 @@ unit lives. A dead ally sees a zero observation and has only "stop" available un
 allow for noble sacrifice") it keeps receiving the team's reward and stays an acting slot (``infos["alive"]`` stays
 True), so the advantages of its last actions see how the battle ends; with ``dead_allies_stay=False`` its slot ends
 at its death (``infos["alive"] = False``, reward 0: the team trainer's convention for dead slots), which measured on
-3m cost most of the win rate (see the README). The episode ends when one side is dead (``terminations``) or at
+3m cost most of the win rate (see the README). SMAX kills a unit that touches the map's edge
+(``walls_cause_death=True``, its default, kept here); ``walls_cause_death=False`` stops it at the edge instead, as
+StarCraft II's map boundaries do. The episode ends when one side is dead (``terminations``) or at
 ``max_steps`` (``truncations``); the last infos give ``won`` (every enemy dead) and ``success`` (the same).
 Randomness: ``reset(seed)`` starts a ``jax.random.PRNGKey(seed)`` that each reset and step splits, so a copy's
 trajectory is a function of its seed. :meth:`SmaxEnv.batched` steps many copies in one jitted, vmapped call.
@@ -50,11 +52,17 @@ class SmaxCore:
 
     :param scenario: an SMAX map name
     :param dead_allies_stay: dead allies keep their slot and the team's reward (see the module docstring)
+    :param walls_cause_death: SMAX kills a unit that touches the map's edge (its default); ``False`` stops it there
     """
 
-    def __init__(self, scenario: str, dead_allies_stay: bool = True):
+    def __init__(self, scenario: str, dead_allies_stay: bool = True, walls_cause_death: bool = True):
         self.dead_allies_stay = dead_allies_stay
-        self.env = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario(scenario), max_steps=2**30)
+        self.env = make_jaxmarl(
+            "HeuristicEnemySMAX",
+            scenario=map_name_to_scenario(scenario),
+            max_steps=2**30,
+            walls_cause_death=walls_cause_death,
+        )
         self.agents: list[str] = list(self.env.agents)
         self.n_allies = len(self.agents)
         self.reset = jax.jit(self._reset)
@@ -105,14 +113,15 @@ def prng_key(seed: int | None) -> Any:
     return jax.random.PRNGKey(int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed))
 
 
-_cores: dict[tuple[str, bool], SmaxCore] = {}
+_cores: dict[tuple[str, bool, bool], SmaxCore] = {}
 
 
-def smax_core(scenario: str, dead_allies_stay: bool = True) -> SmaxCore:
-    """One compiled :class:`SmaxCore` per scenario and dead-ally convention in this process."""
-    if (scenario, dead_allies_stay) not in _cores:
-        _cores[scenario, dead_allies_stay] = SmaxCore(scenario, dead_allies_stay)
-    return _cores[scenario, dead_allies_stay]
+def smax_core(scenario: str, dead_allies_stay: bool = True, walls_cause_death: bool = True) -> SmaxCore:
+    """One compiled :class:`SmaxCore` per scenario, dead-ally convention and wall rule in this process."""
+    settings = (scenario, dead_allies_stay, walls_cause_death)
+    if settings not in _cores:
+        _cores[settings] = SmaxCore(*settings)
+    return _cores[settings]
 
 
 class SmaxEnv(ParallelEnv):
@@ -123,13 +132,20 @@ class SmaxEnv(ParallelEnv):
     :param max_steps: episode length limit (SMAX's default 100)
     :param dead_allies_stay: a dead ally keeps its slot and the team's reward until the battle ends (default, as in
         JaxMARL and SMAC); ``False`` ends its slot at its death (see the module docstring)
+    :param walls_cause_death: a unit that touches the map's edge dies (SMAX's rule, default); ``False`` stops it at
+        the edge, as StarCraft II's map boundaries do
     :param render_mode: not supported (``None``)
     """
 
     metadata = {"name": "smax_v0", "render_modes": [], "is_parallelizable": True}
 
     def __init__(
-        self, scenario: str = "3m", max_steps: int = 100, dead_allies_stay: bool = True, render_mode: str | None = None
+        self,
+        scenario: str = "3m",
+        max_steps: int = 100,
+        dead_allies_stay: bool = True,
+        walls_cause_death: bool = True,
+        render_mode: str | None = None,
     ):
         if scenario in NO_SMAX_COUNTERPART:
             raise ValueError(
@@ -139,13 +155,14 @@ class SmaxEnv(ParallelEnv):
             raise ValueError(f"unknown SMAX scenario {scenario!r}; allowed: {sorted(MAP_NAME_TO_SCENARIO)}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-        if not isinstance(dead_allies_stay, bool):
-            raise ValueError(f"dead_allies_stay must be True or False, got {dead_allies_stay!r}")
+        for name, flag in (("dead_allies_stay", dead_allies_stay), ("walls_cause_death", walls_cause_death)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name} must be True or False, got {flag!r}")
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported by smax_v0: use None")
         self.scenario, self.max_steps, self.render_mode = scenario, int(max_steps), render_mode
-        self.dead_allies_stay = dead_allies_stay
-        self.core = smax_core(scenario, dead_allies_stay)
+        self.dead_allies_stay, self.walls_cause_death = dead_allies_stay, walls_cause_death
+        self.core = smax_core(scenario, dead_allies_stay, walls_cause_death)
         self.possible_agents = list(self.core.agents)
         self.agents: list[str] = []
         jax_space = self.core.env.observation_spaces[self.possible_agents[0]]
