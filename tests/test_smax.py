@@ -79,11 +79,11 @@ def test_trajectory_equals_jaxmarls_own_stepping(dead_allies_stay, walls_cause_d
             break
 
 
-@pytest.mark.parametrize("dead_allies_stay", [True, False])
-def test_batched_stepping_equals_the_per_copy_loop(dead_allies_stay):
+@pytest.mark.parametrize("settings", [{}, {"dead_allies_stay": False}, {"timeout_terminates": True}])
+def test_batched_stepping_equals_the_per_copy_loop(settings):
     n_envs = 4
-    loop = ParallelEnvCopies([make(ENV_ID, dead_allies_stay=dead_allies_stay) for _ in range(n_envs)])
-    native = batched_env([make(ENV_ID, dead_allies_stay=dead_allies_stay) for _ in range(n_envs)])
+    loop = ParallelEnvCopies([make(ENV_ID, max_steps=12, **settings) for _ in range(n_envs)])
+    native = batched_env([make(ENV_ID, max_steps=12, **settings) for _ in range(n_envs)])
     assert type(native).__name__ == "SmaxBatched"
     first, second = loop.reset(seed=5), native.reset(seed=5)
     masks, rng, ended = first.action_masks, np.random.default_rng(1), 0
@@ -111,12 +111,24 @@ def test_walking_into_the_west_edge_kills_only_under_smaxs_wall_rule(walls_cause
     assert infos[walker]["unit_alive"] == (not walls_cause_death)
 
 
+@pytest.mark.parametrize("timeout_terminates", [False, True])
+def test_the_time_limit_is_a_truncation_unless_timeout_terminates(timeout_terminates):
+    env = make(ENV_ID, max_steps=3, timeout_terminates=timeout_terminates)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, terminations, truncations, infos = env.step(dict.fromkeys(env.agents, 4))  # everyone stops
+    assert not env.agents and not infos[env.possible_agents[0]]["won"]
+    assert all(terminations.values()) == timeout_terminates and all(truncations.values()) != timeout_terminates
+
+
 def test_batched_copies_must_share_their_settings():
-    match = "must share one scenario, max_steps, dead_allies_stay and walls_cause_death"
+    match = "must share one scenario, max_steps, dead_allies_stay, walls_cause_death and timeout_terminates"
     with pytest.raises(ValueError, match=match):
         batched_env([env_fn(), make(ENV_ID, dead_allies_stay=False)])
     with pytest.raises(ValueError, match=match):
         batched_env([env_fn(), make(ENV_ID, walls_cause_death=False)])
+    with pytest.raises(ValueError, match=match):
+        batched_env([env_fn(), make(ENV_ID, timeout_terminates=True)])
     with pytest.raises(ValueError, match="dead_allies_stay=1 must be bool"):
         make(ENV_ID, dead_allies_stay=1)
     with pytest.raises(ValueError, match="dead_allies_stay must be True or False, got 1"):

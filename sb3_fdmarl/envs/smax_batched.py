@@ -17,14 +17,18 @@ class SmaxBatched(BatchedParallelEnv):
     :class:`~sb3_fdmarl.envs.batched.ParallelEnvCopies` over the same copies and seeds (each copy keeps its own
     PRNG key, split exactly as :meth:`SmaxEnv.reset` and :meth:`SmaxEnv.step` split it).
 
-    :param copies: SMAX envs of one scenario, ``max_steps``, ``dead_allies_stay`` and ``walls_cause_death``
+    :param copies: SMAX envs of one scenario, ``max_steps`` and rules (``dead_allies_stay``, ``walls_cause_death``,
+        ``timeout_terminates``)
     """
 
     def __init__(self, copies: Sequence[SmaxEnv]):
         super().__init__(copies)
         first = copies[0]
         if any(type(env) is not SmaxEnv or _settings(env) != _settings(first) for env in copies):
-            raise ValueError("batched SMAX copies must share one scenario, max_steps, dead_allies_stay and walls_cause_death")
+            raise ValueError(
+                "batched SMAX copies must share one scenario, max_steps, dead_allies_stay, walls_cause_death and "
+                "timeout_terminates"
+            )
         self.core, self.max_steps = first.core, first.max_steps
         self.n_actions = int(first.action_space(first.possible_agents[0]).n)  # type: ignore[attr-defined]
         self._keys: Any = None
@@ -79,5 +83,5 @@ class SmaxBatched(BatchedParallelEnv):
         return {agent: np.ascontiguousarray(stacked[:, index]) for index, agent in enumerate(self.possible_agents)}
 
 
-def _settings(env: SmaxEnv) -> tuple[str, int, bool, bool]:
-    return env.scenario, env.max_steps, env.dead_allies_stay, env.walls_cause_death
+def _settings(env: SmaxEnv) -> tuple[str, int, bool, bool, bool]:
+    return env.scenario, env.max_steps, env.dead_allies_stay, env.walls_cause_death, env.timeout_terminates

@@ -15,7 +15,8 @@ at its death (``infos["alive"] = False``, reward 0: the team trainer's conventio
 3m cost most of the win rate (see the README). SMAX kills a unit that touches the map's edge
 (``walls_cause_death=True``, its default, kept here); ``walls_cause_death=False`` stops it at the edge instead, as
 StarCraft II's map boundaries do. The episode ends when one side is dead (``terminations``) or at
-``max_steps`` (``truncations``); the last infos give ``won`` (every enemy dead) and ``success`` (the same).
+``max_steps`` (``truncations``; ``terminations`` with ``timeout_terminates=True``, as JaxMARL's learners read SMAX's
+``dones``); the last infos give ``won`` (every enemy dead) and ``success`` (the same).
 Randomness: ``reset(seed)`` starts a ``jax.random.PRNGKey(seed)`` that each reset and step splits, so a copy's
 trajectory is a function of its seed. :meth:`SmaxEnv.batched` steps many copies in one jitted, vmapped call.
 
@@ -53,10 +54,17 @@ class SmaxCore:
     :param scenario: an SMAX map name
     :param dead_allies_stay: dead allies keep their slot and the team's reward (see the module docstring)
     :param walls_cause_death: SMAX kills a unit that touches the map's edge (its default); ``False`` stops it there
+    :param timeout_terminates: the time limit ends the battle as a termination instead of a truncation
     """
 
-    def __init__(self, scenario: str, dead_allies_stay: bool = True, walls_cause_death: bool = True):
-        self.dead_allies_stay = dead_allies_stay
+    def __init__(
+        self,
+        scenario: str,
+        dead_allies_stay: bool = True,
+        walls_cause_death: bool = True,
+        timeout_terminates: bool = False,
+    ):
+        self.dead_allies_stay, self.timeout_terminates = dead_allies_stay, timeout_terminates
         self.env = make_jaxmarl(
             "HeuristicEnemySMAX",
             scenario=map_name_to_scenario(scenario),
@@ -96,6 +104,8 @@ class SmaxCore:
         enemies_dead = ~jnp.any(state.state.unit_alive[self.n_allies :])
         decided = allies_dead | enemies_dead
         timed_out = (state.state.step >= max_steps) & ~decided
+        if self.timeout_terminates:
+            decided, timed_out = decided | timed_out, jnp.zeros_like(timed_out)
         return key, state, observations, masks, alive, rewards, decided, timed_out, enemies_dead
 
     def _step_auto_reset(self, key: Any, state: Any, actions: Any, max_steps: Any) -> tuple[Any, ...]:
@@ -113,12 +123,14 @@ def prng_key(seed: int | None) -> Any:
     return jax.random.PRNGKey(int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed))
 
 
-_cores: dict[tuple[str, bool, bool], SmaxCore] = {}
+_cores: dict[tuple[str, bool, bool, bool], SmaxCore] = {}
 
 
-def smax_core(scenario: str, dead_allies_stay: bool = True, walls_cause_death: bool = True) -> SmaxCore:
-    """One compiled :class:`SmaxCore` per scenario, dead-ally convention and wall rule in this process."""
-    settings = (scenario, dead_allies_stay, walls_cause_death)
+def smax_core(
+    scenario: str, dead_allies_stay: bool = True, walls_cause_death: bool = True, timeout_terminates: bool = False
+) -> SmaxCore:
+    """One compiled :class:`SmaxCore` per scenario and setting of the three rules in this process."""
+    settings = (scenario, dead_allies_stay, walls_cause_death, timeout_terminates)
     if settings not in _cores:
         _cores[settings] = SmaxCore(*settings)
     return _cores[settings]
@@ -134,6 +146,9 @@ class SmaxEnv(ParallelEnv):
         JaxMARL and SMAC); ``False`` ends its slot at its death (see the module docstring)
     :param walls_cause_death: a unit that touches the map's edge dies (SMAX's rule, default); ``False`` stops it at
         the edge, as StarCraft II's map boundaries do
+    :param timeout_terminates: the time limit ends a battle as a termination (JaxMARL's learners read SMAX's
+        ``dones`` so: nothing is bootstrapped past it) instead of a truncation (default, Gymnasium's reading: SB3-style
+        learners bootstrap the value of the last state)
     :param render_mode: not supported (``None``)
     """
 
@@ -145,6 +160,7 @@ class SmaxEnv(ParallelEnv):
         max_steps: int = 100,
         dead_allies_stay: bool = True,
         walls_cause_death: bool = True,
+        timeout_terminates: bool = False,
         render_mode: str | None = None,
     ):
         if scenario in NO_SMAX_COUNTERPART:
@@ -155,14 +171,20 @@ class SmaxEnv(ParallelEnv):
             raise ValueError(f"unknown SMAX scenario {scenario!r}; allowed: {sorted(MAP_NAME_TO_SCENARIO)}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-        for name, flag in (("dead_allies_stay", dead_allies_stay), ("walls_cause_death", walls_cause_death)):
+        flags = {
+            "dead_allies_stay": dead_allies_stay,
+            "walls_cause_death": walls_cause_death,
+            "timeout_terminates": timeout_terminates,
+        }
+        for name, flag in flags.items():
             if not isinstance(flag, bool):
                 raise ValueError(f"{name} must be True or False, got {flag!r}")
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported by smax_v0: use None")
         self.scenario, self.max_steps, self.render_mode = scenario, int(max_steps), render_mode
         self.dead_allies_stay, self.walls_cause_death = dead_allies_stay, walls_cause_death
-        self.core = smax_core(scenario, dead_allies_stay, walls_cause_death)
+        self.timeout_terminates = timeout_terminates
+        self.core = smax_core(scenario, dead_allies_stay, walls_cause_death, timeout_terminates)
         self.possible_agents = list(self.core.agents)
         self.agents: list[str] = []
         jax_space = self.core.env.observation_spaces[self.possible_agents[0]]
