@@ -415,24 +415,29 @@ simple_reference_v3-moves:
     local_ratio: 0.0
 
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
-# Learner settings from one-seed comparisons of independent A2C on 3m (README, SMAX section): 256 copies, n_steps 16,
-# linear learning-rate decay from 4e-3, GAE 0.95, entropy 0.001; untuned on the other maps. Invalid actions are masked.
+# Learner settings (README, "SMAX learner settings"): 256 copies, n_steps 16, linear learning-rate decay from 4e-3,
+# GAE 0.95, entropy 0.001; on 3m 128 copies and entropy 0.01 (independent A2C 77.8 % over five seeds against 71.2 %
+# over three, 500 episodes each; entropy 0.01 on 2s3z learned nothing). Every entry ends a battle at the time limit as
+# a termination (timeout_terminates: independent A2C on 2s3z 73 % at 5M against 36 % with the bootstrapped truncation,
+# seed 0); untuned on 5m_vs_6m and 3s5z_vs_3s6z. Invalid actions are masked. Both learners use the same settings.
 smax-3m:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
-  n_envs: 256
+  n_envs: 128
   n_steps: 16
   learning_rate: lin_0.004
   gamma: 0.99
   gae_lambda: 0.95
-  ent_coef: 0.001
+  ent_coef: 0.01
   comm_dim: 8
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+  env_kwargs:
+    timeout_terminates: true
 
 smax-2s3z:
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 5e6
   policy: MlpCommPolicy
   n_envs: 256
   n_steps: 16
@@ -444,6 +449,8 @@ smax-2s3z:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+  env_kwargs:
+    timeout_terminates: true
 
 smax-5m_vs_6m:
   n_timesteps: !!float 2e6
@@ -458,6 +465,8 @@ smax-5m_vs_6m:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+  env_kwargs:
+    timeout_terminates: true
 
 smax-3s5z_vs_3s6z:
   n_timesteps: !!float 2e6
@@ -472,3 +481,5 @@ smax-3s5z_vs_3s6z:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
+  env_kwargs:
+    timeout_terminates: true
