@@ -10,6 +10,8 @@ Per policy (the saved team, deterministic unless ``--sampled``, and the referenc
 evaluation episodes of ``smax.py``):
 
 - ``won`` / ``lost`` (every ally dead) / ``timed_out`` shares, mean episode length;
+- ``timed_out_out_of_sight``: share of episodes that time out with every living enemy beyond every living ally's
+  sight range (a stand-off: the heuristic enemy, seeing no one, waits at its target point);
 - ``ally_deaths_by_walls`` / ``ally_deaths_in_combat`` per episode (SMAX kills a unit that touches the map's edge:
   a death at the edge counts as by walls), ``enemies_killed`` per episode;
 - ``fires_when_able``: share of alive-ally steps with an enemy in range where the ally attacks;
@@ -51,6 +53,17 @@ def touching_walls(positions: np.ndarray, width: float, height: float) -> np.nda
     return (positions <= 0.0).any(-1) | (positions >= np.array([width, height])).any(-1)
 
 
+def out_of_sight(alive: np.ndarray, positions: np.ndarray, sight_ranges: np.ndarray, n_allies: int) -> bool:
+    """
+    Whether no living ally sees a living enemy (SMAX's sight test: distance below the ally's sight range).
+
+    :param sight_ranges: every unit's sight range (allies first)
+    """
+    allies, enemies = np.flatnonzero(alive[:n_allies]), n_allies + np.flatnonzero(alive[n_allies:])
+    distances = np.linalg.norm(positions[allies, None] - positions[None, enemies], axis=-1)
+    return not (distances < sight_ranges[allies, None]).any()
+
+
 def firing_counts(actions: dict[str, int], masks: dict[str, np.ndarray], enemy_health: np.ndarray) -> dict[str, int]:
     """
     The firing measures' counts at one step of the allies in ``actions`` (alive allies only).
@@ -81,7 +94,7 @@ def play(env: Any, policy: Policy, episodes: int) -> dict[str, float]:
     smax = env.core.env
     n_allies = smax.num_allies
     totals: Counter[str] = Counter()
-    ends = {"won": 0, "lost": 0, "timed_out": 0}
+    ends = {"won": 0, "lost": 0, "timed_out": 0, "timed_out_out_of_sight": 0}
     lengths = []
     for episode in range(episodes):
         observations, infos = env.reset(seed=EVAL_SEED_OFFSET + episode)
@@ -103,6 +116,9 @@ def play(env: Any, policy: Policy, episodes: int) -> dict[str, float]:
         first = env.possible_agents[0]
         won = bool(infos[first]["won"])
         ends["won" if won else "timed_out" if truncations[first] else "lost"] += 1
+        if truncations[first] and not won:
+            sight_ranges = np.asarray(smax.unit_type_sight_ranges)[np.asarray(env._state.state.unit_types)]
+            ends["timed_out_out_of_sight"] += int(out_of_sight(alive_after, positions, sight_ranges, n_allies))
         lengths.append(length)
 
     def share(part: str, whole: str) -> float:

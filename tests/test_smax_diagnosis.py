@@ -39,6 +39,22 @@ def test_touching_walls_is_smaxs_rule(diagnosis):
     np.testing.assert_array_equal(diagnosis.touching_walls(positions, 32.0, 32.0), [True, True, False, False, True])
 
 
+def test_out_of_sight_is_smaxs_sight_test(diagnosis):
+    # two allies (sight 9 and 6), two enemies; the second ally is dead, the first enemy too
+    positions = np.array([[0.0, 0.0], [20.0, 0.0], [5.0, 0.0], [9.5, 0.0]])
+    sight_ranges = np.array([9.0, 6.0, 9.0, 9.0])
+    alive = np.array([True, False, False, True])
+    assert diagnosis.out_of_sight(alive, positions, sight_ranges, n_allies=2)  # the dead enemy at 5 does not count
+    positions[3] = [8.9, 0.0]
+    assert not diagnosis.out_of_sight(alive, positions, sight_ranges, n_allies=2)
+    positions[3] = [9.0, 0.0]  # at the range itself: unseen, as in SMAX (distance < range)
+    assert diagnosis.out_of_sight(alive, positions, sight_ranges, n_allies=2)
+    alive[1] = True  # the second ally (sight 6) at 20 is 11 from the enemy: unseen; at 14 it sees it
+    assert diagnosis.out_of_sight(alive, positions, sight_ranges, n_allies=2)
+    positions[1] = [14.0, 0.0]
+    assert not diagnosis.out_of_sight(alive, positions, sight_ranges, n_allies=2)
+
+
 def test_focus_fire_measures_are_those_of_its_rule(diagnosis):
     pytest.importorskip("jax", reason="the smax extra is not installed: pip install 'sb3_fdmarl[smax]'")
     from sb3_fdmarl.envs import make
@@ -46,6 +62,7 @@ def test_focus_fire_measures_are_those_of_its_rule(diagnosis):
     env = make("smax-3m")
     measures = diagnosis.play(env, diagnosis.reference_policy("focus_fire", env), episodes=4)
     assert measures["won"] + measures["lost"] + measures["timed_out"] == pytest.approx(1.0)
+    assert 0.0 <= measures["timed_out_out_of_sight"] <= measures["timed_out"]
     assert measures["fires_when_able"] == 1.0 and measures["weakest_target"] == 1.0  # its rule, by construction
     assert measures["ally_deaths_by_walls"] == 0.0  # it never walks off the map
     deaths = measures["ally_deaths_in_combat"]
