@@ -18,7 +18,9 @@ evaluation episodes of ``smax.py``):
 - ``same_target``: share of steps with two or more attacking allies where they all attack one enemy;
 - ``weakest_target``: share of attacks aimed at the enemy in range with the least health (ties count).
 
-The JSON (``--out``, default ``benchmarks/results/smax_diagnosis.json``) holds the measures of each policy.
+``--env-kwargs k:v ...`` plays every policy on ``smax_v0`` with those options (e.g. ``walls_cause_death:false`` for a
+team trained with it; ``ally_deaths_by_walls`` then counts combat deaths at the edge). The JSON (``--out``, default
+``benchmarks/results/smax_diagnosis.json``) holds the measures of each policy.
 """
 
 import argparse
@@ -36,6 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import provenance  # noqa: E402
 from smax_references import EVAL_SEED_OFFSET, FIRST_ATTACK, focus_fire_action  # noqa: E402
+
+from zoo.utils import StoreDict  # noqa: E402
 
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax_diagnosis.json"
 Policy = Callable[[dict[str, np.ndarray], dict[str, np.ndarray], bool], dict[str, int]]
@@ -171,16 +175,19 @@ def main() -> None:
     parser.add_argument("--scenario", default="3m")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--sampled", action="store_true", help="sample the teams' actions instead of their modes")
+    parser.add_argument(
+        "--env-kwargs", nargs="+", action=StoreDict, default={}, help="smax_v0 options, e.g. walls_cause_death:false"
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args()
 
     from sb3_fdmarl import FDMARL
     from sb3_fdmarl.envs import make
 
-    env = make(f"smax-{args.scenario}")
+    env = make(f"smax-{args.scenario}", **args.env_kwargs)
     policies: dict[str, Policy] = {name: reference_policy(name, env) for name in ("focus_fire", "random")}
     for path in args.teams:
-        team = FDMARL.load(path, env_fn=lambda: make(f"smax-{args.scenario}"), n_envs=1)
+        team = FDMARL.load(path, env_fn=lambda: make(f"smax-{args.scenario}", **args.env_kwargs), n_envs=1)
         policies[str(path)] = team_policy(team, not args.sampled)
     report: dict[str, Any] = {
         "benchmark": "smax_diagnosis",
@@ -188,6 +195,7 @@ def main() -> None:
         "commit": provenance.git_commit(),
         "command": " ".join(["benchmarks/smax_diagnosis.py", *sys.argv[1:]]),
         "scenario": args.scenario,
+        "env_kwargs": args.env_kwargs,
         "deterministic_teams": not args.sampled,
         "policies": {},
     }
