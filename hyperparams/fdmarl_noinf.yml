@@ -319,7 +319,7 @@ simple_reference_v3-moves:
 
 # SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
 # Learner settings (README, "SMAX learner settings"): 256 copies, n_steps 16, linear learning-rate decay from 4e-3,
-# GAE 0.95, entropy 0.001; on 3m 128 copies, entropy 0.01 and 5M env steps (independent A2C 84.2 % over five seeds, 77.8 %
+# GAE 0.95, entropy 0.001; on 2s3z 128 copies x 64 steps (its entry); on 3m 128 copies, entropy 0.01 and 5M env steps (independent A2C 84.2 % over five seeds, 77.8 %
 # at 2M, 71.2 % with the old 2M entry, 500 episodes each; entropy 0.01 on 2s3z learned nothing). Every entry ends a battle at the time limit as
 # a termination (timeout_terminates: independent A2C on 2s3z 73 % at 5M against 36 % with the bootstrapped truncation,
 # seed 0); untuned on 5m_vs_6m and 3s5z_vs_3s6z. Invalid actions are masked. Both learners use the same settings.
@@ -339,10 +339,12 @@ smax-3m:
     timeout_terminates: true
 
 smax-2s3z:
+  # 128 copies x 64 steps per update (README, "SMAX 2s3z: 64-step rollouts"): independent A2C 100 / 22 / 42 / 99 / 96 %
+  # over seeds 0-4 (mean 71.8 %) against 73 / 88 / 27 / 23 / 28 % with 256 x 16 (47.8 %); paired gain 24 +- 25 points.
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
-  n_envs: 256
-  n_steps: 16
+  n_envs: 128
+  n_steps: 64
   learning_rate: lin_0.004
   gamma: 0.99
   gae_lambda: 0.95
