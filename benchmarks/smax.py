@@ -17,7 +17,8 @@ the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), det
 steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps every trained team
 (``FDMARL.save``) for ``smax_diagnosis.py``. The adapter speed is env steps/s of random masked
 actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop. The JSON
-(``--out``, default ``benchmarks/results/smax.json``) is rewritten after every finished run.
+(``--out``, default ``benchmarks/results/smax.json``) is rewritten after every finished run; ``smax_merge.py``
+collects one-run files (``--out`` elsewhere) into that table, keeping the runs of the current zoo entries.
 """
 
 import argparse
