@@ -184,10 +184,13 @@ def main() -> None:
     from sb3_fdmarl import FDMARL
     from sb3_fdmarl.envs import make
 
-    env = make(f"smax-{args.scenario}", **args.env_kwargs)
+    def env_fn():
+        return make(f"smax-{args.scenario}", **args.env_kwargs)
+
+    env = env_fn()
     policies: dict[str, Policy] = {name: reference_policy(name, env) for name in ("focus_fire", "random")}
     for path in args.teams:
-        team = FDMARL.load(path, env_fn=lambda: make(f"smax-{args.scenario}", **args.env_kwargs), n_envs=1)
+        team = FDMARL.load(path, env_fn=env_fn, n_envs=1)
         policies[str(path)] = team_policy(team, not args.sampled)
     report: dict[str, Any] = {
         "benchmark": "smax_diagnosis",

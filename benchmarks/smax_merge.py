@@ -19,6 +19,7 @@ import json
 import subprocess
 import sys
 import time
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,7 @@ def current_entry(method: str, scenario: str) -> dict[str, str]:
     return {key: str(value) for key, value in entry.items() if key != BUDGET_KEY}
 
 
+@cache
 def descends_from(commit: str, ancestor: str) -> bool:
     """Whether ``commit`` is ``ancestor`` or one of its descendants in this repository."""
     root = Path(__file__).resolve().parents[1]
