@@ -5,22 +5,16 @@ from typing import Literal
 
 import torch as th
 
-from sb3_fdmarl.moc import ModelOfOtherCommunication
+from sb3_fdmarl.moc import LOG_2PI, ModelOfOtherCommunication, diag_gaussian_log_prob
 
 KLEstimator = Literal["mc", "moment"]
 KL_ESTIMATORS = ("mc", "moment")
 SQUASH_EPS = 1e-6
-LOG_2PI = math.log(2 * math.pi)
 
 
 def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor:
     """``atanh`` of received messages, clipped away from +-1 so it stays finite."""
     return th.atanh(th.clamp(messages, -1.0 + eps, 1.0 - eps))
-
-
-def diag_gaussian_log_prob(x: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
-    """Log-density of a diagonal Gaussian, summed over the last axis."""
-    return (-0.5 * ((x - mean) / std) ** 2 - th.log(std) - 0.5 * LOG_2PI).sum(-1)
 
 
 def mixture_kl_monte_carlo(

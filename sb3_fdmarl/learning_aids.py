@@ -30,6 +30,8 @@ from typing import TYPE_CHECKING
 import torch as th
 from gymnasium import spaces
 
+from sb3_fdmarl.moc import diag_gaussian_log_prob
+
 if TYPE_CHECKING:
     from sb3_fdmarl.buffers import CommRolloutBufferSamples
     from sb3_fdmarl.comm_a2c import CommA2C
@@ -115,7 +117,7 @@ def marginal_gaussian_nll(targets: th.Tensor, target_mask: th.Tensor, batch_dims
     count = weights.sum(-3, keepdim=True).clamp(min=1.0)
     centre = (targets * weights).sum(-3, keepdim=True) / count
     variance = (((targets - centre) ** 2 * weights).sum(-3, keepdim=True) / count).clamp(min=1e-6)
-    log_prob = th.distributions.Normal(centre, variance.sqrt()).log_prob(targets).sum(-1)
+    log_prob = diag_gaussian_log_prob(targets, centre, variance.sqrt())
     reduce = tuple(range(batch_dims, log_prob.dim()))
     return -(log_prob * target_mask).sum(reduce) / target_mask.sum(reduce).clamp(min=1.0)
 

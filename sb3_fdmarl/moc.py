@@ -1,10 +1,13 @@
 """Model of the others' communication (MOC): one agent's private predictor of its partners' next messages."""
 
+import math
+
 import torch as th
 from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+LOG_2PI = math.log(2 * math.pi)
 
 
 class ModelOfOtherCommunication(nn.Module):
@@ -69,6 +72,14 @@ def masked_gaussian_nll(
 
     :param batch_dims: leading dimensions kept apart (1 for a stack of agents: one loss per agent)
     """
-    log_prob = th.distributions.Normal(mean, std).log_prob(targets).sum(-1)
+    log_prob = diag_gaussian_log_prob(targets, mean, std)
     reduce = tuple(range(batch_dims, log_prob.dim()))
     return -(log_prob * target_mask).sum(reduce) / target_mask.sum(reduce).clamp(min=1.0)
+
+
+def diag_gaussian_log_prob(x: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.Tensor:
+    """
+    Log-density of a diagonal Gaussian, summed over the last axis: ``Normal(mean, std).log_prob(x).sum(-1)``
+    without building a ``torch.distributions`` object (whose argument checks cost more than this arithmetic).
+    """
+    return (-0.5 * ((x - mean) / std) ** 2 - th.log(std) - 0.5 * LOG_2PI).sum(-1)

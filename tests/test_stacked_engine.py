@@ -71,14 +71,21 @@ def assert_same_parameters(first, second, atol):
         assert th.allclose(a[name], b[name], atol=atol, rtol=0), (name, (a[name] - b[name]).abs().max())
 
 
-def train_on_the_same_rollouts(loop_team, stacked_team, n_updates):
-    """The loop team collects; both teams train on its buffers; their parameters stay equal within 1e-5."""
+def train_on_the_same_rollouts(loop_team, stacked_team, n_updates, influence_first=False):
+    """
+    The loop team collects; both teams train on its buffers; their parameters stay equal within 1e-5.
+    ``influence_first``: the stacked team computes the influence before training, as a rollout's end does (its MOC
+    batches are then the ones built with the influence batches).
+    """
     assert_same_parameters(loop_team, stacked_team, atol=0)
     for _ in range(n_updates):
         collect_rollout(loop_team)
         for agent_id, agent in stacked_team.agents.items():
             agent.rollout_buffer = copy.deepcopy(loop_team.agents[agent_id].rollout_buffer)
         loop_team.engine.train()
+        if influence_first:
+            stacked_team.engine.start_rollout()  # the weights the influence estimate uses
+            stacked_team.engine.compute_influence()
         stacked_team.engine.train()
         assert_same_parameters(loop_team, stacked_team, atol=1e-5)
 
@@ -139,8 +146,9 @@ def test_sampled_decisions_have_the_policys_log_probs(env_fn):
         np.testing.assert_allclose(decision.sent, np.tanh(decision.messages), atol=1e-6)
 
 
+@pytest.mark.parametrize("influence_first", [False, True], ids=["train_only", "influence_then_train"])
 @pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
-def test_three_updates_equal_the_loop_engine(env_fn):
+def test_three_updates_equal_the_loop_engine(env_fn, influence_first):
     # Small clip norms and one agent with its own clip norm and learning rate: clipping is per agent.
     loop_team = make_team(env_fn, "loop", max_grad_norm=0.05, normalize_advantage=True)
     stacked_team = make_team(env_fn, "stacked", max_grad_norm=0.05, normalize_advantage=True)
@@ -149,7 +157,7 @@ def test_three_updates_equal_the_loop_engine(env_fn):
         odd.max_grad_norm = 0.5
         odd.policy.optimizer.param_groups[0]["lr"] = odd.learning_rate = 3e-3
         odd.lr_schedule = lambda _: 3e-3
-    train_on_the_same_rollouts(loop_team, stacked_team, n_updates=3)
+    train_on_the_same_rollouts(loop_team, stacked_team, n_updates=3, influence_first=influence_first)
     for agent_id, agent in stacked_team.agents.items():
         reference = loop_team.agents[agent_id]
         for optimizer in ("optimizer", "moc_optimizer"):
@@ -185,6 +193,25 @@ def test_influence_equals_each_agents_own_estimate(policy_overrides):
         assert own.shape == (team.n_steps, team.n_envs)
         np.testing.assert_allclose(stacked[agent_id], own, atol=1e-4)
     assert any(np.abs(values).sum() > 0 for values in stacked.values())
+
+
+def test_rollout_batches_equal_the_influence_and_moc_batches_built_apart():
+    team = make_team(traffic_junction_env, "stacked")
+    collect_rollout(team)
+    for agent in team.agents.values():
+        influence_batch, moc_batch = agent.rollout_batches()
+        for together, apart in ((influence_batch, agent.influence_batch()), (moc_batch, agent.moc_batch())):
+            assert together is not None and apart is not None
+            for field in together._fields:
+                a, b = getattr(together, field), getattr(apart, field)
+                for key in a if isinstance(a, dict) else [None]:
+                    x, y = (a[key], b[key]) if key is not None else (a, b)
+                    assert x.shape == y.shape and np.array_equal(np.asarray(x), np.asarray(y)), field
+        # the MOC's inputs are the features of the inputs at t+1 for the steps t that have a t+2
+        observations = agent.rollout_buffer.with_final().observations
+        with th.no_grad():
+            expected = agent._moc_features({key: value[1:-1] for key, value in observations.items()})
+        assert th.equal(moc_batch.features, expected)
 
 
 def test_learning_through_the_stacked_engine_logs_like_the_loop():

@@ -22,7 +22,7 @@ from torch import nn
 
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.comm_batches import MocStats
+from sb3_fdmarl.comm_batches import MocBatch, MocStats
 from sb3_fdmarl.factored_actions import FactoredActionNet, joint_log_probs
 from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import marginal_gaussian_nll
@@ -163,6 +163,7 @@ class StackedGroup:
         self._optimizer_steps: dict[str, GroupOptimizerStep] = {}
         self._rollout_weights: dict[str, StackedWeights] = {}
         self._rollout_log_std: th.Tensor | None = None
+        self._moc_batches: list[MocBatch | None] | None = None  # this rollout's, built with the influence batches
 
     # ------------------------------------------------------------------ weights
     def _stack(self, names: list[str]) -> dict[str, StackedWeights]:
@@ -179,6 +180,7 @@ class StackedGroup:
         with th.no_grad():
             self._rollout_weights = {name: net.stack_sigmoid_form() for name, net in self.nets.items()}
             self._rollout_log_std = self._comm_log_std() if self.comm_dim > 0 else None
+        self._moc_batches = None
 
     def _optimizer_step(self, attribute: str) -> GroupOptimizerStep:
         """The group step over the agents' current ``policy.<attribute>`` optimizers (rebuilt if one was replaced)."""
@@ -287,9 +289,12 @@ class StackedGroup:
         """
         Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
         :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls
-        (:func:`~sb3_fdmarl.team.stacked_influence.group_influence`).
+        (:func:`~sb3_fdmarl.team.stacked_influence.group_influence`). The agents' MOC batches are built in the same
+        pass over their buffers and kept for :meth:`train`.
         """
-        return group_influence(self)
+        batches = [agent.rollout_batches() for agent in self.agents]
+        self._moc_batches = [moc_batch for _, moc_batch in batches]
+        return group_influence(self, [influence_batch for influence_batch, _ in batches])
 
     # -------------------------------------------------------------------- train
     def train(self) -> None:
@@ -308,7 +313,8 @@ class StackedGroup:
         One MOC update of every agent, as :meth:`CommA2C._train_moc`; only transitions with a received target enter
         the batched calls (the others have zero weight in the loss).
         """
-        batches = [agent.moc_batch() for agent in self.agents]
+        batches = self._moc_batches or [agent.moc_batch() for agent in self.agents]
+        self._moc_batches = None
         usable = [batch for batch in batches if batch is not None]
         losses: list[float | None] = [None] * self.n_agents
         if not usable:

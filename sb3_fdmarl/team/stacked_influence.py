@@ -1,6 +1,6 @@
 """The counterfactual influence of every agent of a stacked group, in batched calls over the steps that count."""
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch as th
@@ -17,17 +17,20 @@ if TYPE_CHECKING:
 INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
 
 
-def group_influence(group: "StackedGroup") -> list[np.ndarray]:
+def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | None]) -> list[np.ndarray]:
     """
     Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
     :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
 
     Only steps that earn influence (the agent acted and its life goes on) and have a partner that can answer go
     through the MOC, and only those pairs through the KL: the others are zero in both engines.
+
+    :param group: the agents
+    :param agent_batches: each agent's :meth:`CommA2C.influence_batch` (``None`` without a MOC)
     """
     if not group.has_moc:
         return [np.zeros_like(agent.rollout_buffer.rewards) for agent in group.agents]
-    batches: list[InfluenceBatch] = [agent.influence_batch() for agent in group.agents]  # type: ignore[misc]
+    batches = cast(list[InfluenceBatch], agent_batches)  # the group's agents have MOCs
     valid = np.stack([batch.valid.reshape(-1) for batch in batches]) > 0  # (N, B)
     current_obs: list[Any] = [batch.current_obs for batch in batches]
     inputs = {
