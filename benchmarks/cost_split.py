@@ -102,7 +102,10 @@ def main() -> None:
         for method in order:
             runs[method].append(measure(*teams[method], args.timesteps))
             print(f"repeat {repeat} {method}: {runs[method][-1]['total']:.2f} ms per update")
-    medians = {method: {key: statistics.median(run[key] for run in method_runs) for key in method_runs[0]} for method, method_runs in runs.items()}
+    medians = {
+        method: {key: statistics.median(run[key] for run in method_runs) for key in method_runs[0]}
+        for method, method_runs in runs.items()
+    }
     ratios = [ia2c["total"] / fdmarl["total"] for fdmarl, ia2c in zip(runs["fdmarl"], runs["ia2c"], strict=True)]
     free = [
         ia2c["total"] / (fdmarl["total"] - fdmarl["influence"] - fdmarl["moc_update"])
@@ -123,8 +126,10 @@ def main() -> None:
     print(f"{'phase':<12}" + "".join(f"{method:>10}" for method in medians))
     for key in (*PHASES, "total"):
         print(f"{key:<12}" + "".join(f"{medians[method][key]:>10.2f}" for method in medians))
-    print(f"fdmarl / ia2c throughput {report['fdmarl_over_ia2c_throughput']:.3f}; without influence and MOC update "
-          f"{report['fdmarl_over_ia2c_throughput_without_influence_and_moc']:.3f}")
+    print(
+        f"fdmarl / ia2c throughput {report['fdmarl_over_ia2c_throughput']:.3f}; without influence and MOC update "
+        f"{report['fdmarl_over_ia2c_throughput_without_influence_and_moc']:.3f}"
+    )
     write_report(report, args.out, start)
 
 

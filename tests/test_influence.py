@@ -7,6 +7,7 @@ import pytest
 import torch as th
 from torch import nn
 
+from sb3_fdmarl import influence
 from sb3_fdmarl.influence import (
     influence_reward,
     mixture_kl_moment_matched,
@@ -147,3 +148,14 @@ def test_monte_carlo_kl_equals_the_direct_log_mixture_on_the_same_samples():
     direct = (log_p - (th.logsumexp(log_q, dim=1) - np.log(5))).mean(0)
     assert estimate.shape == (4, 2)
     assert th.allclose(estimate.double(), direct, atol=1e-4)
+
+
+def test_monte_carlo_kl_in_chunks_equals_one_pass(monkeypatch):
+    th.manual_seed(0)
+    mean, std = th.randn(50, 3, 4), th.rand(50, 3, 4) + 0.2
+    mixture_means, mixture_stds = th.randn(6, 50, 3, 4), th.rand(6, 50, 3, 4) + 0.2
+    one_pass = mixture_kl_monte_carlo(mean, std, mixture_means, mixture_stds, generator=th.Generator().manual_seed(2))
+    monkeypatch.setattr(influence, "KL_CHUNK_PAIRS", 7)  # 150 elements: 22 chunks, the last one shorter
+    chunked = mixture_kl_monte_carlo(mean, std, mixture_means, mixture_stds, generator=th.Generator().manual_seed(2))
+    assert chunked.shape == (50, 3)
+    assert th.allclose(chunked, one_pass, atol=1e-6)

@@ -195,6 +195,24 @@ def test_influence_equals_each_agents_own_estimate(policy_overrides):
     assert any(np.abs(values).sum() > 0 for values in stacked.values())
 
 
+def test_influence_in_chunks_of_steps_equals_one_call(monkeypatch):
+    from sb3_fdmarl.team import stacked_influence
+
+    team = make_team(traffic_junction_env, "stacked", kl_estimator="moment")
+    collect_rollout(team)
+    for agent in team.agents.values():
+        with th.no_grad():
+            agent.policy.comm_log_std.fill_(-18.0)  # deterministic counterfactuals: the draws do not matter
+    team.engine.start_rollout()
+    one_call = team.engine.compute_influence()
+    monkeypatch.setattr(stacked_influence, "COUNTERFACTUAL_ROWS_PER_CHUNK", 1)  # one step per chunk
+    team.engine.start_rollout()
+    chunked = team.engine.compute_influence()
+    assert any(np.abs(values).sum() > 0 for values in one_call.values())
+    for agent_id, values in one_call.items():
+        np.testing.assert_allclose(chunked[agent_id], values, atol=1e-6)
+
+
 def test_rollout_batches_equal_the_influence_and_moc_batches_built_apart():
     team = make_team(traffic_junction_env, "stacked")
     collect_rollout(team)

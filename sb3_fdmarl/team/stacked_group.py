@@ -24,9 +24,8 @@ from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.comm_batches import MocBatch, MocStats
 from sb3_fdmarl.factored_actions import FactoredActionNet, joint_log_probs
-from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import marginal_gaussian_nll
-from sb3_fdmarl.moc import masked_gaussian_nll, moc_gaussian
+from sb3_fdmarl.moc import diag_gaussian_log_prob, masked_gaussian_nll, moc_gaussian
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets

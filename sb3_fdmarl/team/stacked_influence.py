@@ -8,13 +8,16 @@ import torch as th
 from sb3_fdmarl.comm_batches import InfluenceBatch
 from sb3_fdmarl.influence import influence_from_predictions
 from sb3_fdmarl.moc import moc_gaussian
-from sb3_fdmarl.team.row_buckets import RowBucket, bucket_weights, gather_rows, row_buckets
+from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
 
 if TYPE_CHECKING:
     from sb3_fdmarl.team.stacked_group import StackedGroup
 
 INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
+COUNTERFACTUAL_ROWS_PER_CHUNK = 16384
+"""Counterfactual MOC rows (agents x counterfactuals x steps) per call: a bucket's steps go through the MOC and the
+KL in chunks of about this many rows, so that the intermediates of one chunk stay in the CPU's cache."""
 
 
 def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | None]) -> list[np.ndarray]:
@@ -39,19 +42,43 @@ def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | 
     }
     answered = (inputs["receivers"] > 0).any(-1).numpy()  # (N, B); a step nobody can answer has influence 0
     influence = th.zeros(valid.shape)
+    assert group._rollout_log_std is not None
     for bucket in row_buckets(valid & answered):
         steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
-        values = _influence_of_steps(group, steps, bucket)
+        weights = bucket_weights(group._rollout_weights, bucket)
+        log_std = group._rollout_log_std[bucket.members]
+        n_members, width = bucket.rows.shape
+        chunk = max(1, COUNTERFACTUAL_ROWS_PER_CHUNK // (n_members * group.agents[0].n_counterfactuals))
+        values = th.cat(
+            [
+                _influence_of_steps(
+                    group,
+                    {name: tensor[:, start : start + chunk] for name, tensor in steps.items()},
+                    bucket.flagged[:, start : start + chunk],
+                    weights,
+                    log_std,
+                )
+                for start in range(0, width, chunk)
+            ],
+            dim=1,
+        )
         influence[bucket.members] = influence[bucket.members].scatter(1, bucket.rows, values)
     return [row.numpy().reshape(batch.valid.shape) * batch.valid for row, batch in zip(influence, batches, strict=True)]
 
 
-def _influence_of_steps(group: "StackedGroup", steps: dict[str, th.Tensor], bucket: RowBucket) -> th.Tensor:
-    """Influence ``(n, width)`` of a bucket's steps (``steps``: its rows of the influence inputs)."""
+def _influence_of_steps(
+    group: "StackedGroup",
+    steps: dict[str, th.Tensor],
+    flagged: th.Tensor,
+    weights: dict[str, StackedWeights],
+    log_std: th.Tensor,
+) -> th.Tensor:
+    """
+    Influence ``(n, width)`` of some of a bucket's steps: ``steps`` holds their rows of the influence inputs,
+    ``flagged`` is False on padding (influence 0), ``weights`` and ``log_std`` are the members' stacked weights and
+    message log-stds.
+    """
     first = group.agents[0]
-    weights = bucket_weights(group._rollout_weights, bucket)
-    assert group._rollout_log_std is not None
-    log_std = group._rollout_log_std[bucket.members]
     n_counterfactuals, d = first.n_counterfactuals, group.comm_dim
     with th.no_grad():
         x = steps["x"] if group.message_sees_inbox else group.without_inbox(steps["x"])
@@ -59,7 +86,7 @@ def _influence_of_steps(group: "StackedGroup", steps: dict[str, th.Tensor], buck
         n_agents, width, _ = mean.shape
         noise = th.randn(n_agents, n_counterfactuals, width, d)
         counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
-        receivers = steps["receivers"] * bucket.flagged.unsqueeze(-1)
+        receivers = steps["receivers"] * flagged.unsqueeze(-1)
         pair_agent, pair_step, pair_partner = th.nonzero(receivers > 0, as_tuple=True)
         influence = th.zeros(n_agents, width)
         if len(pair_agent) == 0:

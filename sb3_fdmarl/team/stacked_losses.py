@@ -7,7 +7,6 @@ import numpy as np
 import torch as th
 
 from sb3_fdmarl.comm_batches import flatten_steps
-from sb3_fdmarl.influence import diag_gaussian_log_prob
 from sb3_fdmarl.learning_aids import (
     LISTENING_TERMS,
     channel_information,
@@ -18,6 +17,7 @@ from sb3_fdmarl.learning_aids import (
     resent_message,
     shuffled_inbox,
 )
+from sb3_fdmarl.moc import diag_gaussian_log_prob
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
 
