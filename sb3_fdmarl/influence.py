@@ -19,7 +19,8 @@ def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor
 
 KL_CHUNK_PAIRS = 1024
 """Batch elements per chunk of :func:`mixture_kl_monte_carlo`: its ``(chunk, M, S)`` intermediates stay in the CPU's
-cache (2.4x faster than one pass at 100,000 elements, S = M = 16, d = 8; the same numbers)."""
+cache (2.4x faster than one pass at 100,000 elements, S = M = 16, d = 8; the same numbers). Other devices take one
+pass (their launches, not the cache, are what costs there)."""
 
 
 def mixture_kl_monte_carlo(
@@ -51,10 +52,9 @@ def mixture_kl_monte_carlo(
         mixture_stds.reshape(n_components, -1, d).transpose(0, 1),
     )
     batch = flat[1].shape[0]
-    chunks = [
-        _mixture_kl_of_draws(*(tensor[start : start + KL_CHUNK_PAIRS] for tensor in flat))
-        for start in range(0, batch, KL_CHUNK_PAIRS)
-    ]
+    chunk = KL_CHUNK_PAIRS if mean.device.type == "cpu" else max(batch, 1)
+    starts = range(0, max(batch, 1), chunk)  # one (empty) chunk for an empty batch
+    chunks = [_mixture_kl_of_draws(*(tensor[start : start + chunk] for tensor in flat)) for start in starts]
     return (chunks[0] if len(chunks) == 1 else th.cat(chunks)).reshape(mean.shape[:-1])
 
 

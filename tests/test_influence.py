@@ -159,3 +159,5 @@ def test_monte_carlo_kl_in_chunks_equals_one_pass(monkeypatch):
     chunked = mixture_kl_monte_carlo(mean, std, mixture_means, mixture_stds, generator=th.Generator().manual_seed(2))
     assert chunked.shape == (50, 3)
     assert th.allclose(chunked, one_pass, atol=1e-6)
+    empty = mixture_kl_monte_carlo(th.zeros(0, 3, 4), th.ones(0, 3, 4), th.zeros(6, 0, 3, 4), th.ones(6, 0, 3, 4))
+    assert empty.shape == (0, 3)

@@ -17,7 +17,8 @@ if TYPE_CHECKING:
 INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
 COUNTERFACTUAL_ROWS_PER_CHUNK = 16384
 """Counterfactual MOC rows (agents x counterfactuals x steps) per call: a bucket's steps go through the MOC and the
-KL in chunks of about this many rows, so that the intermediates of one chunk stay in the CPU's cache."""
+KL in chunks of about this many rows, so that the intermediates of one chunk stay in the CPU's cache (other devices:
+one chunk)."""
 
 
 def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | None]) -> list[np.ndarray]:
@@ -49,6 +50,8 @@ def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | 
         log_std = group._rollout_log_std[bucket.members]
         n_members, width = bucket.rows.shape
         chunk = max(1, COUNTERFACTUAL_ROWS_PER_CHUNK // (n_members * group.agents[0].n_counterfactuals))
+        if steps["x"].device.type != "cpu":
+            chunk = width
         values = th.cat(
             [
                 _influence_of_steps(
