@@ -45,38 +45,40 @@ def mixture_kl_monte_carlo(
     noise = th.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
     n_components, d = mixture_means.shape[0], mean.shape[-1]
     flat = (
-        noise.reshape(n_samples, -1, d).transpose(0, 1),  # (B, S, d)
-        mean.reshape(-1, d),
-        std.reshape(-1, d),
-        mixture_means.reshape(n_components, -1, d).transpose(0, 1),  # (B, M, d)
-        mixture_stds.reshape(n_components, -1, d).transpose(0, 1),
+        noise.reshape(n_samples, -1, d),  # (S, B, d)
+        mean.reshape(1, -1, d),
+        std.reshape(1, -1, d),
+        mixture_means.reshape(n_components, -1, d),  # (M, B, d)
+        mixture_stds.reshape(n_components, -1, d),
     )
-    batch = flat[1].shape[0]
+    batch = flat[1].shape[1]
     chunk = KL_CHUNK_PAIRS if mean.device.type == "cpu" else max(batch, 1)
     starts = range(0, max(batch, 1), chunk)  # one (empty) chunk for an empty batch
-    chunks = [_mixture_kl_of_draws(*(tensor[start : start + chunk] for tensor in flat)) for start in starts]
+    chunks = [_mixture_kl_of_draws(*(tensor[:, start : start + chunk] for tensor in flat)) for start in starts]
     return (chunks[0] if len(chunks) == 1 else th.cat(chunks)).reshape(mean.shape[:-1])
 
 
 def _mixture_kl_of_draws(
     noise: th.Tensor, mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor
 ) -> th.Tensor:
-    """:func:`mixture_kl_monte_carlo` of ``(B, d)`` Gaussians given their standard-normal draws ``(B, S, d)``
-    and the components ``(B, M, d)``."""
-    n_components = mixture_means.shape[1]
-    samples = mean.unsqueeze(1) + std.unsqueeze(1) * noise  # (B, S, d)
+    """
+    :func:`mixture_kl_monte_carlo` of ``B`` Gaussians (``mean`` and ``std`` ``(1, B, d)``) given their
+    standard-normal draws ``(S, B, d)`` and the mixture components ``(M, B, d)``: ``(B,)``.
+    """
+    n_components = mixture_means.shape[0]
+    samples = mean + std * noise  # (S, B, d)
     # log p(x) at x = mean + std * noise, from the noise: sum_d (-noise^2 / 2 - log std) - d/2 log 2pi
-    log_p = -0.5 * noise.pow(2).sum(-1) - th.log(std).sum(-1, keepdim=True)  # (B, S), without -d/2 log 2pi
+    log_p = -0.5 * noise.pow(2).sum(-1) - th.log(std).sum(-1)  # (S, B), without -d/2 log 2pi
     # log q_m(x) + d/2 log 2pi = sum_d (-x^2 / (2 sigma^2) + x mu / sigma^2) - sum_d (mu^2 / (2 sigma^2) + log sigma):
-    # one batched product of [x^2, x] with [-1 / (2 sigma^2), mu / sigma^2] over 2d per batch element, instead of a
-    # (B, M, S, d) tensor of differences.
-    inv_var = mixture_stds.pow(-2)  # (B, M, d)
-    components = th.cat([-0.5 * inv_var, mixture_means * inv_var], dim=-1)  # (B, M, 2d)
-    sample_terms = th.cat([samples.pow(2), samples], dim=-1).transpose(1, 2)  # (B, 2d, S)
-    constant = 0.5 * (mixture_means.pow(2) * inv_var).sum(-1) + th.log(mixture_stds).sum(-1)  # (B, M)
-    log_q = th.baddbmm(-constant.unsqueeze(-1), components, sample_terms)  # (B, M, S)
+    # one batched product of [x^2, x] with [-1 / (2 sigma^2), mu / sigma^2] over 2d per batch element, instead of an
+    # (S, M, B, d) tensor of differences.
+    inv_var = mixture_stds.pow(-2)  # (M, B, d)
+    components = th.cat([-0.5 * inv_var, mixture_means * inv_var], dim=-1).transpose(0, 1)  # (B, M, 2d)
+    sample_terms = th.cat([samples.pow(2), samples], dim=-1).permute(1, 2, 0)  # (B, 2d, S)
+    constant = 0.5 * (mixture_means.pow(2) * inv_var).sum(-1) + th.log(mixture_stds).sum(-1)  # (M, B)
+    log_q = th.baddbmm(-constant.T.unsqueeze(-1), components, sample_terms)  # (B, M, S)
     log_mixture = th.logsumexp(log_q, dim=1) - math.log(n_components)  # (B, S), without -d/2 log 2pi
-    return (log_p - log_mixture).mean(-1)
+    return (log_p - log_mixture.T).mean(0)
 
 
 def mixture_kl_moment_matched(mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor) -> th.Tensor:
