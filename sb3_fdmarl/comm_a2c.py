@@ -10,11 +10,22 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
 
-from sb3_fdmarl.agent_inputs import INBOX_KEY, check_agent_observation_space, check_comm_dim
-from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples, StepsWithFinal
-from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan, flatten_steps
+from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
+from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
+from sb3_fdmarl.comm_batches import (
+    InfluenceBatch,
+    MocBatch,
+    MocStats,
+    build_influence_batch,
+    build_moc_batch,
+    explained_variance_or_nan,
+    flatten_steps,
+    moc_pair_mask,
+    next_features,
+    trains_moc,
+)
 from sb3_fdmarl.comm_options import check_comm_options
-from sb3_fdmarl.influence import KLEstimator, influence_reward, unsquash_messages
+from sb3_fdmarl.influence import KLEstimator, influence_reward
 from sb3_fdmarl.learning_aids import learning_aid_loss, marginal_gaussian_nll, masked_mean
 from sb3_fdmarl.lstm_policy import LstmCommPolicy
 from sb3_fdmarl.policies import CommActorCriticPolicy
@@ -202,11 +213,6 @@ class CommA2C(SafeLoadingMixin, A2C):
         obs_tensor = obs_as_tensor({key: flatten_steps(value) for key, value in observations.items()}, self.device)
         return self.policy.moc_features(obs_tensor)
 
-    def _next_features(self, steps: StepsWithFinal) -> th.Tensor:
-        """Own features of the inputs that follow each stored step, ``(n_steps * n_envs, features_dim)`` (no gradient)."""
-        with th.no_grad():
-            return self._moc_features({key: value[1:] for key, value in steps.observations.items()})
-
     def influence_batch(self) -> InfluenceBatch | None:
         """
         The rollout's data the influence estimate needs (``None`` without a MOC); see
@@ -215,34 +221,20 @@ class CommA2C(SafeLoadingMixin, A2C):
         if self.policy.moc is None:
             return None
         steps = self.rollout_buffer.with_final()
-        return self._influence_batch(steps, self._next_features(steps))
+        return build_influence_batch(self, steps, next_features(self, steps))
 
     def rollout_batches(self) -> tuple[InfluenceBatch | None, MocBatch | None]:
         """
         :meth:`influence_batch` and :meth:`moc_batch` from one pass over the buffer (the MOC's features are the
         influence estimate's next features without the last step).
+
+        :return: both batches (``None`` where :meth:`influence_batch` or :meth:`moc_batch` would return ``None``)
         """
         if self.policy.moc is None:
             return None, None
         steps = self.rollout_buffer.with_final()
-        next_features = self._next_features(steps)
-        return self._influence_batch(steps, next_features), self._moc_batch(steps, next_features)
-
-    def _influence_batch(self, steps: StepsWithFinal, next_features: th.Tensor) -> InfluenceBatch:
-        buffer = self.rollout_buffer
-        observations, episode_starts, present = steps
-        receivers = np.concatenate([present[2:], present[-1:]])
-        actions = self._buffer_tensor(buffer.actions)
-        if isinstance(self.action_space, spaces.Discrete):
-            actions = actions.long().flatten()
-        return InfluenceBatch(
-            current_obs=obs_as_tensor({key: flatten_steps(value[:-1]) for key, value in observations.items()}, self.device),
-            next_features=next_features,
-            actions=actions,
-            sent_messages=th.tanh(self._buffer_tensor(buffer.messages)),
-            receivers=self._buffer_tensor(receivers),
-            valid=buffer.active * (1.0 - episode_starts[1:]),
-        )
+        features = next_features(self, steps)
+        return build_influence_batch(self, steps, features), build_moc_batch(self, steps, features)
 
     def compute_influence_rewards(self) -> np.ndarray:
         """
@@ -292,31 +284,12 @@ class CommA2C(SafeLoadingMixin, A2C):
         The MOC's training data of this rollout: own features at ``t+1``, own message at ``t``, the messages
         received at ``t+2`` (pre-squash) and their mask; ``None`` when no transition is usable.
         """
-        if not self._trains_moc():
+        if not trains_moc(self):
             return None
         steps = self.rollout_buffer.with_final()
-        return self._moc_batch(steps, self._next_features(steps))
-
-    def _trains_moc(self) -> bool:
-        return self.policy.moc is not None and self.rollout_buffer.buffer_size >= 2 and self.moc_gradient_steps > 0
-
-    def _moc_batch(self, steps: StepsWithFinal, next_features: th.Tensor) -> MocBatch | None:
-        buffer = self.rollout_buffer
-        if not self._trains_moc():
+        if moc_pair_mask(self, steps).sum() == 0:
             return None
-        observations, episode_starts, present = steps
-        continues = (1.0 - episode_starts[1:-1]) * (1.0 - episode_starts[2:])
-        pair_mask = present[2:] * (buffer.active[:-1] * continues)[..., None]
-        if pair_mask.sum() == 0:
-            return None
-        n_others = self.policy.n_other_agents
-        inbox_targets = observations[INBOX_KEY][2:].reshape(*pair_mask.shape[:2], -1)[..., -n_others * self.comm_dim :]
-        return MocBatch(
-            features=next_features[: -buffer.n_envs],  # the inputs at t+1 of the steps t that have a t+2
-            own_messages=th.tanh(self._buffer_tensor(buffer.messages[:-1])),
-            targets=unsquash_messages(self._buffer_tensor(inbox_targets.reshape(*pair_mask.shape, self.comm_dim))),
-            target_mask=self._buffer_tensor(pair_mask),
-        )
+        return build_moc_batch(self, steps, next_features(self, steps))
 
     def _train_moc(self) -> MocStats | None:
         """

@@ -19,7 +19,7 @@ def unsquash_messages(messages: th.Tensor, eps: float = SQUASH_EPS) -> th.Tensor
 
 KL_CHUNK_PAIRS = 1024
 """Batch elements per chunk of :func:`mixture_kl_monte_carlo`: its ``(chunk, M, S)`` intermediates stay in the CPU's
-cache (2.4x faster than one pass at 100,000 elements, S = M = 16, d = 8; the same numbers). Other devices take one
+cache (2.3-2.6x faster than one pass at 100,000 elements, S = M = 16, d = 8; the same numbers). Other devices take one
 pass (their launches, not the cache, are what costs there)."""
 
 
@@ -42,6 +42,7 @@ def mixture_kl_monte_carlo(
     :param generator: optional torch generator for the samples
     :return: ``(...)`` KL estimate (can be slightly negative: clip it where a reward is needed)
     """
+    std, mixture_stds = std.expand_as(mean), mixture_stds.expand_as(mixture_means)  # chunks slice every element
     noise = th.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
     n_components, d = mixture_means.shape[0], mean.shape[-1]
     flat = (
@@ -62,8 +63,14 @@ def _mixture_kl_of_draws(
     noise: th.Tensor, mean: th.Tensor, std: th.Tensor, mixture_means: th.Tensor, mixture_stds: th.Tensor
 ) -> th.Tensor:
     """
-    :func:`mixture_kl_monte_carlo` of ``B`` Gaussians (``mean`` and ``std`` ``(1, B, d)``) given their
-    standard-normal draws ``(S, B, d)`` and the mixture components ``(M, B, d)``: ``(B,)``.
+    :func:`mixture_kl_monte_carlo` of ``B`` Gaussians given their standard-normal draws.
+
+    :param noise: ``(S, B, d)`` the draws
+    :param mean: ``(1, B, d)``
+    :param std: ``(1, B, d)``
+    :param mixture_means: ``(M, B, d)``
+    :param mixture_stds: ``(M, B, d)``
+    :return: ``(B,)`` KL estimates
     """
     n_components = mixture_means.shape[0]
     samples = mean + std * noise  # (S, B, d)

@@ -72,6 +72,11 @@ def masked_gaussian_nll(
 
     :param batch_dims: leading dimensions kept apart (1 for a stack of agents: one loss per agent)
     """
+    if not (th.isfinite(mean).all() and th.isfinite(std).all()):
+        raise ValueError(
+            "the MOC predicts non-finite message means or standard deviations (NaN or inf): its training diverged; "
+            "lower moc_learning_rate or check the inputs for NaN"
+        )
     log_prob = diag_gaussian_log_prob(targets, mean, std)
     reduce = tuple(range(batch_dims, log_prob.dim()))
     return -(log_prob * target_mask).sum(reduce) / target_mask.sum(reduce).clamp(min=1.0)

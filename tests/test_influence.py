@@ -161,3 +161,13 @@ def test_monte_carlo_kl_in_chunks_equals_one_pass(monkeypatch):
     assert th.allclose(chunked, one_pass, atol=1e-6)
     empty = mixture_kl_monte_carlo(th.zeros(0, 3, 4), th.ones(0, 3, 4), th.zeros(6, 0, 3, 4), th.ones(6, 0, 3, 4))
     assert empty.shape == (0, 3)
+
+
+def test_a_moc_predicting_nan_fails_with_a_clear_error():
+    from sb3_fdmarl.moc import masked_gaussian_nll
+
+    mean, std, targets, mask = th.zeros(4, 2, 3), th.ones(4, 2, 3), th.zeros(4, 2, 3), th.ones(4, 2)
+    assert masked_gaussian_nll(mean, std, targets, mask).isfinite()
+    mean[1, 0, 2] = float("nan")
+    with pytest.raises(ValueError, match="non-finite"):
+        masked_gaussian_nll(mean, std, targets, mask)

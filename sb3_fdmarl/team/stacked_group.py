@@ -163,6 +163,7 @@ class StackedGroup:
         self._rollout_weights: dict[str, StackedWeights] = {}
         self._rollout_log_std: th.Tensor | None = None
         self._moc_batches: list[MocBatch | None] | None = None  # this rollout's, built with the influence batches
+        self._moc_batch_buffers: list[Any] = []  # the buffers they were built from
 
     # ------------------------------------------------------------------ weights
     def _stack(self, names: list[str]) -> dict[str, StackedWeights]:
@@ -293,6 +294,7 @@ class StackedGroup:
         """
         batches = [agent.rollout_batches() for agent in self.agents]
         self._moc_batches = [moc_batch for _, moc_batch in batches]
+        self._moc_batch_buffers = [agent.rollout_buffer for agent in self.agents]
         return group_influence(self, [influence_batch for influence_batch, _ in batches])
 
     # -------------------------------------------------------------------- train
@@ -312,7 +314,11 @@ class StackedGroup:
         One MOC update of every agent, as :meth:`CommA2C._train_moc`; only transitions with a received target enter
         the batched calls (the others have zero weight in the loss).
         """
-        batches = self._moc_batches or [agent.moc_batch() for agent in self.agents]
+        batches = self._moc_batches
+        if batches is None or any(
+            a.rollout_buffer is not b for a, b in zip(self.agents, self._moc_batch_buffers, strict=True)
+        ):
+            batches = [agent.moc_batch() for agent in self.agents]  # no influence pass on these buffers
         self._moc_batches = None
         usable = [batch for batch in batches if batch is not None]
         losses: list[float | None] = [None] * self.n_agents

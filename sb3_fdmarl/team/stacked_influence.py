@@ -1,6 +1,6 @@
 """The counterfactual influence of every agent of a stacked group, in batched calls over the steps that count."""
 
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch as th
@@ -34,7 +34,8 @@ def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | 
     """
     if not group.has_moc:
         return [np.zeros_like(agent.rollout_buffer.rewards) for agent in group.agents]
-    batches = cast(list[InfluenceBatch], agent_batches)  # the group's agents have MOCs
+    batches = [batch for batch in agent_batches if batch is not None]
+    assert len(batches) == group.n_agents, "every agent of a group with MOCs has an influence batch"
     valid = np.stack([batch.valid.reshape(-1) for batch in batches]) > 0  # (N, B)
     current_obs: list[Any] = [batch.current_obs for batch in batches]
     inputs = {
@@ -77,9 +78,14 @@ def _influence_of_steps(
     log_std: th.Tensor,
 ) -> th.Tensor:
     """
-    Influence ``(n, width)`` of some of a bucket's steps: ``steps`` holds their rows of the influence inputs,
-    ``flagged`` is False on padding (influence 0), ``weights`` and ``log_std`` are the members' stacked weights and
-    message log-stds.
+    Influence of some of a bucket's steps.
+
+    :param group: the agents
+    :param steps: the steps' rows of the influence inputs, ``(n, width, ...)`` each
+    :param flagged: ``(n, width)``, False on padding (influence 0)
+    :param weights: the bucket members' stacked rollout weights
+    :param log_std: ``(n, 1, d)`` their message log-stds
+    :return: ``(n, width)``
     """
     first = group.agents[0]
     n_counterfactuals, d = first.n_counterfactuals, group.comm_dim
