@@ -21,6 +21,7 @@ from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
+from sb3_fdmarl.buffers import CommRolloutBuffer
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.comm_batches import MocBatch, MocStats
 from sb3_fdmarl.factored_actions import FactoredActionNet, joint_log_probs
@@ -163,7 +164,7 @@ class StackedGroup:
         self._rollout_weights: dict[str, StackedWeights] = {}
         self._rollout_log_std: th.Tensor | None = None
         self._moc_batches: list[MocBatch | None] | None = None  # this rollout's, built with the influence batches
-        self._moc_batch_buffers: list[Any] = []  # the buffers they were built from
+        self._moc_batch_buffers: list[CommRolloutBuffer] = []  # the buffers they were built from
 
     # ------------------------------------------------------------------ weights
     def _stack(self, names: list[str]) -> dict[str, StackedWeights]:

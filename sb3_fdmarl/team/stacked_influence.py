@@ -44,10 +44,10 @@ def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | 
     }
     answered = (inputs["receivers"] > 0).any(-1).numpy()  # (N, B); a step nobody can answer has influence 0
     influence = th.zeros(valid.shape)
-    assert group._rollout_log_std is not None
     for bucket in row_buckets(valid & answered):
         steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
         weights = bucket_weights(group._rollout_weights, bucket)
+        assert group._rollout_log_std is not None, "start_rollout() stacks the weights the influence uses"
         log_std = group._rollout_log_std[bucket.members]
         n_members, width = bucket.rows.shape
         chunk = max(1, COUNTERFACTUAL_ROWS_PER_CHUNK // (n_members * group.agents[0].n_counterfactuals))
