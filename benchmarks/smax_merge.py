@@ -132,7 +132,10 @@ def merge_reports(paths: list[Path], since: str | None) -> dict[str, Any]:
                 report["excluded"].append({name: record[name] for name in ("source", "scenario", "method", "seed")})
                 report["excluded"][-1]["reason"] = reason
     report["adapter_speed_16_copies"] = {
-        scenario: {kind: float(np.median([s[kind] for s in speeds])) for kind in speeds[0]}
+        scenario: {
+            kind: float(np.median([speed[kind] for speed in speeds if kind in speed]))
+            for kind in dict.fromkeys(kind for speed in speeds for kind in speed)
+        }
         for scenario, speeds in report["adapter_speed_16_copies"].items()
     }
     report["summary"] = summarize(report["runs"])

@@ -20,12 +20,12 @@ def run(merge, seed, win_rate, method="ia2c", env_steps=5_001_216, **changes):
     )  # fmt: skip
 
 
-def write(tmp_path, name, runs, modified=()):
+def write(tmp_path, name, runs, modified=(), speed=None):
     path = tmp_path / name
     report = dict(
         benchmark="smax", commit="abc", date="2026-12-21", modified_tracked_files=list(modified),
         random_win_rate={"3m": 0.0}, focus_fire_win_rate={"3m": 0.6},
-        adapter_speed_16_copies={"3m": {"batched": 20000.0, "per_copy_loop": 1000.0}}, runs=runs,
+        adapter_speed_16_copies={"3m": speed or {"batched": 20000.0, "per_copy_loop": 1000.0}}, runs=runs,
     )  # fmt: skip
     path.write_text(json.dumps(report))
     return path
@@ -61,3 +61,13 @@ def test_runs_that_do_not_measure_the_entry_are_excluded_with_the_reason(merge, 
     assert "modified tracked files" in reasons[("b.json", 2)]
     assert "duplicate" in reasons[("c.json", 0)]
     assert report["skipped_files"] == [str(files[-1])]
+
+
+def test_adapter_speeds_are_medians_of_the_files_that_measured_each_kind(merge, tmp_path):
+    files = [
+        write(tmp_path, "a.json", [], speed={"batched": 10.0, "per_copy_loop": 1.0}),
+        write(tmp_path, "b.json", [], speed={"batched": 30.0, "per_copy_loop": 3.0, "jaxmarl_scan": 40.0}),
+        write(tmp_path, "c.json", [], speed={"batched": 20.0, "per_copy_loop": 2.0, "jaxmarl_scan": 60.0}),
+    ]
+    speeds = merge.merge_reports(files, since=None)["adapter_speed_16_copies"]["3m"]
+    assert speeds == {"batched": 20.0, "per_copy_loop": 2.0, "jaxmarl_scan": 50.0}
