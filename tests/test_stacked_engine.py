@@ -104,9 +104,13 @@ def test_groups_follow_architectures(env_fn):
     assert lstm.engine.groups == [] and sorted(lstm.engine.loop.agents) == sorted(lstm.possible_agents)
 
 
+COMM_NET_ARCHS = pytest.mark.parametrize("comm_net_arch", [None, [], [8, 5]], ids=["default", "none", "two_layers"])
+
+
+@COMM_NET_ARCHS
 @pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
-def test_decisions_and_values_equal_each_agents_own_policy(env_fn):
-    team = make_team(env_fn, "stacked")
+def test_decisions_and_values_equal_each_agents_own_policy(env_fn, comm_net_arch):
+    team = make_team(env_fn, "stacked", policy_overrides=dict(comm_net_arch=comm_net_arch))
     collect_rollout(team)
     reference = LoopEngine(team.agents)
     team.engine.start_rollout()
@@ -126,9 +130,10 @@ def test_decisions_and_values_equal_each_agents_own_policy(env_fn):
             np.testing.assert_allclose(a, b, atol=1e-5)
 
 
+@COMM_NET_ARCHS
 @pytest.mark.parametrize("env_fn", ENVS, ids=lambda f: f.__name__)
-def test_sampled_decisions_have_the_policys_log_probs(env_fn):
-    team = make_team(env_fn, "stacked")
+def test_sampled_decisions_have_the_policys_log_probs(env_fn, comm_net_arch):
+    team = make_team(env_fn, "stacked", policy_overrides=dict(comm_net_arch=comm_net_arch))
     collect_rollout(team)
     team.engine.start_rollout()
     inputs = {

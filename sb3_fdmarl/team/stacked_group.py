@@ -26,7 +26,7 @@ from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.comm_batches import MocBatch, MocStats
 from sb3_fdmarl.factored_actions import FactoredActionNet, joint_log_probs
 from sb3_fdmarl.learning_aids import marginal_gaussian_nll
-from sb3_fdmarl.moc import diag_gaussian_log_prob, masked_gaussian_nll, moc_gaussian
+from sb3_fdmarl.moc import LOG_2PI, masked_gaussian_nll, moc_gaussian
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
@@ -163,6 +163,8 @@ class StackedGroup:
         self._optimizer_steps: dict[str, GroupOptimizerStep] = {}
         self._rollout_weights: dict[str, StackedWeights] = {}
         self._rollout_log_std: th.Tensor | None = None
+        self._rollout_std = th.empty(0)  # the rollout's message stds (N, 1, d) and their log-density offset (N, 1)
+        self._rollout_log_prob_offset = th.empty(0)
         self._moc_batches: list[MocBatch | None] | None = None  # this rollout's, built with the influence batches
         self._moc_batch_buffers: list[CommRolloutBuffer] = []  # the buffers they were built from
 
@@ -181,6 +183,10 @@ class StackedGroup:
         with th.no_grad():
             self._rollout_weights = {name: net.stack_sigmoid_form() for name, net in self.nets.items()}
             self._rollout_log_std = self._comm_log_std() if self.comm_dim > 0 else None
+            if self._rollout_log_std is not None:
+                self._rollout_std = self._rollout_log_std.exp()
+                # log N(mean + std * noise | mean, std) = -|noise|^2 / 2 + this, per agent
+                self._rollout_log_prob_offset = -(self._rollout_log_std.sum(-1) + 0.5 * self.comm_dim * LOG_2PI)
         self._moc_batches = None
 
     def _optimizer_step(self, attribute: str) -> GroupOptimizerStep:
@@ -232,10 +238,21 @@ class StackedGroup:
         return latent_pi if self.message_sees_inbox else self.nets["pi"](self.without_inbox(x), weights["pi"])
 
     def _message_mean(self, latent_pi: th.Tensor, actions: th.Tensor, weights: dict[str, StackedWeights]) -> th.Tensor:
-        """Message means given the latent of :meth:`message_latent` and the actions."""
-        encoded = nn.functional.one_hot(actions, self.n_actions).float()
-        comm_latent = self.nets["comm_latent"](th.cat([latent_pi, encoded], dim=-1), weights["comm_latent"])
-        return self.nets["comm"](comm_latent, weights["comm"])
+        """
+        Message means given the latent of :meth:`message_latent` and the actions. The first layer of the comm latent
+        net reads ``[latent, one_hot(action)]``; its one-hot part is a row of the weight, gathered instead of
+        multiplied (the same function up to float rounding, without building the one-hot inputs).
+        """
+        comm_latent_net = self.nets["comm_latent"]
+        if comm_latent_net.first_in_features is None:  # no hidden comm layers: the head reads the one-hot itself
+            encoded = nn.functional.one_hot(actions, self.n_actions).float()
+            return self.nets["comm"](th.cat([latent_pi, encoded], dim=-1), weights["comm"])
+        latent_width = latent_pi.shape[-1]
+        weight, bias = weights["comm_latent"][0]  # (N, latent + n_actions, out), (N, 1, out)
+        index = actions.unsqueeze(-1).expand(*actions.shape, weight.shape[-1])
+        action_rows = weight[:, latent_width:].gather(1, index)  # (N, batch, out): each step's action's row
+        hidden = th.baddbmm(action_rows + bias, latent_pi, weight[:, :latent_width])
+        return self.nets["comm"](comm_latent_net.after_first_linear(hidden, weights["comm_latent"]), weights["comm"])
 
     def decide(self, x: th.Tensor, deterministic: bool = False, masks: th.Tensor | None = None) -> GroupDecision:
         """
@@ -263,9 +280,12 @@ class StackedGroup:
             if self.comm_dim > 0:
                 assert self._rollout_log_std is not None
                 mean = self._message_mean(self.message_latent(x, latent_pi, weights), actions, weights)
-                std = self._rollout_log_std.exp().expand_as(mean)
-                messages = mean if deterministic else mean + std * th.randn_like(mean)
-                comm_log_probs = diag_gaussian_log_prob(messages, mean, std)
+                if deterministic:
+                    messages, comm_log_probs = mean, self._rollout_log_prob_offset.expand(mean.shape[:-1]).clone()
+                else:
+                    noise = th.randn_like(mean)
+                    messages = th.addcmul(mean, self._rollout_std, noise)
+                    comm_log_probs = noise.square_().sum(-1).mul_(-0.5).add_(self._rollout_log_prob_offset)
                 comm_values = self.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
         return GroupDecision(actions, values, log_probs, messages, comm_values, comm_log_probs)
 
