@@ -16,8 +16,8 @@ flag (every enemy dead), reported by the env as ``success``. ``--curve-every N``
 the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env
 steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps every trained team
 (``FDMARL.save``) for ``smax_diagnosis.py``. The adapter speed is env steps/s of random masked
-actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop, and
-the simulator's own ceiling (``jaxmarl_scan``: JaxMARL's step scanned inside one jitted call, no adapter). The JSON
+actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop and
+against the simulator's own ceiling, JaxMARL's step scanned inside one jitted call (``smax_speed.py``). The JSON
 (``--out``, default ``benchmarks/results/smax.json``) is rewritten after every finished run; ``smax_merge.py``
 collects one-run files (``--out`` elsewhere) into that table, keeping the runs of the current zoo entries.
 """
@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
 import provenance  # noqa: E402
 from smax_references import EVAL_SEED_OFFSET, REFERENCES, reference_win_rate  # noqa: E402
+from smax_speed import adapter_speed  # noqa: E402
 
 from zoo.utils import StoreDict  # noqa: E402
 
@@ -44,68 +45,6 @@ SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
 METHODS = ("fdmarl", "ia2c")
 CURVE_SEED = 2 * 10**6  # first episode seed of the learning-curve evaluations (the same episodes at every point)
 DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax.json"
-
-
-def adapter_speed(scenario: str, n_envs: int = 16, seconds: float = 5.0) -> dict[str, float]:
-    """Env steps/s (all copies) of random available actions: batched JAX call vs the per-copy loop."""
-    from sb3_fdmarl.envs import make
-    from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env
-
-    rng = np.random.default_rng(0)
-    speeds = {}
-    for name, env in (
-        ("per_copy_loop", ParallelEnvCopies([make(f"smax-{scenario}") for _ in range(n_envs)])),
-        ("batched", batched_env([make(f"smax-{scenario}") for _ in range(n_envs)])),
-    ):
-        masks = env.reset(seed=0).action_masks
-        for _ in range(3):  # compile
-            masks = env.step({a: np.argmax(m * rng.random(m.shape), axis=1) for a, m in masks.items()}).action_masks
-        steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            masks = env.step({a: np.argmax(m * rng.random(m.shape), axis=1) for a, m in masks.items()}).action_masks
-            steps += n_envs
-        speeds[name] = steps / (time.perf_counter() - start)
-    speeds["jaxmarl_scan"] = jaxmarl_scan_speed(scenario, n_envs)
-    return speeds
-
-
-def jaxmarl_scan_speed(scenario: str, n_envs: int = 16, n_steps: int = 256, repeats: int = 5) -> float:
-    """
-    The simulator's own ceiling: env steps/s (all copies) of JaxMARL's ``HeuristicEnemySMAX.step`` (its auto-reset
-    included) with random available actions drawn in JAX, ``vmap`` over the copies and ``lax.scan`` over
-    ``n_steps`` steps in one jitted call, no Python or NumPy per step; median of ``repeats`` calls.
-    """
-    import jax
-    import jax.numpy as jnp
-    from jaxmarl import make as make_jaxmarl
-    from jaxmarl.environments.smax import map_name_to_scenario
-
-    env = make_jaxmarl("HeuristicEnemySMAX", scenario=map_name_to_scenario(scenario))
-
-    def one_step(carry: tuple[Any, Any], _: Any) -> tuple[tuple[Any, Any], None]:
-        key, state = carry
-        key, action_key, step_key = jax.random.split(key, 3)
-        available = env.get_avail_actions(state)
-        action_keys = jax.random.split(action_key, len(env.agents))
-        actions = {
-            agent: jax.random.categorical(agent_key, jnp.log(available[agent].astype(jnp.float32)))
-            for agent, agent_key in zip(env.agents, action_keys, strict=True)
-        }
-        _, state, _, _, _ = env.step(step_key, state, actions)
-        return (key, state), None
-
-    def rollout(key: Any, state: Any) -> tuple[Any, Any]:
-        return jax.lax.scan(one_step, (key, state), None, n_steps)[0]
-
-    keys = jax.random.split(jax.random.PRNGKey(0), n_envs)
-    run = jax.jit(jax.vmap(rollout))
-    carry = jax.block_until_ready(run(keys, jax.vmap(env.reset)(keys)[1]))  # compile
-    speeds = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        carry = jax.block_until_ready(run(*carry))
-        speeds.append(n_envs * n_steps / (time.perf_counter() - start))
-    return float(np.median(speeds))
 
 
 def train_and_evaluate(
