@@ -48,7 +48,7 @@ class SmaxBatched(BatchedParallelEnv):
                 f"action of {self.possible_agents[slot]!r} in env copy {env_index} must be in 0..{self.n_actions - 1}, "
                 f"got {chosen[env_index, slot]}"
             )
-        outputs = self.core.batch_step(self._keys, self._states, jnp.asarray(chosen, dtype=jnp.int32), self.max_steps)
+        outputs = self.core.batch_step(self._keys, self._states, chosen.astype(np.int32), self.max_steps)
         self._keys, self._states = outputs[0], outputs[1]
         next_obs, next_masks, next_alive, step_obs, step_alive, rewards, decided, timed_out, won = (
             np.asarray(array) for array in outputs[2:]

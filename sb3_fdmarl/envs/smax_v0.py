@@ -223,7 +223,7 @@ class SmaxEnv(ParallelEnv):
         stop = self.core.env.num_movement_actions - 1  # type: ignore[attr-defined]  # always available, also to the dead
         chosen = np.array([int(actions.get(agent, stop)) for agent in self.agents])
         self._key, self._state, observations, masks, alive, rewards, decided, timed_out, won = self.core.step(
-            self._key, self._state, jnp.asarray(chosen, dtype=jnp.int32), self.max_steps
+            self._key, self._state, chosen.astype(np.int32), self.max_steps
         )
         obs, infos = self._outputs(observations, masks, alive)
         rewards_np = np.asarray(rewards, dtype=np.float32)
