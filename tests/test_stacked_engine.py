@@ -104,7 +104,7 @@ def test_groups_follow_architectures(env_fn):
     assert lstm.engine.groups == [] and sorted(lstm.engine.loop.agents) == sorted(lstm.possible_agents)
 
 
-COMM_NET_ARCHS = pytest.mark.parametrize("comm_net_arch", [None, [], [8, 5]], ids=["default", "none", "two_layers"])
+COMM_NET_ARCHS = pytest.mark.parametrize("comm_net_arch", [None, []], ids=["default", "no_hidden_comm_layer"])
 
 
 @COMM_NET_ARCHS

@@ -238,21 +238,10 @@ class StackedGroup:
         return latent_pi if self.message_sees_inbox else self.nets["pi"](self.without_inbox(x), weights["pi"])
 
     def _message_mean(self, latent_pi: th.Tensor, actions: th.Tensor, weights: dict[str, StackedWeights]) -> th.Tensor:
-        """
-        Message means given the latent of :meth:`message_latent` and the actions. The first layer of the comm latent
-        net reads ``[latent, one_hot(action)]``; its one-hot part is a row of the weight, gathered instead of
-        multiplied (the same function up to float rounding, without building the one-hot inputs).
-        """
-        comm_latent_net = self.nets["comm_latent"]
-        if comm_latent_net.first_in_features is None:  # no hidden comm layers: the head reads the one-hot itself
-            encoded = nn.functional.one_hot(actions, self.n_actions).float()
-            return self.nets["comm"](th.cat([latent_pi, encoded], dim=-1), weights["comm"])
-        latent_width = latent_pi.shape[-1]
-        weight, bias = weights["comm_latent"][0]  # (N, latent + n_actions, out), (N, 1, out)
-        index = actions.unsqueeze(-1).expand(*actions.shape, weight.shape[-1])
-        action_rows = weight[:, latent_width:].gather(1, index)  # (N, batch, out): each step's action's row
-        hidden = th.baddbmm(action_rows + bias, latent_pi, weight[:, :latent_width])
-        return self.nets["comm"](comm_latent_net.after_first_linear(hidden, weights["comm_latent"]), weights["comm"])
+        """Message means given the latent of :meth:`message_latent` and the actions."""
+        encoded = nn.functional.one_hot(actions, self.n_actions).float()
+        comm_latent = self.nets["comm_latent"](th.cat([latent_pi, encoded], dim=-1), weights["comm_latent"])
+        return self.nets["comm"](comm_latent, weights["comm"])
 
     def decide(self, x: th.Tensor, deterministic: bool = False, masks: th.Tensor | None = None) -> GroupDecision:
         """
