@@ -4,6 +4,7 @@ SMAC scenarios through JaxMARL's SMAX (issue 9): win rates of FD-MARL and indepe
     python benchmarks/smax.py                                             # all four maps, 3 seeds (many hours here)
     python benchmarks/smax.py --scenarios 3m 2s3z --timesteps 300000 --workers 2
     python benchmarks/smax.py --speed-only                                # the adapter alone, 16 copies
+    python benchmarks/smax.py --speed-only --speed-copies 16 128          # also at 128 copies (the 2s3z entry's)
     python benchmarks/smax.py --scenarios 3m --methods ia2c --seeds 0 -params n_steps:32 learning_rate:0.001
 
 Methods: ``fdmarl`` (the zoo's ``smax-<map>`` entry of ``hyperparams/fdmarl.yml``, the current default configuration)
@@ -155,6 +156,14 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--speed-only", action="store_true")
     parser.add_argument(
+        "--speed-copies",
+        nargs="+",
+        type=int,
+        default=[16],
+        metavar="N",
+        help="env copies of the adapter speed measurements (16 always; the per-copy loop only at 16)",
+    )
+    parser.add_argument(
         "--save-dir", type=Path, default=None, help="save each trained team there, as <map>_<method>_seed<seed>/"
     )
     parser.add_argument(
@@ -183,12 +192,14 @@ def main() -> None:
         args.out.write_text(json.dumps(report, indent=2) + "\n")
 
     for scenario in args.scenarios:
-        speed = adapter_speed(scenario)
-        report["adapter_speed_16_copies"][scenario] = speed
-        print(
-            f"{scenario}: adapter {speed['batched']:.0f} env steps/s batched, {speed['per_copy_loop']:.0f} per-copy loop, "
-            f"{speed['jaxmarl_scan']:.0f} JaxMARL's own step in one scanned call"
-        )
+        for n_envs in sorted({16, *args.speed_copies}):
+            speed = adapter_speed(scenario, n_envs, per_copy_loop=n_envs == 16)
+            report.setdefault(f"adapter_speed_{n_envs}_copies", {})[scenario] = speed
+            loop = f", {speed['per_copy_loop']:.0f} per-copy loop" if "per_copy_loop" in speed else ""
+            print(
+                f"{scenario}, {n_envs} copies: adapter {speed['batched']:.0f} env steps/s batched{loop}, "
+                f"{speed['jaxmarl_scan']:.0f} JaxMARL's own step in one scanned call"
+            )
         if not args.speed_only:
             for reference in REFERENCES:
                 report[f"{reference}_win_rate"][scenario] = reference_win_rate(scenario, reference, args.eval_episodes)

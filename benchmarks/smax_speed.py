@@ -78,23 +78,26 @@ def _rate(step: Callable[[], int], seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def adapter_speed(scenario: str, n_envs: int = 16, seconds: float = 9.0, repeats: int = 3) -> dict[str, float]:
+def adapter_speed(
+    scenario: str, n_envs: int = 16, seconds: float = 9.0, repeats: int = 3, per_copy_loop: bool = True
+) -> dict[str, float]:
     """
     Env steps/s (all copies) of the per-copy loop, the batched adapter and JaxMARL's own scanned stepping.
 
     :param scenario: an SMAX map name
     :param n_envs: env copies
     :param seconds: timed seconds per way, over all rounds
-    :param repeats: rounds of the three measurements in turn
+    :param repeats: rounds of the measurements in turn
+    :param per_copy_loop: also measure the per-copy loop
     """
     from sb3_fdmarl.envs import make
     from sb3_fdmarl.envs.batched import ParallelEnvCopies, batched_env
 
-    steppers = {
-        "per_copy_loop": _env_stepper(ParallelEnvCopies([make(f"smax-{scenario}") for _ in range(n_envs)]), n_envs),
-        "batched": _env_stepper(batched_env([make(f"smax-{scenario}") for _ in range(n_envs)]), n_envs),
-        "jaxmarl_scan": _jaxmarl_scan_stepper(scenario, n_envs),
-    }
+    steppers = {}
+    if per_copy_loop:
+        steppers["per_copy_loop"] = _env_stepper(ParallelEnvCopies([make(f"smax-{scenario}") for _ in range(n_envs)]), n_envs)
+    steppers["batched"] = _env_stepper(batched_env([make(f"smax-{scenario}") for _ in range(n_envs)]), n_envs)
+    steppers["jaxmarl_scan"] = _jaxmarl_scan_stepper(scenario, n_envs)
     for step in steppers.values():  # compile
         for _ in range(3):
             step()
