@@ -48,35 +48,27 @@ class SmaxBatched(BatchedParallelEnv):
                 f"action of {self.possible_agents[slot]!r} in env copy {env_index} must be in 0..{self.n_actions - 1}, "
                 f"got {chosen[env_index, slot]}"
             )
-        outputs = self.core.batch_step(self._keys, self._states, chosen.astype(np.int32), self.max_steps)
-        self._keys, self._states = outputs[0], outputs[1]
-        next_obs, next_masks, next_alive, step_obs, step_alive, rewards, decided, timed_out, won = (
-            np.asarray(array) for array in outputs[2:]
+        self._keys, self._states, outputs = self.core.batch_step(
+            self._keys, self._states, chosen.astype(np.int32), self.max_steps
         )
-        ended = decided | timed_out
+        observations, present, rewards, decided, timed_out, step_present, observed_alive, success, step_obs, ended, masks = (
+            np.array(array) for array in outputs
+        )
         shape = (len(self.possible_agents), self.n_envs)
-        success = np.full(shape, np.nan)
-        success[:, ended] = won[ended]
-        step_present = step_alive.T & ~ended
         return BatchedStep(
-            observations=self._per_agent(np.where(ended[:, None, None], next_obs, step_obs * step_present.T[..., None])),
-            present=np.where(ended, next_alive.T, step_present),
-            rewards=rewards.T.astype(np.float32),
+            observations=self._per_agent(observations),
+            present=present,
+            rewards=rewards,
             terminated=np.broadcast_to(decided, shape).copy(),
             truncated=np.broadcast_to(timed_out, shape).copy(),
             step_present=step_present,
-            observed_alive=step_alive.T.copy(),
+            observed_alive=observed_alive,
             new_life=np.zeros(shape, dtype=bool),
-            success=success,
+            success=np.broadcast_to(success.astype(np.float64), shape).copy(),
             terminal_observations=self._per_agent(step_obs),
             episode_ended=ended,
-            action_masks=self._masks(next_masks, np.where(ended, next_alive.T, step_present)),
+            action_masks=self._per_agent(masks),
         )
-
-    def _masks(self, masks: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
-        masks = masks.astype(bool)
-        masks[~present.T] = True  # as ParallelEnvCopies: all ones where the agent is absent
-        return self._per_agent(masks)
 
     def _per_agent(self, stacked: np.ndarray) -> dict[str, np.ndarray]:
         """``(n_envs, n_agents, ...)`` arrays as ``{agent: (n_envs, ...)}``."""

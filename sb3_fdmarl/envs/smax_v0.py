@@ -47,7 +47,8 @@ NO_SMAX_COUNTERPART = ("2c_vs_64zg",)
 class SmaxCore:
     """
     The jitted SMAX functions one scenario needs, on arrays: ``reset(key)`` and ``step(key, state, actions,
-    max_steps)``, plus their vmapped, auto-resetting batch version ``batch_step``. Shared by the per-copy env and
+    max_steps)``, plus their vmapped, auto-resetting batch version ``batch_step`` (outputs in the layout of a
+    :class:`~sb3_fdmarl.envs.batched.BatchedStep`). Shared by the per-copy env and
     the batch. The time limit is an argument (SMAX's own is set out of reach), so one compilation serves them all.
     Their ``alive`` outputs are the acting slots: every ally while the battle lasts with ``dead_allies_stay``.
 
@@ -76,7 +77,7 @@ class SmaxCore:
         self.reset = jax.jit(self._reset)
         self.step = jax.jit(self._step)
         self.batch_reset = jax.jit(jax.vmap(self._reset))
-        self.batch_step = jax.jit(jax.vmap(self._step_auto_reset, in_axes=(0, 0, 0, None)))
+        self.batch_step = jax.jit(self._batch_step)
 
     def _arrays(self, state: Any, obs: dict[str, Any]) -> tuple[Any, Any, Any]:
         alive = state.state.unit_alive[: self.n_allies]
@@ -116,6 +117,26 @@ class SmaxCore:
         next_key, next_state = pick(reset_key, key), pick(reset_state, state)
         next_obs, next_masks, next_alive = pick(reset_obs, observations), pick(reset_masks, masks), pick(reset_alive, alive)
         return (next_key, next_state, next_obs, next_masks, next_alive, observations, alive, rewards, decided, timed_out, won)
+
+    def _batch_step(self, keys: Any, states: Any, actions: Any, max_steps: Any) -> tuple[Any, Any, tuple[Any, ...]]:
+        """
+        :meth:`_step_auto_reset` of every copy, with the outputs already in the layout of a
+        :class:`~sb3_fdmarl.envs.batched.BatchedStep` (so that NumPy only copies them out): ``(keys, states,
+        (observations, present, rewards, decided, timed_out, step_present, observed_alive, success,
+        terminal_observations, ended, action_masks))``, agents first in the ``(n_agents, n_envs)`` arrays.
+        """
+        step = jax.vmap(self._step_auto_reset, in_axes=(0, 0, 0, None))
+        next_key, next_state, next_obs, next_masks, next_alive, step_obs, step_alive, rewards, decided, timed_out, won = step(
+            keys, states, actions, max_steps
+        )
+        ended = decided | timed_out
+        step_present = step_alive.T & ~ended
+        present = jnp.where(ended, next_alive.T, step_present)
+        observations = jnp.where(ended[:, None, None], next_obs, step_obs * step_present.T[..., None])
+        masks = (next_masks > 0) | ~present.T[..., None]  # all available where the agent is absent, as ParallelEnvCopies
+        success = jnp.where(ended, won.astype(jnp.float32), jnp.nan)
+        arrays = (observations, present, rewards.T, decided, timed_out, step_present, step_alive.T, success, step_obs, ended)
+        return next_key, next_state, (*arrays, masks)
 
 
 def prng_key(seed: int | None) -> Any:
