@@ -86,16 +86,22 @@ def test_batched_stepping_equals_the_per_copy_loop(settings):
     native = batched_env([make(ENV_ID, max_steps=12, **settings) for _ in range(n_envs)])
     assert type(native).__name__ == "SmaxBatched"
     first, second = loop.reset(seed=5), native.reset(seed=5)
-    masks, rng, ended = first.action_masks, np.random.default_rng(1), 0
+    masks, rng, ended_per_step = first.action_masks, np.random.default_rng(1), []
     for field in first._fields:
         _assert_same(getattr(first, field), getattr(second, field), field)
+    west = 3
     for _ in range(300):
         actions = _random_available(rng, masks)
+        for agent, mask in masks.items():  # copy 0's allies walk into the west edge: its battles end early, alone
+            actions[agent][0] = west if mask[0, west] else actions[agent][0]
         expected, got = loop.step(actions), native.step(actions)
         for field in expected._fields:
             _assert_same(getattr(expected, field), getattr(got, field), field)
-        masks, ended = expected.action_masks, ended + int(expected.episode_ended.sum())
-    assert ended >= 4  # auto-resets happened
+        masks = expected.action_masks
+        ended_per_step.append(int(expected.episode_ended.sum()))
+    # auto-resets happened both ways: of the ended copies alone, and of all copies when more ended at once
+    slots = smax_v0.reset_slots(n_envs)
+    assert any(0 < ended <= slots for ended in ended_per_step) and any(ended > slots for ended in ended_per_step)
 
 
 @pytest.mark.parametrize("walls_cause_death", [True, False])

@@ -109,27 +109,39 @@ class SmaxCore:
             decided, timed_out = decided | timed_out, jnp.zeros_like(timed_out)
         return key, state, observations, masks, alive, rewards, decided, timed_out, enemies_dead
 
-    def _step_auto_reset(self, key: Any, state: Any, actions: Any, max_steps: Any) -> tuple[Any, ...]:
-        key, state, observations, masks, alive, rewards, decided, timed_out, won = self._step(key, state, actions, max_steps)
-        done = decided | timed_out
-        reset_key, reset_state, reset_obs, reset_masks, reset_alive = self._reset(key)
-        pick = partial(jax.tree.map, lambda new, old: jax.lax.select(done, new, old))
-        next_key, next_state = pick(reset_key, key), pick(reset_state, state)
-        next_obs, next_masks, next_alive = pick(reset_obs, observations), pick(reset_masks, masks), pick(reset_alive, alive)
-        return (next_key, next_state, next_obs, next_masks, next_alive, observations, alive, rewards, decided, timed_out, won)
+    def _reset_ended(self, ended: Any, stepped: tuple[Any, ...]) -> tuple[Any, ...]:
+        """
+        ``stepped`` (keys, states, observations, masks, alive of every copy) with the copies that ``ended`` replaced
+        by their reset from their own key, as :meth:`SmaxEnv.reset` after :meth:`SmaxEnv.step`. Only those copies are
+        reset, gathered by index, while at most :func:`reset_slots` ended in this step; all copies otherwise.
+        """
+        n_envs = ended.shape[0]
+        slots = reset_slots(n_envs)
+
+        def reset_all() -> tuple[Any, ...]:
+            fresh = jax.vmap(self._reset)(stepped[0])
+            pick = partial(jax.tree.map, lambda new, old: jnp.where(ended.reshape((-1,) + (1,) * (old.ndim - 1)), new, old))
+            return pick(fresh, stepped)
+
+        def reset_some() -> tuple[Any, ...]:
+            index = jnp.nonzero(ended, size=slots, fill_value=n_envs)[0]  # n_envs: no copy, dropped below
+            fresh = jax.vmap(self._reset)(jnp.take(stepped[0], index, axis=0, mode="clip"))
+            return jax.tree.map(lambda old, new: old.at[index].set(new, mode="drop"), stepped, fresh)
+
+        return jax.lax.cond(ended.sum() <= slots, reset_some, reset_all)
 
     def _batch_step(self, keys: Any, states: Any, actions: Any, max_steps: Any) -> tuple[Any, Any, tuple[Any, ...]]:
         """
-        :meth:`_step_auto_reset` of every copy, with the outputs already in the layout of a
+        :meth:`_step` of every copy and the reset of those that ended, with the outputs already in the layout of a
         :class:`~sb3_fdmarl.envs.batched.BatchedStep` (so that NumPy only copies them out): ``(keys, states,
         (observations, present, rewards, decided, timed_out, step_present, observed_alive, success,
         terminal_observations, ended, action_masks))``, agents first in the ``(n_agents, n_envs)`` arrays.
         """
-        step = jax.vmap(self._step_auto_reset, in_axes=(0, 0, 0, None))
-        next_key, next_state, next_obs, next_masks, next_alive, step_obs, step_alive, rewards, decided, timed_out, won = step(
-            keys, states, actions, max_steps
-        )
+        step = jax.vmap(self._step, in_axes=(0, 0, 0, None))
+        stepped = step(keys, states, actions, max_steps)
+        step_obs, step_alive, rewards, decided, timed_out, won = stepped[2], *stepped[4:]
         ended = decided | timed_out
+        next_key, next_state, next_obs, next_masks, next_alive = self._reset_ended(ended, stepped[:5])
         step_present = step_alive.T & ~ended
         present = jnp.where(ended, next_alive.T, step_present)
         observations = jnp.where(ended[:, None, None], next_obs, step_obs * step_present.T[..., None])
@@ -137,6 +149,11 @@ class SmaxCore:
         success = jnp.where(ended, won.astype(jnp.float32), jnp.nan)
         arrays = (observations, present, rewards.T, decided, timed_out, step_present, step_alive.T, success, step_obs, ended)
         return next_key, next_state, (*arrays, masks)
+
+
+def reset_slots(n_envs: int) -> int:
+    """How many ended copies :meth:`SmaxCore.batch_step` resets by index (more ended at once: all copies are reset)."""
+    return max(1, n_envs // 8)
 
 
 def prng_key(seed: int | None) -> Any:
