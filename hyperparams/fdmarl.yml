@@ -440,8 +440,8 @@ smax-3m:
 smax-2s3z:
   # 128 copies x 64 steps per update (README, "SMAX 2s3z: 64-step rollouts"): independent A2C 100 / 22 / 42 / 99 / 96 %
   # over seeds 0-4 (mean 71.8 %) against 73 / 88 / 27 / 23 / 28 % with 256 x 16 (47.8 %); paired gain 24 +- 25 points.
-  # 10M env steps (README, "SMAX 2s3z at 10M env steps"): FD-MARL seeds 4 and 1, the two weakest at 5M (46 / 67 %),
-  # win 99 / 98 % with the learning rate decaying over 10M; independent A2C seed 1 (22 % at 5M) 100 %.
+  # 10M env steps (README, "SMAX 2s3z at 10M env steps"), learning rate decaying over 10M, seeds 0-4: FD-MARL
+  # 100 / 98 / 99 / 68 / 99 % (92.8 %), independent A2C 98 / 100 / 100 / 100 / 63 % (92.2 %).
   n_timesteps: !!float 1e7
   policy: MlpCommPolicy
   n_envs: 128
