@@ -322,8 +322,8 @@ simple_reference_v3-moves:
 # GAE 0.95, entropy 0.001; on 2s3z 128 copies x 64 steps (its entry); on 3m 128 copies, entropy 0.01 and 5M env steps (independent A2C 84.2 % over five seeds, 77.8 %
 # at 2M, 71.2 % with the old 2M entry, 500 episodes each; entropy 0.01 on 2s3z learned nothing). Every entry ends a battle at the time limit as
 # a termination (timeout_terminates: independent A2C on 2s3z 73 % at 5M against 36 % with the bootstrapped truncation,
-# seed 0); untuned on 5m_vs_6m and 3s5z_vs_3s6z (2M, three seeds: independent A2C
-# wins 4 % / 0 %, FD-MARL 0 % on 5m_vs_6m). Invalid actions are masked. Both learners use the same settings.
+# seed 0); untuned on 5m_vs_6m (5M, three seeds: independent A2C wins 25.7 %, FD-MARL 2.0 %) and
+# 3s5z_vs_3s6z (2M, three seeds: 0 % for both). Invalid actions are masked. Both learners use the same settings.
 smax-3m:
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
@@ -359,7 +359,9 @@ smax-2s3z:
     timeout_terminates: true
 
 smax-5m_vs_6m:
-  n_timesteps: !!float 2e6
+  # 5M env steps (README, "SMAX 5m_vs_6m at 5M env steps"), learning rate decaying over 5M, seeds 0-2: FD-MARL
+  # 4 / 2 / 0 % (2.0 %), independent A2C 60 / 14 / 3 % (25.7 %); at 2M 0 % and 4.0 %.
+  n_timesteps: !!float 5e6
   policy: MlpCommPolicy
   n_envs: 256
   n_steps: 16
