@@ -476,7 +476,8 @@ smax-5m_vs_6m:
     timeout_terminates: true
 
 smax-3s5z_vs_3s6z:
-  n_timesteps: !!float 2e6
+  # 4M env steps (README, "SMAX 3s5z_vs_3s6z at 4M env steps"), learning rate decaying over 4M, seeds 0-2.
+  n_timesteps: !!float 4e6
   policy: MlpCommPolicy
   n_envs: 256
   n_steps: 16
