@@ -251,7 +251,7 @@ simple_reference_v3-moves:
 # at 2M, 71.2 % with the old 2M entry, 500 episodes each; entropy 0.01 on 2s3z learned nothing). Every entry ends a battle at the time limit as
 # a termination (timeout_terminates: independent A2C on 2s3z 73 % at 5M against 36 % with the bootstrapped truncation,
 # seed 0); untuned on 5m_vs_6m (5M, three seeds: independent A2C wins 25.7 %, FD-MARL 2.0 %) and
-# 3s5z_vs_3s6z (4M: FD-MARL 0 % on three seeds, independent A2C 0 % on two; 2M: both 0 %). Invalid actions are masked. Both learners use the same settings.
+# 3s5z_vs_3s6z (4M: FD-MARL 0 % on three seeds, independent A2C 0 % on three; 2M: both 0 %). Invalid actions are masked. Both learners use the same settings.
 smax-3m:
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
@@ -302,7 +302,7 @@ smax-5m_vs_6m:
 
 smax-3s5z_vs_3s6z:
   # 4M env steps (README, "SMAX 3s5z_vs_3s6z at 4M env steps"), learning rate decaying over 4M, seeds 0-2: FD-MARL
-  # 0 / 0 / 0 %, independent A2C 0 / 0 % (seeds 0, 1); at 2M both learners 0 %.
+  # 0 / 0 / 0 %, independent A2C 0 / 0 / 0 %; at 2M both learners 0 %.
   n_timesteps: !!float 4e6
   policy: MlpCommPolicy
   n_envs: 256
