@@ -16,7 +16,7 @@ from zoo.callbacks import TeamEvalCallback
 CURVE_MODES = ("deterministic", "sampled")
 
 
-def curve_callbacks(env_fn: EnvFn, every: int, episodes: int, eval_seed: int) -> dict[str, TeamEvalCallback]:
+def curve_callbacks(env_fn: EnvFn, every: int, episodes: int, eval_seed: int, n_envs: int = 1) -> dict[str, TeamEvalCallback]:
     """
     One evaluation callback per mode (none when ``every <= 0``).
 
@@ -24,12 +24,15 @@ def curve_callbacks(env_fn: EnvFn, every: int, episodes: int, eval_seed: int) ->
     :param every: env steps (summed over env copies) between evaluations
     :param episodes: episodes per evaluation
     :param eval_seed: seed of the first evaluation episode
+    :param n_envs: env copies that play an evaluation's episodes side by side
     :return: the callbacks by mode, to pass to ``FDMARL.learn`` and then to :func:`curve_record`
     """
     if every <= 0:
         return {}
     return {
-        mode: TeamEvalCallback(env_fn, episodes, every, deterministic=mode == "deterministic", eval_seed=eval_seed, verbose=0)
+        mode: TeamEvalCallback(
+            env_fn, episodes, every, deterministic=mode == "deterministic", eval_seed=eval_seed, verbose=0, n_eval_envs=n_envs
+        )
         for mode in CURVE_MODES
     }
 

@@ -21,6 +21,8 @@ from typing import Any, Protocol
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from sb3_fdmarl.episode_player import play_episodes
+
 EnvFn = Callable[[], ParallelEnv]
 DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_return")
 MESSAGE_MODES = ("live", "zero", "shuffle")
@@ -102,38 +104,6 @@ class MessageBank:
         return messages[index if index < low else index + high - low]
 
 
-def _play_episode(
-    team: Team,
-    env: ParallelEnv,
-    seed: int | None,
-    deterministic: bool,
-    deliver: Callable[[Inbox], Inbox],
-) -> tuple[dict[str, float], int, dict[str, dict]]:
-    """One episode; ``deliver`` turns the messages sent at a step into the inbox of the next one."""
-    observations, infos = env.reset(seed=seed)
-    returns = dict.fromkeys(team.possible_agents, 0.0)
-    last_infos: dict[str, dict] = {}
-    inbox: Inbox | None = None
-    length = 0
-    while env.agents:
-        acting = {a: observations[a] for a in env.agents if a in observations and infos.get(a, {}).get("alive", True)}
-        masks = {a: infos[a]["action_mask"] for a in acting if "action_mask" in infos.get(a, {})}
-        mask_argument = {"action_masks": masks} if masks else {}  # teams written before masks keep working
-        actions, messages = team.predict(
-            acting, inbox, deterministic=deterministic, episode_start=length == 0, **mask_argument
-        )
-        for agent_id in env.agents:
-            if agent_id not in actions:  # present in the env but not alive: its action is ignored
-                actions[agent_id] = env.action_space(agent_id).sample(mask=infos.get(agent_id, {}).get("action_mask"))
-        observations, rewards, terminations, truncations, infos = env.step(actions)
-        inbox = deliver(messages)
-        for agent_id, reward in rewards.items():
-            returns[agent_id] += float(reward)
-        last_infos.update({agent_id: info for agent_id, info in infos.items() if info})
-        length += 1
-    return returns, length, last_infos
-
-
 def _episode_metrics(last_infos: dict[str, dict], metric_keys: Sequence[str]) -> dict[str, float]:
     metrics: dict[str, float] = {}
     for key in metric_keys:
@@ -153,33 +123,32 @@ def _evaluate(
     rng: np.random.Generator,
     bank: MessageBank | None = None,
     record: MessageBank | None = None,
+    n_envs: int = 1,
 ) -> dict[str, Any]:
     """Play ``seeds`` in one message mode; ``bank`` feeds ``"shuffle"``, ``record`` keeps the messages sent."""
-    env = env_fn()
     n_unshuffled = 0
+
+    def deliver(sent: Inbox, episode: int) -> Inbox:
+        nonlocal n_unshuffled
+        if record is not None:
+            record.add(episode, sent)
+        if messages == "zero":
+            return {sender: np.zeros_like(message) for sender, message in sent.items()}
+        if messages == "live" or bank is None:
+            return dict(sent)
+        inbox = {}
+        for sender, message in sent.items():
+            drawn = bank.draw(sender, episode, rng)
+            n_unshuffled += drawn is None
+            inbox[sender] = message if drawn is None else drawn.copy()
+        return inbox
+
     agent_returns: dict[str, list[float]] = {agent_id: [] for agent_id in team.possible_agents}
     team_returns: list[float] = []
     lengths: list[int] = []
     metrics: dict[str, list[float]] = {}
     episodes: list[dict[str, Any]] = []
-    for episode, seed in enumerate(seeds):
-
-        def deliver(sent: Inbox, episode: int = episode) -> Inbox:
-            nonlocal n_unshuffled
-            if record is not None:
-                record.add(episode, sent)
-            if messages == "zero":
-                return {sender: np.zeros_like(message) for sender, message in sent.items()}
-            if messages == "live" or bank is None:
-                return dict(sent)
-            inbox = {}
-            for sender, message in sent.items():
-                drawn = bank.draw(sender, episode, rng)
-                n_unshuffled += drawn is None
-                inbox[sender] = message if drawn is None else drawn.copy()
-            return inbox
-
-        returns, length, last_infos = _play_episode(team, env, seed, deterministic, deliver)
+    for returns, length, last_infos in play_episodes(team, env_fn, seeds, deterministic, deliver, n_envs):
         for agent_id, value in returns.items():
             agent_returns[agent_id].append(value)
         team_returns.append(sum(returns.values()))
@@ -190,7 +159,6 @@ def _evaluate(
         episodes.append(
             {"return": team_returns[-1], "length": length, "agent_returns": dict(returns), "metrics": episode_metrics}
         )
-    env.close()
     result: dict[str, Any] = {
         "n_episodes": len(seeds),
         "messages": messages,
@@ -203,6 +171,26 @@ def _evaluate(
     if messages == "shuffle":
         result["n_unshuffled"] = n_unshuffled
     return result
+
+
+def check_n_envs(team: Team, n_envs: int) -> None:
+    """
+    Raise a one-line ``ValueError`` unless ``team`` can be evaluated on ``n_envs`` env copies side by side: a positive
+    integer, and above 1 only for a team with ``predict_batch`` whose policies see one step (``window`` 1).
+
+    :param team: the team to evaluate
+    :param n_envs: env copies, as given to :func:`evaluate_team`
+    """
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+    if n_envs > 1 and not callable(getattr(team, "predict_batch", None)):
+        raise ValueError(
+            f"n_envs={n_envs} needs a team with predict_batch() (FDMARL has one); {type(team).__name__} has only "
+            "predict(): use n_envs=1"
+        )
+    window = getattr(team, "window", 1)
+    if n_envs > 1 and window > 1:
+        raise ValueError(f"n_envs={n_envs} needs policies that see one step; this team's window is {window}: use n_envs=1")
 
 
 def _seeds(n_episodes: int, seed: int | None) -> list[int | None]:
@@ -220,6 +208,7 @@ def evaluate_team(
     metric_keys: Sequence[str] = DEFAULT_METRIC_KEYS,
     messages: str = "live",
     shuffle_seed: int | None = None,
+    n_envs: int = 1,
 ) -> dict[str, Any]:
     """
     Run ``n_episodes`` episodes with the team's policies and messages, on a fresh env.
@@ -252,11 +241,17 @@ def evaluate_team(
     :param metric_keys: info keys reported as episode metrics
     :param messages: ``"live"``, ``"zero"`` or ``"shuffle"``, see above
     :param shuffle_seed: seed of the draws of ``"shuffle"`` (default: ``seed``)
+    :param n_envs: env copies that play the episodes side by side (``env_fn`` is called that many times), the team
+        deciding for all of them in one ``predict_batch`` call per step (``FDMARL`` has it, for policies that see
+        one step, ``window`` 1). Episode ``i`` is still reset with ``seed + i`` and results are listed in episode
+        order, so a deterministic evaluation equals that of ``n_envs=1`` up to float rounding; sampled actions and
+        shuffle draws come in another order (reproducible for a given ``n_envs``)
     :return: ``{"episode_return": {"mean", "std", "n"}, "agent_returns": {agent: {...}},
         "episode_length": {...}, "metrics": {key: {...}}, "n_episodes": n, "messages": mode, "episodes": [per
         episode: {"return", "length", "agent_returns", "metrics"}]}``, and ``"n_unshuffled"`` for ``"shuffle"``
     """
     _check_messages(messages)
+    check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
     rng = np.random.default_rng(seed if shuffle_seed is None else shuffle_seed)
     bank = None
@@ -264,8 +259,8 @@ def evaluate_team(
         if n_episodes < 2:
             raise ValueError(f"messages='shuffle' draws from other episodes: n_episodes must be >= 2, got {n_episodes}")
         bank = MessageBank(n_episodes)
-        _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", rng, record=bank)
-    return _evaluate(team, env_fn, seeds, deterministic, metric_keys, messages, rng, bank=bank)
+        _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", rng, record=bank, n_envs=n_envs)
+    return _evaluate(team, env_fn, seeds, deterministic, metric_keys, messages, rng, bank=bank, n_envs=n_envs)
 
 
 def _metric_value(result: dict[str, Any], metric: str) -> float:
@@ -286,6 +281,7 @@ def channel_values(
     seed: int = 0,
     metric_keys: Sequence[str] = DEFAULT_METRIC_KEYS,
     shuffle_seed: int | None = None,
+    n_envs: int = 1,
 ) -> dict[str, Any]:
     """
     How much a team's channel is worth: ``metric`` with live, zeroed and shuffled messages on the same episodes.
@@ -304,20 +300,22 @@ def channel_values(
     :param seed: seed of the first episode of every mode
     :param metric_keys: info keys reported as episode metrics
     :param shuffle_seed: seed of the shuffle draws (default: ``seed``)
+    :param n_envs: env copies that play each mode's episodes side by side (see :func:`evaluate_team`)
     :return: ``{"metric", "n_episodes", "live", "zero", "shuffle", "channel_value", "content_value",
         "evaluations": {mode: the result of evaluate_team}}``
     """
     if n_episodes < 2:
         raise ValueError(f"channel_values shuffles messages across episodes: n_episodes must be >= 2, got {n_episodes}")
+    check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
     rng = np.random.default_rng(seed if shuffle_seed is None else shuffle_seed)
     bank = MessageBank(n_episodes)  # the live pass is also the shuffle's first pass (same episodes)
-    evaluations = {"live": _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", rng, record=bank)}
+    evaluations = {"live": _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", rng, record=bank, n_envs=n_envs)}
     for mode in ("zero", "shuffle"):
         if team.comm_dim == 0:
             evaluations[mode] = evaluations["live"]
         else:
-            evaluations[mode] = _evaluate(team, env_fn, seeds, deterministic, metric_keys, mode, rng, bank=bank)
+            evaluations[mode] = _evaluate(team, env_fn, seeds, deterministic, metric_keys, mode, rng, bank=bank, n_envs=n_envs)
     values = {mode: _metric_value(evaluation, metric) for mode, evaluation in evaluations.items()}
     return {
         "metric": metric,

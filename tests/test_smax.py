@@ -278,6 +278,22 @@ def test_predict_and_evaluation_use_the_masks(team):
     assert 0.0 <= result["metrics"]["success"]["mean"] <= 1.0  # SMAX's won flag, as the win rate
 
 
+def test_evaluation_on_several_copies_uses_the_masks_and_equals_one_copy(team):
+    environments = [env_fn() for _ in range(3)]
+    observations = [env.reset(seed=seed)[0] for seed, env in enumerate(environments)]
+    only_stop = [{agent: np.eye(8, dtype=np.int8)[4] for agent in copy} for copy in observations]
+    for deterministic in (False, True):
+        actions, _ = team.predict_batch(observations, [None] * 3, deterministic=deterministic, action_masks=only_stop)
+        assert [set(copy.values()) for copy in actions] == [{4}] * 3
+    with pytest.raises(ValueError, match=r"act with action masks: pass action_masks="):
+        team.predict_batch(observations, [None] * 3)
+    one = evaluate_team(team, env_fn, n_episodes=4, seed=0)
+    several = evaluate_team(team, env_fn, n_episodes=4, seed=0, n_envs=3)
+    assert [(e["return"], e["length"], e["metrics"]) for e in several["episodes"]] == [
+        (e["return"], e["length"], e["metrics"]) for e in one["episodes"]
+    ]
+
+
 def test_windowed_lstm_agents_act_on_the_latest_mask():
     team = FDMARL("LstmCommPolicy", env_fn, n_envs=4, comm_dim=2, seed=0, agent_kwargs=dict(n_steps=8))
     assert team.engine.stacked_agents == []  # LstmCommPolicy runs on the loop engine

@@ -60,7 +60,7 @@ def trained_run(tmp_path_factory) -> Path:
     log_folder = tmp_path_factory.mktemp("logs")
     result = run_zoo(
         "train", "--algo", "fdmarl", "--env", ENV_ID, "-n", "512", "-f", str(log_folder), *TINY,
-        "--eval-freq", "128", "--eval-episodes", "3", "--save-freq", "256",
+        "--eval-freq", "128", "--eval-episodes", "3", "--eval-envs", "2", "--save-freq", "256",
     )  # fmt: skip
     check_ok(result)
     return log_folder / "fdmarl" / f"{ENV_ID}_1"
@@ -139,6 +139,15 @@ def test_enjoy_reproduces_the_training_evaluation(trained_run: Path, tmp_path: P
             durations.append(image.info["duration"])
         assert sum(durations) == (first_length + 1) * 200  # the default --fps 5: 200 ms a frame
         assert image.size == (64, 64)
+
+    side_by_side = tmp_path / "side_by_side.json"
+    result = run_zoo(
+        "enjoy", "--algo", "fdmarl", "--env", ENV_ID, "-f", str(trained_run.parents[1]), "--load-checkpoint", "512",
+        "--n-episodes", "3", "--n-envs", "3", "--json", str(side_by_side),
+    )  # fmt: skip
+    check_ok(result)
+    # training evaluated on 2 copies side by side, enjoy on 1 and on 3: the same deterministic episodes
+    assert json.loads(side_by_side.read_text())["episode_return"] == evaluation["episode_return"]
 
     missing = run_zoo("enjoy", "--algo", "fdmarl", "--env", ENV_ID, "-f", str(trained_run.parents[1]), "--exp-id", "9")
     assert missing.returncode == 2 and "does not exist" in missing.stderr and "Traceback" not in missing.stderr
@@ -236,6 +245,11 @@ def test_optimize_journal_storage(tmp_path: Path):
         (
             ["--env", ENV_ID, "-params", "arrival_curriculum:{fraction: [0, 1]}"],
             "arrival_curriculum cannot drive 'grid_meet-8x8'",
+        ),
+        (["--env", ENV_ID, "--eval-envs", "0"], "--eval-envs must be >= 1"),
+        (
+            ["--env", ENV_ID, "-params", "policy:LstmCommPolicy", "--eval-envs", "2"],
+            "--eval-envs 2: n_envs=2 needs policies that see one step; this team's window is 4",
         ),
     ],
 )

@@ -7,6 +7,7 @@ import optuna
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_fdmarl import FDMARL, evaluate_team
+from sb3_fdmarl.evaluation import check_n_envs
 from sb3_fdmarl.team import EnvFn
 
 CHECKPOINT_PREFIX = "team_"
@@ -35,6 +36,8 @@ class TeamEvalCallback(BaseCallback):
     :param deterministic: Use the modes of the action and message distributions.
     :param eval_seed: Seed of the first evaluation episode.
     :param verbose: 1 prints one line per evaluation.
+    :param n_eval_envs: Env copies that play the evaluation episodes side by side (``evaluate_team``'s ``n_envs``;
+        deterministic evaluations equal those of one copy, up to float rounding).
     """
 
     model: FDMARL  # type: ignore[assignment]
@@ -49,9 +52,11 @@ class TeamEvalCallback(BaseCallback):
         deterministic: bool = True,
         eval_seed: int = 0,
         verbose: int = 1,
+        n_eval_envs: int = 1,
     ):
         super().__init__(verbose)
         self.env_fn = env_fn
+        self.n_eval_envs = n_eval_envs
         self.n_eval_episodes = n_eval_episodes
         self.eval_freq = eval_freq
         self.log_path = None if log_path is None else os.path.join(log_path, "evaluations.npz")
@@ -62,6 +67,9 @@ class TeamEvalCallback(BaseCallback):
         self.last_mean_reward = -np.inf
         self.last_eval_timestep = 0
         self.evaluations: dict[str, list] = {key: [] for key in EVALUATION_KEYS}
+
+    def _init_callback(self) -> None:
+        check_n_envs(self.model, self.n_eval_envs)  # before training, not at the first evaluation
 
     def restore(self, keep_until: int) -> None:
         """Continue the evaluations saved in ``log_path`` up to ``keep_until`` timesteps (when resuming a run)."""
@@ -90,7 +98,12 @@ class TeamEvalCallback(BaseCallback):
     def evaluate(self) -> None:
         """Play the evaluation episodes now; log, save ``evaluations.npz`` and the best team."""
         episodes = evaluate_team(
-            self.model, self.env_fn, n_episodes=self.n_eval_episodes, deterministic=self.deterministic, seed=self.eval_seed
+            self.model,
+            self.env_fn,
+            n_episodes=self.n_eval_episodes,
+            deterministic=self.deterministic,
+            seed=self.eval_seed,
+            n_envs=self.n_eval_envs,
         )["episodes"]
         returns = np.array([episode["return"] for episode in episodes])
         lengths = np.array([episode["length"] for episode in episodes], dtype=np.int64)

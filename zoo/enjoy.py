@@ -32,6 +32,7 @@ def parse_args(argv: list[str] | None = None):
     parser.add_argument("-f", "--log-folder", default="logs", help="log folder given to zoo.train")
     parser.add_argument("--exp-id", type=int, default=0, help="run N of logs/<algo>/<env>_<N> (0: the latest)")
     parser.add_argument("--n-episodes", type=int, default=10, help="evaluation episodes")
+    parser.add_argument("--n-envs", type=int, default=1, help="env copies that play the episodes side by side")
     parser.add_argument("--seed", type=int, default=None, help="seed of the first episode (default: the run's eval seed)")
     parser.add_argument("--stochastic", action="store_true", help="sample actions and messages instead of using the modes")
     parser.add_argument("--load-best", action="store_true", help="load best_team/ instead of team/")
@@ -45,6 +46,8 @@ def parse_args(argv: list[str] | None = None):
     args = parser.parse_args(argv)
     if args.n_episodes < 1:
         parser.error("--n-episodes must be >= 1")
+    if args.n_envs < 1:
+        parser.error("--n-envs must be >= 1")
     if sum([args.load_best, args.load_checkpoint is not None, args.load_last_checkpoint]) > 1:
         parser.error("use at most one of --load-best, --load-checkpoint, --load-last-checkpoint")
     return args
@@ -146,7 +149,12 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as error:
             raise ZooError(f"cannot load {folder}: {error}") from None
         seed = train_seed + EVAL_SEED_OFFSET if args.seed is None else args.seed
-        results = evaluate_team(team, env_fn, n_episodes=args.n_episodes, deterministic=not args.stochastic, seed=seed)
+        try:
+            results = evaluate_team(
+                team, env_fn, n_episodes=args.n_episodes, deterministic=not args.stochastic, seed=seed, n_envs=args.n_envs
+            )
+        except ValueError as error:
+            raise ZooError(str(error)) from None
         if args.render_gif is not None:
             render_env_fn = make_env_fn(args.env, env_kwargs, render_mode="rgb_array")
             render_env = (AtCurriculumEnd(render_env_fn) if at_curriculum_end else render_env_fn)()

@@ -1,5 +1,6 @@
 """Acting in one env with a trained team: each agent's own policy on its own observation and inbox."""
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -27,6 +28,25 @@ def _checked_array(value: Any, space: spaces.Space, what: str) -> np.ndarray:
     if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
         raise ValueError(f"predict(): the {what} holds NaN or inf at indices {np.flatnonzero(~np.isfinite(array)).tolist()}")
     return array
+
+
+def _checked_rows(values: list[Any], space: spaces.Space, what: str, copies: list[int]) -> np.ndarray:
+    """The values of env copies ``copies`` stacked, checked as :func:`_checked_array` checks one (one vectorised test;
+    on failure the error names the first bad copy)."""
+    arrays = [np.asarray(value) for value in values]
+    if isinstance(space, spaces.Box) and not _fit_box(arrays, space):
+        for index, array in zip(copies, arrays, strict=True):
+            _checked_array(array, space, f"{what} in env copy {index}")  # the first bad one raises
+    return np.stack(arrays)
+
+
+def _fit_box(arrays: list[np.ndarray], space: spaces.Box) -> bool:
+    if any(array.shape != space.shape for array in arrays):
+        return False
+    stacked = np.stack(arrays)
+    if not (np.issubdtype(stacked.dtype, np.number) or stacked.dtype == np.bool_) or np.iscomplexobj(stacked):
+        return False
+    return not np.issubdtype(stacked.dtype, np.floating) or bool(np.isfinite(stacked).all())
 
 
 def _checked_mask(mask: Any, n_actions: int, agent_id: str) -> np.ndarray:
@@ -59,11 +79,7 @@ class TeamPredictor:
         action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         team = self.team
-        masks = self._checked_masks(observations, action_masks or {})
-        team._check_agent_ids(observations, "predict() observations")
-        team._check_agent_ids(inbox or {}, "predict() inbox")
-        if inbox and team.comm_dim == 0:
-            raise ValueError(f"predict() inbox given for agents {sorted(inbox)}, but the team has no channel (comm_dim=0)")
+        masks = self._checked_call(observations, inbox, action_masks, "predict()")
         observations = {
             agent_id: _checked_array(observation, team.envs[0].observation_space(agent_id), f"observation of {agent_id!r}")
             for agent_id, observation in observations.items()
@@ -80,21 +96,116 @@ class TeamPredictor:
         actions: dict[str, Any] = {}
         messages: dict[str, np.ndarray] = {}
         for agent_id, observation in observations.items():
-            agent = team.agents[agent_id]
-            inputs: dict[str, np.ndarray] = {OBS_KEY: team._agent_observations(agent_id, np.asarray(observation)[None])}
-            if team.comm_dim > 0:
-                inputs[INBOX_KEY] = router.inbox(agent_id)
-            if agent_id in masks:
-                inputs[ACTION_MASK_KEY] = masks[agent_id][None]
+            inputs = self._inputs(agent_id, np.asarray(observation)[None], router.inbox(agent_id), masks.get(agent_id))
             if team.window > 1:
                 if agent_id not in self.windows:
                     self.windows[agent_id] = InputWindow(team.agent_spaces(agent_id, window=1)[0], team.window, 1)
                 inputs = self.windows[agent_id].push(inputs, np.zeros(1))
-            action, message = agent.policy.predict_with_message(inputs, deterministic=deterministic)
-            actions[agent_id] = env_action(agent.action_space, action[0])
-            if message is not None:
-                messages[agent_id] = message[0]
+            agent_actions, agent_messages = self._act(agent_id, inputs, deterministic)
+            actions[agent_id] = agent_actions[0]
+            if agent_messages is not None:
+                messages[agent_id] = agent_messages[0]
         return actions, messages
+
+    def predict_batch(
+        self,
+        observations: Sequence[dict[str, np.ndarray]],
+        inboxes: Sequence[dict[str, np.ndarray] | None],
+        deterministic: bool,
+        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
+        """:meth:`predict` for several env copies at once: one policy call per agent over the copies it acts in."""
+        team = self.team
+        if team.window > 1:
+            raise ValueError(
+                f"predict_batch() keeps no input windows; this team's policies see {team.window} steps "
+                "(window > 1): call predict() on one env at a time"
+            )
+        n_copies = len(observations)
+        action_masks = [None] * n_copies if action_masks is None else list(action_masks)
+        if len(inboxes) != n_copies or len(action_masks) != n_copies:
+            raise ValueError(
+                f"predict_batch() got {n_copies} observation dicts, {len(inboxes)} inboxes and {len(action_masks)} "
+                "action-mask dicts; give one of each per env copy"
+            )
+        masks = [
+            self._checked_call(copy_observations, inbox, copy_masks, "predict_batch()", f" of env copy {index}")
+            for index, (copy_observations, inbox, copy_masks) in enumerate(
+                zip(observations, inboxes, action_masks, strict=True)
+            )
+        ]
+        router = MessageRouter(team.possible_agents, team.comm_dim, n_copies)
+        if team.comm_dim > 0:
+            self._post_inboxes(router, inboxes)
+        actions: list[dict[str, Any]] = [{} for _ in range(n_copies)]
+        messages: list[dict[str, np.ndarray]] = [{} for _ in range(n_copies)]
+        for agent_id in team.possible_agents:
+            copies = [index for index, copy_observations in enumerate(observations) if agent_id in copy_observations]
+            if not copies:
+                continue
+            stacked = _checked_rows(
+                [observations[index][agent_id] for index in copies],
+                team.envs[0].observation_space(agent_id),
+                f"observation of {agent_id!r}",
+                copies,
+            )
+            agent_masks = np.stack([masks[index][agent_id] for index in copies]) if agent_id in masks[copies[0]] else None
+            inputs = self._inputs(agent_id, stacked, router.inbox(agent_id)[copies], agent_masks)
+            agent_actions, agent_messages = self._act(agent_id, inputs, deterministic)
+            for row, index in enumerate(copies):
+                actions[index][agent_id] = agent_actions[row]
+                if agent_messages is not None:
+                    messages[index][agent_id] = agent_messages[row]
+        return actions, messages
+
+    def _post_inboxes(self, router: MessageRouter, inboxes: Sequence[dict[str, np.ndarray] | None]) -> None:
+        """Post every copy's inbox ``{sender: message}`` into ``router``'s rows, checked."""
+        team = self.team
+        message_space = spaces.Box(-1.0, 1.0, (team.comm_dim,), dtype=np.float32)
+        senders = [agent_id for agent_id in team.possible_agents if any(agent_id in (inbox or {}) for inbox in inboxes)]
+        posted = np.zeros((len(senders), router.n_envs, team.comm_dim), dtype=np.float32)
+        sent = np.zeros((len(senders), router.n_envs), dtype=bool)
+        for slot, sender in enumerate(senders):
+            copies = [index for index, inbox in enumerate(inboxes) if sender in (inbox or {})]
+            received = [inboxes[index][sender] for index in copies]  # type: ignore[index]
+            posted[slot, copies] = _checked_rows(received, message_space, f"inbox message from {sender!r}", copies)
+            sent[slot, copies] = True
+        router.post_all(senders, posted, sent)
+
+    def _inputs(
+        self, agent_id: str, observations: np.ndarray, inbox: np.ndarray, masks: np.ndarray | None
+    ) -> dict[str, np.ndarray]:
+        """One agent's policy input for a batch of env observations, its inbox rows and its action masks."""
+        team = self.team
+        inputs: dict[str, np.ndarray] = {OBS_KEY: team._agent_observations(agent_id, observations)}
+        if team.comm_dim > 0:
+            inputs[INBOX_KEY] = inbox
+        if masks is not None:
+            inputs[ACTION_MASK_KEY] = masks.reshape(len(observations), -1)
+        return inputs
+
+    def _act(self, agent_id: str, inputs: dict[str, np.ndarray], deterministic: bool) -> tuple[list[Any], np.ndarray | None]:
+        """The agent's env actions (one per row) and messages for a batch of its inputs."""
+        agent = self.team.agents[agent_id]
+        actions, messages = agent.policy.predict_with_message(inputs, deterministic=deterministic)
+        return [env_action(agent.action_space, action) for action in actions], messages
+
+    def _checked_call(
+        self,
+        observations: dict[str, Any],
+        inbox: dict[str, Any] | None,
+        action_masks: dict[str, Any] | None,
+        call: str,
+        copy: str = "",
+    ) -> dict[str, np.ndarray]:
+        """Check the agent ids of one env's inputs to ``call`` (``copy`` names the env copy); its checked action masks."""
+        team = self.team
+        masks = self._checked_masks(observations, action_masks or {})
+        team._check_agent_ids(observations, f"{call} observations{copy}")
+        team._check_agent_ids(inbox or {}, f"{call} inbox{copy}")
+        if inbox and team.comm_dim == 0:
+            raise ValueError(f"{call} inbox{copy} given for agents {sorted(inbox)}, but the team has no channel (comm_dim=0)")
+        return masks
 
     def _checked_masks(self, observations: dict[str, Any], action_masks: dict[str, Any]) -> dict[str, np.ndarray]:
         """The action masks of the acting agents that have one (each required), checked."""

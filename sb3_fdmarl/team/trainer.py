@@ -3,6 +3,7 @@
 import functools
 import os
 from collections import deque
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -286,6 +287,28 @@ class FDMARL(TeamRollout):
         :return: ``({agent_id: env action}, {agent_id: message to deliver at the next step})``
         """
         return self._predictor.predict(observations, inbox, deterministic, episode_start, action_masks)
+
+    def predict_batch(
+        self,
+        observations: Sequence[dict[str, np.ndarray]],
+        inboxes: Sequence[dict[str, np.ndarray] | None],
+        deterministic: bool = False,
+        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
+        """
+        :meth:`predict` for several independent envs at once (one policy call per agent over the envs it acts in),
+        for policies that see one step (``window`` 1). Deterministic actions and messages are those of
+        :meth:`predict` env by env, up to float rounding; sampled ones come from another order of draws.
+
+        :param observations: per env, ``{agent_id: observation}`` of the agents that act now
+        :param inboxes: per env, ``{sender_id: message}`` sent there at the previous step (``None`` at an
+            episode's first step)
+        :param deterministic: use the modes of the action and message distributions
+        :param action_masks: per env, ``{agent_id: infos[agent_id]["action_mask"]}`` (required where the env
+            reports masks)
+        :return: per env, ``({agent_id: env action}, {agent_id: message to deliver at its next step})``
+        """
+        return self._predictor.predict_batch(observations, inboxes, deterministic, action_masks)
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | os.PathLike) -> None:

@@ -1,0 +1,104 @@
+"""Episodes of a trained team on one env copy or several stepped side by side (the players of :mod:`.evaluation`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+if TYPE_CHECKING:
+    from sb3_fdmarl.evaluation import EnvFn, Inbox, Team
+
+
+@dataclass
+class RunningEpisode:
+    """An episode in progress on one env copy."""
+
+    episode: int
+    observations: dict[str, Any]
+    infos: dict[str, dict]
+    returns: dict[str, float]
+    inbox: Inbox | None = None
+    length: int = 0
+    last_infos: dict[str, dict] = field(default_factory=dict)
+
+    def acting(self, env: ParallelEnv) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The observations and action masks of the agents that act now (present and alive)."""
+        observations, infos = self.observations, self.infos
+        acting = {a: observations[a] for a in env.agents if a in observations and infos.get(a, {}).get("alive", True)}
+        return acting, {a: infos[a]["action_mask"] for a in acting if "action_mask" in infos.get(a, {})}
+
+
+EpisodeResult = tuple[dict[str, float], int, dict[str, dict]]  # returns, length, last infos
+
+
+def play_episodes(
+    team: Team,
+    env_fn: EnvFn,
+    seeds: list[int | None],
+    deterministic: bool,
+    deliver: Callable[[Inbox, int], Inbox],
+    n_envs: int,
+) -> list[EpisodeResult]:
+    """
+    Episode ``i`` reset with ``seeds[i]``, on ``n_envs`` env copies stepped in lockstep (a copy that finishes starts
+    the next episode); ``deliver(sent, i)`` turns the messages sent at a step of episode ``i`` into its next inbox.
+    One copy asks ``team.predict``, several ``team.predict_batch`` once per step.
+    """
+    envs = [env_fn() for _ in range(min(n_envs, len(seeds)))]
+    results: list[EpisodeResult | None] = [None] * len(seeds)
+    running: list[RunningEpisode | None] = [None] * len(envs)
+    episodes = iter(range(len(seeds)))
+
+    def start(copy: int) -> None:
+        running[copy] = None
+        for episode in episodes:
+            observations, infos = envs[copy].reset(seed=seeds[episode])
+            if envs[copy].agents:
+                running[copy] = RunningEpisode(episode, observations, infos, dict.fromkeys(team.possible_agents, 0.0))
+                return
+            results[episode] = (dict.fromkeys(team.possible_agents, 0.0), 0, {})
+
+    for copy in range(len(envs)):
+        start(copy)
+    while any(state is not None for state in running):
+        active = [(copy, state) for copy, state in enumerate(running) if state is not None]
+        requests = [state.acting(envs[copy]) for copy, state in active]
+        if n_envs == 1:
+            (_, state), (acting, masks) = active[0], requests[0]
+            mask_argument = {"action_masks": masks} if masks else {}  # teams written before masks keep working
+            decisions = [
+                team.predict(
+                    acting, state.inbox, deterministic=deterministic, episode_start=state.length == 0, **mask_argument
+                )
+            ]
+        else:
+            actions, messages = team.predict_batch(  # type: ignore[attr-defined]
+                [acting for acting, _ in requests],
+                [state.inbox for _, state in active],
+                deterministic=deterministic,
+                action_masks=[masks for _, masks in requests],
+            )
+            decisions = list(zip(actions, messages, strict=True))
+        for (copy, state), (actions, messages) in zip(active, decisions, strict=True):
+            env = envs[copy]
+            for agent_id in env.agents:
+                if agent_id not in actions:  # present in the env but not alive: its action is ignored
+                    mask = state.infos.get(agent_id, {}).get("action_mask")
+                    actions[agent_id] = env.action_space(agent_id).sample(mask=mask)
+            state.observations, rewards, _, _, state.infos = env.step(actions)
+            state.inbox = deliver(messages, state.episode)
+            for agent_id, reward in rewards.items():
+                state.returns[agent_id] += float(reward)
+            state.last_infos.update({agent_id: info for agent_id, info in state.infos.items() if info})
+            state.length += 1
+            if not env.agents:
+                results[state.episode] = (state.returns, state.length, state.last_infos)
+                start(copy)
+    for env in envs:
+        env.close()
+    assert all(result is not None for result in results)
+    return results  # type: ignore[return-value]
