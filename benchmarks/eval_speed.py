@@ -8,8 +8,8 @@ Each case builds an FD-MARL team (``MlpCommPolicy``, 64-64 networks, comm 8, see
 for ``--train-steps`` env steps so that its policies are not uniform, then times ``channel_values(team, env_fn,
 n_episodes=E, n_envs=N)`` for every ``N`` of ``--n-envs``, in alternating order over ``--repeats`` repeats, one torch
 thread. Reported per case and ``N``: the median wall time, env steps per second (episode lengths summed over the three
-modes) and the speed-up over one copy; and whether the deterministic live and zeroed episodes of every ``N`` equal
-one copy's (returns, lengths, metrics). Written to ``--out`` (default ``benchmarks/results/eval_speed.json``).
+modes) and the speed-up over one copy; and whether the deterministic episodes of every ``N`` (live, zeroed and
+shuffled) equal one copy's (returns, lengths, metrics). Written to ``--out`` (default ``benchmarks/results/eval_speed.json``).
 """
 
 import argparse
@@ -44,10 +44,10 @@ CASES: dict[str, Callable[[], Any]] = {
 
 
 def episode_table(result: dict[str, Any]) -> list[tuple]:
-    """The deterministic modes' episodes, comparable across ``n_envs``."""
+    """The episodes of the three modes, comparable across ``n_envs``."""
     return [
         (episode["return"], episode["length"], sorted(episode["metrics"].items()))
-        for mode in ("live", "zero")
+        for mode in ("live", "zero", "shuffle")
         for episode in result["evaluations"][mode]["episodes"]
     ]
 

@@ -12,8 +12,9 @@ and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus 
 actions) and ``focus_fire`` (scripted: attack the enemy in range with the least health, else chase the closest enemy
 seen; ``smax_references.py``). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies),
 then plays ``--eval-episodes`` deterministic episodes on ``--eval-envs`` env copies side by side (episode ``i`` of seed
-``s`` is reset with ``10**6 + 1000 * s + i``; the results equal one copy's up to float rounding), with live messages
-and with shuffled content for FD-MARL (``channel_values``; the curves too play side by side). The win rate is SMAX's ``won``
+``s`` is reset with ``10**6 + 1000 * s + i``), with live messages and with shuffled content for FD-MARL
+(``channel_values``; the curves too play side by side). Deterministic results, shuffled ones included, are the same
+for every ``--eval-envs`` up to float rounding; the sampled curve points depend on it. The win rate is SMAX's ``won``
 flag (every enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run:
 the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env
 steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps every trained team

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from pettingzoo import ParallelEnv
 
 if TYPE_CHECKING:
-    from sb3_fdmarl.evaluation import EnvFn, Inbox, Team
+    from sb3_fdmarl.evaluation import BatchTeam, EnvFn, Inbox, Team
 
 
 @dataclass
@@ -36,7 +36,7 @@ EpisodeResult = tuple[dict[str, float], int, dict[str, dict]]  # returns, length
 
 
 def play_episodes(
-    team: Team,
+    team: Team | BatchTeam,
     env_fn: EnvFn,
     seeds: list[int | None],
     deterministic: bool,
@@ -44,11 +44,35 @@ def play_episodes(
     n_envs: int,
 ) -> list[EpisodeResult]:
     """
-    Episode ``i`` reset with ``seeds[i]``, on ``n_envs`` env copies stepped in lockstep (a copy that finishes starts
-    the next episode); ``deliver(sent, i)`` turns the messages sent at a step of episode ``i`` into its next inbox.
-    One copy asks ``team.predict``, several ``team.predict_batch`` once per step.
+    Play episode ``i`` reset with ``seeds[i]``, on ``n_envs`` env copies stepped in lockstep: a copy that finishes
+    starts the next episode. One copy asks ``team.predict`` (as a sequential loop would), several ask
+    ``team.predict_batch`` once per step.
+
+    :param team: the team (a :class:`~sb3_fdmarl.evaluation.BatchTeam` when ``n_envs > 1``)
+    :param env_fn: builds one env copy, a new object at each call
+    :param seeds: the episodes' reset seeds
+    :param deterministic: use the modes of the action and message distributions
+    :param deliver: ``deliver(sent, i)`` turns the messages sent at a step of episode ``i`` into its next inbox
+    :param n_envs: env copies (at most ``len(seeds)`` are built)
+    :return: per episode, in the order of ``seeds``: the agents' returns, the length and each agent's last infos
     """
     envs = [env_fn() for _ in range(min(n_envs, len(seeds)))]
+    try:
+        if len({id(env) for env in envs}) < len(envs):
+            raise ValueError(f"n_envs={n_envs} needs env_fn to build a new env at each call; it returned one env twice")
+        return _play(team, envs, seeds, deterministic, deliver)
+    finally:
+        for env in envs:
+            env.close()
+
+
+def _play(
+    team: Team | BatchTeam,
+    envs: list[ParallelEnv],
+    seeds: list[int | None],
+    deterministic: bool,
+    deliver: Callable[[Inbox, int], Inbox],
+) -> list[EpisodeResult]:
     results: list[EpisodeResult | None] = [None] * len(seeds)
     running: list[RunningEpisode | None] = [None] * len(envs)
     episodes = iter(range(len(seeds)))
@@ -66,23 +90,7 @@ def play_episodes(
         start(copy)
     while any(state is not None for state in running):
         active = [(copy, state) for copy, state in enumerate(running) if state is not None]
-        requests = [state.acting(envs[copy]) for copy, state in active]
-        if n_envs == 1:
-            (_, state), (acting, masks) = active[0], requests[0]
-            mask_argument = {"action_masks": masks} if masks else {}  # teams written before masks keep working
-            decisions = [
-                team.predict(
-                    acting, state.inbox, deterministic=deterministic, episode_start=state.length == 0, **mask_argument
-                )
-            ]
-        else:
-            actions, messages = team.predict_batch(  # type: ignore[attr-defined]
-                [acting for acting, _ in requests],
-                [state.inbox for _, state in active],
-                deterministic=deterministic,
-                action_masks=[masks for _, masks in requests],
-            )
-            decisions = list(zip(actions, messages, strict=True))
+        decisions = _decide(team, [(envs[copy], state) for copy, state in active], deterministic, len(envs) > 1)
         for (copy, state), (actions, messages) in zip(active, decisions, strict=True):
             env = envs[copy]
             for agent_id in env.agents:
@@ -98,7 +106,28 @@ def play_episodes(
             if not env.agents:
                 results[state.episode] = (state.returns, state.length, state.last_infos)
                 start(copy)
-    for env in envs:
-        env.close()
     assert all(result is not None for result in results)
     return results  # type: ignore[return-value]
+
+
+def _decide(
+    team: Team | BatchTeam,
+    playing: list[tuple[ParallelEnv, RunningEpisode]],
+    deterministic: bool,
+    batched: bool,
+) -> list[tuple[dict[str, Any], Inbox]]:
+    """Every playing copy's actions and messages: one ``predict``, or one ``predict_batch`` for all copies."""
+    requests = [state.acting(env) for env, state in playing]
+    if not batched:
+        (_, state), (acting, masks) = playing[0], requests[0]
+        mask_argument = {"action_masks": masks} if masks else {}  # teams written before masks keep working
+        return [
+            team.predict(acting, state.inbox, deterministic=deterministic, episode_start=state.length == 0, **mask_argument)
+        ]
+    actions, messages = cast("BatchTeam", team).predict_batch(
+        [acting for acting, _ in requests],
+        [state.inbox for _, state in playing],
+        deterministic=deterministic,
+        action_masks=[masks for _, masks in requests],
+    )
+    return list(zip(actions, messages, strict=True))

@@ -15,6 +15,7 @@ used, intervene on it rather than measure correlations):
 and the **content value** (live - shuffle) of a metric.
 """
 
+import numbers
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -46,6 +47,18 @@ class Team(Protocol):
         episode_start: bool = False,
         action_masks: dict[str, np.ndarray] | None = None,
     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]: ...
+
+
+class BatchTeam(Team, Protocol):
+    """A :class:`Team` that also decides for several envs in one call (``FDMARL.predict_batch``), for ``n_envs > 1``."""
+
+    def predict_batch(
+        self,
+        observations: Sequence[dict[str, np.ndarray]],
+        inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
+        deterministic: bool = False,
+        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]: ...
 
 
 def _summary(values: Sequence[float]) -> dict[str, float]:
@@ -104,6 +117,26 @@ class MessageBank:
         return messages[index if index < low else index + high - low]
 
 
+class EpisodeGenerators:
+    """
+    One random generator per evaluation episode, spawned from one seed: an episode's draws do not depend on the
+    order the episodes are played in.
+
+    :param seed: the root seed (``None``: fresh entropy)
+    """
+
+    def __init__(self, seed: int | None):
+        self._root = np.random.SeedSequence(seed)
+        self._generators: dict[int, np.random.Generator] = {}
+
+    def __call__(self, episode: int) -> np.random.Generator:
+        """The generator of ``episode``."""
+        if episode not in self._generators:
+            sequence = np.random.SeedSequence(self._root.entropy, spawn_key=(episode,))
+            self._generators[episode] = np.random.default_rng(sequence)
+        return self._generators[episode]
+
+
 def _episode_metrics(last_infos: dict[str, dict], metric_keys: Sequence[str]) -> dict[str, float]:
     metrics: dict[str, float] = {}
     for key in metric_keys:
@@ -120,7 +153,7 @@ def _evaluate(
     deterministic: bool,
     metric_keys: Sequence[str],
     messages: str,
-    rng: np.random.Generator,
+    draws: EpisodeGenerators,
     bank: MessageBank | None = None,
     record: MessageBank | None = None,
     n_envs: int = 1,
@@ -138,7 +171,7 @@ def _evaluate(
             return dict(sent)
         inbox = {}
         for sender, message in sent.items():
-            drawn = bank.draw(sender, episode, rng)
+            drawn = bank.draw(sender, episode, draws(episode))
             n_unshuffled += drawn is None
             inbox[sender] = message if drawn is None else drawn.copy()
         return inbox
@@ -181,7 +214,7 @@ def check_n_envs(team: Team, n_envs: int) -> None:
     :param team: the team to evaluate
     :param n_envs: env copies, as given to :func:`evaluate_team`
     """
-    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+    if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral) or n_envs < 1:
         raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
     if n_envs > 1 and not callable(getattr(team, "predict_batch", None)):
         raise ValueError(
@@ -211,7 +244,7 @@ def evaluate_team(
     n_envs: int = 1,
 ) -> dict[str, Any]:
     """
-    Run ``n_episodes`` episodes with the team's policies and messages, on a fresh env.
+    Run ``n_episodes`` episodes with the team's policies and messages, on fresh envs (``n_envs`` of them).
 
     Episode metrics are read from the infos of each agent's last step: every key in ``metric_keys`` that
     an env reports there (for example ``success`` or ``trajectory_difference``) is averaged over the
@@ -225,16 +258,17 @@ def evaluate_team(
       sender, every message it sent, tagged by episode. Then each message of a present sender is replaced by
       one drawn uniformly from the messages that sender sent in the *other* episodes of that pass (episode
       ``i`` never receives a message from live episode ``i``, so nothing of the current layout leaks back).
-      Absent senders' slots stay zero: presence is kept, content is removed. The draws use
-      ``np.random.default_rng(shuffle_seed)`` (default: ``seed``), so they are reproducible when a seed is
-      given. A message whose sender sent nothing in any other episode is delivered unchanged (counted in
-      ``"n_unshuffled"``), which can only underestimate what the content is worth. Needs ``n_episodes >= 2``
-      and plays twice as many episodes.
+      Absent senders' slots stay zero: presence is kept, content is removed. Episode ``i``'s draws come from a
+      generator of its own, spawned from ``shuffle_seed`` (default: ``seed``) and ``i``, so they are reproducible
+      when a seed is given and the same for every ``n_envs``. A message whose sender sent nothing in any other
+      episode is delivered unchanged (counted in ``"n_unshuffled"``), which can only underestimate what the content
+      is worth. Needs ``n_episodes >= 2`` and plays twice as many episodes.
 
     A team without a channel (``comm_dim == 0``) sends no messages: the three modes give the same episodes.
 
-    :param team: the trained team (only ``predict``, ``possible_agents`` and ``comm_dim`` are used)
-    :param env_fn: builds the evaluation env (separate from the training copies)
+    :param team: the trained team (only ``predict``, ``predict_batch`` for ``n_envs > 1``, ``possible_agents``,
+        ``comm_dim`` and ``window`` are used)
+    :param env_fn: builds an evaluation env (separate from the training copies; a new one at each call)
     :param n_episodes: number of episodes
     :param deterministic: use the modes of the action and message distributions
     :param seed: seed of the first reset (episode ``i`` is reset with ``seed + i``)
@@ -253,14 +287,14 @@ def evaluate_team(
     _check_messages(messages)
     check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
-    rng = np.random.default_rng(seed if shuffle_seed is None else shuffle_seed)
+    draws = EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
     bank = None
     if messages == "shuffle" and team.comm_dim > 0:
         if n_episodes < 2:
             raise ValueError(f"messages='shuffle' draws from other episodes: n_episodes must be >= 2, got {n_episodes}")
         bank = MessageBank(n_episodes)
-        _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", rng, record=bank, n_envs=n_envs)
-    return _evaluate(team, env_fn, seeds, deterministic, metric_keys, messages, rng, bank=bank, n_envs=n_envs)
+        _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", draws, record=bank, n_envs=n_envs)
+    return _evaluate(team, env_fn, seeds, deterministic, metric_keys, messages, draws, bank=bank, n_envs=n_envs)
 
 
 def _metric_value(result: dict[str, Any], metric: str) -> float:
@@ -308,14 +342,18 @@ def channel_values(
         raise ValueError(f"channel_values shuffles messages across episodes: n_episodes must be >= 2, got {n_episodes}")
     check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
-    rng = np.random.default_rng(seed if shuffle_seed is None else shuffle_seed)
+    draws = EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
     bank = MessageBank(n_episodes)  # the live pass is also the shuffle's first pass (same episodes)
-    evaluations = {"live": _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", rng, record=bank, n_envs=n_envs)}
+    evaluations = {
+        "live": _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", draws, record=bank, n_envs=n_envs)
+    }
     for mode in ("zero", "shuffle"):
         if team.comm_dim == 0:
             evaluations[mode] = evaluations["live"]
         else:
-            evaluations[mode] = _evaluate(team, env_fn, seeds, deterministic, metric_keys, mode, rng, bank=bank, n_envs=n_envs)
+            evaluations[mode] = _evaluate(
+                team, env_fn, seeds, deterministic, metric_keys, mode, draws, bank=bank, n_envs=n_envs
+            )
     values = {mode: _metric_value(evaluation, metric) for mode, evaluation in evaluations.items()}
     return {
         "metric": metric,

@@ -2,8 +2,10 @@
 
 import numpy as np
 import pytest
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
 from test_evaluation import AGENTS, EchoTeam, SeedEchoEnv
-from toy_envs import CountingEnv, ReferentialGame, RelayEnv
+from toy_envs import ReferentialGame, RelayEnv
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import traffic_junction_v0
@@ -39,20 +41,87 @@ def _episodes(result):
 def test_deterministic_evaluation_on_several_copies_equals_one_copy(tj_team, n_envs):
     """Cars arrive and leave (absent agents, episodes of different lengths); more copies than episodes at 50."""
     one = channel_values(tj_team, tj_easy, n_episodes=12, seed=3, metric="episode_return")
-    several = channel_values(tj_team, tj_easy, n_episodes=12, seed=3, metric="episode_return", n_envs=n_envs)
-    for mode in ("live", "zero"):
+    several = channel_values(tj_team, tj_easy, n_episodes=12, seed=3, metric="episode_return", n_envs=np.int64(n_envs))
+    # Returns are sums of env rewards, equal whenever the actions are: the batched forward pass differs from the
+    # one-row pass by float rounding only (~1e-9 on the messages), far from flipping an argmax here.
+    for mode in ("live", "zero", "shuffle"):
         assert _episodes(several["evaluations"][mode]) == _episodes(one["evaluations"][mode])
-    shuffle = several["evaluations"]["shuffle"]
-    assert shuffle["n_episodes"] == 12 and shuffle["n_unshuffled"] < sum(e["length"] for e in shuffle["episodes"]) * 5
+    assert several["content_value"] == one["content_value"]
+    assert several["evaluations"]["shuffle"]["n_unshuffled"] == one["evaluations"]["shuffle"]["n_unshuffled"]
 
 
-def test_agents_that_leave_early_and_sampled_actions(tj_team):
-    team = FDMARL("MlpCommPolicy", CountingEnv, comm_dim=2, seed=0, policy_kwargs=dict(net_arch=[8]))
-    one = evaluate_team(team, CountingEnv, n_episodes=5, seed=0)
-    several = evaluate_team(team, CountingEnv, n_episodes=5, seed=0, n_envs=3)
-    assert _episodes(several) == _episodes(one)
-    sampled = evaluate_team(tj_team, tj_easy, n_episodes=6, seed=0, deterministic=False, n_envs=4)
-    assert sampled["n_episodes"] == 6 and sampled["episode_length"]["n"] == 6
+class AwkwardEnv(ParallelEnv):
+    """
+    ``c`` reports no observation, ``d`` is dead with a mask; episodes whose seed is a multiple of 3 end at reset,
+    the others last ``2 + seed % 4`` steps; rewards depend on the actions.
+    """
+
+    metadata = {"name": "awkward_v0"}
+    possible_agents = ["a", "b", "c", "d"]
+
+    def __init__(self):
+        self.agents: list[str] = []
+        self.seed, self.steps = 0, 0
+
+    def observation_space(self, agent):
+        return spaces.Box(-100, 100, (2,), np.float32)
+
+    def action_space(self, agent):
+        return spaces.Discrete(3)
+
+    def _observations(self):
+        return {agent: np.array([self.seed, self.steps], np.float32) for agent in self.agents if agent != "c"}
+
+    def _infos(self, agents):
+        dead = {"alive": False, "action_mask": np.array([1, 0, 0], np.int8)}
+        return {agent: dict(dead) if agent == "d" else {"success": float(self.steps)} for agent in agents}
+
+    def reset(self, seed=None, options=None):
+        self.seed, self.steps = seed or 0, 0
+        self.agents = [] if self.seed % 3 == 0 else list(self.possible_agents)
+        return self._observations(), self._infos(self.agents)
+
+    def step(self, actions):
+        assert set(actions) == set(self.agents) and actions["d"] == 0, actions
+        self.steps += 1
+        rewards = {agent: (0.0 if agent in "cd" else float(actions[agent])) + self.steps for agent in self.agents}
+        done = self.steps >= 2 + self.seed % 4
+        agents = list(self.agents)
+        self.agents = [] if done else agents
+        flags = dict.fromkeys(agents, done)
+        return self._observations(), rewards, flags, dict.fromkeys(agents, False), self._infos(agents)
+
+
+class AwkwardTeam:
+    """Acts and speaks from its observation and inbox; ``predict_batch`` is ``predict`` for every copy in turn."""
+
+    possible_agents = AwkwardEnv.possible_agents
+    comm_dim = 1
+
+    def predict(self, observations, inbox=None, deterministic=False, episode_start=False, action_masks=None):
+        assert "c" not in observations and "d" not in observations
+        heard = sum(float(message[0]) for message in (inbox or {}).values())
+        actions = {agent: int(observation.sum() + 10 * heard) % 3 for agent, observation in observations.items()}
+        return actions, {agent: np.array([0.1 * (observation[1] % 3)]) for agent, observation in observations.items()}
+
+    def predict_batch(self, observations, inboxes, deterministic=False, action_masks=None):
+        decisions = [self.predict(copy, inbox) for copy, inbox in zip(observations, inboxes, strict=True)]
+        return [actions for actions, _ in decisions], [messages for _, messages in decisions]
+
+
+@pytest.mark.parametrize("messages", ["live", "zero", "shuffle"])
+def test_silent_dead_and_empty_episodes_on_several_copies(messages):
+    one = evaluate_team(AwkwardTeam(), AwkwardEnv, n_episodes=10, seed=0, messages=messages)
+    several = evaluate_team(AwkwardTeam(), AwkwardEnv, n_episodes=10, seed=0, messages=messages, n_envs=3)
+    assert several == one
+    lengths = [episode["length"] for episode in one["episodes"]]
+    assert lengths[0] == lengths[3] == lengths[6] == 0 and len(set(lengths)) > 2
+
+
+def test_an_env_fn_that_returns_one_env_twice_is_an_error():
+    shared = AwkwardEnv()
+    with pytest.raises(ValueError, match="n_envs=3 needs env_fn to build a new env at each call"):
+        evaluate_team(AwkwardTeam(), lambda: shared, n_episodes=4, n_envs=3)
 
 
 def test_shuffle_on_several_copies_draws_the_same_sender_from_other_episodes():
@@ -66,12 +135,13 @@ def test_shuffle_on_several_copies_draws_the_same_sender_from_other_episodes():
         for sender, (sender_code, episode_seed, _) in inbox.items():
             assert sender_code == AGENTS.index(sender) + 1, "only the same sender's messages"
             assert episode_seed != seed and 100 <= episode_seed < 100 + n_episodes, "from another evaluation episode"
-    again = BatchEchoTeam()
-    evaluate_team(again, SeedEchoEnv, n_episodes=n_episodes, seed=100, messages="shuffle", shuffle_seed=0, n_envs=3)
-    assert all(
-        first[:2] == second[:2] and all(np.array_equal(first[2][k], second[2][k]) for k in first[2])
-        for first, second in zip(team.inboxes, again.inboxes, strict=True)
-    ), "seeded shuffles on a given number of copies are reproducible"
+    one = BatchEchoTeam()
+    evaluate_team(one, SeedEchoEnv, n_episodes=n_episodes, seed=100, messages="shuffle", shuffle_seed=0)
+
+    def by_episode(inboxes):
+        return sorted(((seed, step, sorted((k, v.tolist()) for k, v in inbox.items())) for seed, step, inbox in inboxes))
+
+    assert by_episode(team.inboxes) == by_episode(one.inboxes), "each episode's draws are the same for any n_envs"
 
 
 def test_predict_batch_equals_predict_env_by_env():
@@ -98,6 +168,10 @@ def test_bad_batched_calls_fail_early_on_one_line():
         team.predict_batch(bad, [None] * 3)
     with pytest.raises(ValueError, match=r"the inbox message from 'speaker' in env copy 1 has shape \(3,\)"):
         team.predict_batch(observations, [None, {"speaker": np.zeros(3)}, None])
+    without_inboxes = team.predict_batch(observations, None, deterministic=True)
+    assert without_inboxes[0] == team.predict_batch(observations, [None] * 3, deterministic=True)[0]
+    with pytest.raises(ValueError, match=r"predict_batch\(\) observations must be a list with one dict per env copy"):
+        team.predict_batch(observations[0], None)
     with pytest.raises(ValueError, match="got 3 observation dicts, 2 inboxes and 3 action-mask dicts"):
         team.predict_batch(observations, [None] * 2)
     with pytest.raises(ValueError, match=r"agents \['nobody'\] from predict_batch\(\) observations of env copy 1"):

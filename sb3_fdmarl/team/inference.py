@@ -1,6 +1,6 @@
 """Acting in one env with a trained team: each agent's own policy on its own observation and inbox."""
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -15,18 +15,18 @@ if TYPE_CHECKING:
     from sb3_fdmarl.team.trainer import FDMARL
 
 
-def _checked_array(value: Any, space: spaces.Space, what: str) -> np.ndarray:
+def _checked_array(value: Any, space: spaces.Space, what: str, call: str = "predict()") -> np.ndarray:
     """``value`` as an array, or a one-line ``ValueError`` when it does not fit the Box ``space`` (dtype kind, shape,
     finite values)."""
     array = np.asarray(value)
     if not isinstance(space, spaces.Box):
         return array
     if not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_) or np.iscomplexobj(array):
-        raise ValueError(f"predict(): the {what} has dtype {array.dtype}; expected numbers for {space}")
+        raise ValueError(f"{call}: the {what} has dtype {array.dtype}; expected numbers for {space}")
     if array.shape != space.shape:
-        raise ValueError(f"predict(): the {what} has shape {array.shape}; expected {space.shape} ({space}), one step")
+        raise ValueError(f"{call}: the {what} has shape {array.shape}; expected {space.shape} ({space}), one step")
     if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
-        raise ValueError(f"predict(): the {what} holds NaN or inf at indices {np.flatnonzero(~np.isfinite(array)).tolist()}")
+        raise ValueError(f"{call}: the {what} holds NaN or inf at indices {np.flatnonzero(~np.isfinite(array)).tolist()}")
     return array
 
 
@@ -36,7 +36,7 @@ def _checked_rows(values: list[Any], space: spaces.Space, what: str, copies: lis
     arrays = [np.asarray(value) for value in values]
     if isinstance(space, spaces.Box) and not _fit_box(arrays, space):
         for index, array in zip(copies, arrays, strict=True):
-            _checked_array(array, space, f"{what} in env copy {index}")  # the first bad one raises
+            _checked_array(array, space, f"{what} in env copy {index}", "predict_batch()")  # the first bad one raises
     return np.stack(arrays)
 
 
@@ -49,12 +49,12 @@ def _fit_box(arrays: list[np.ndarray], space: spaces.Box) -> bool:
     return not np.issubdtype(stacked.dtype, np.floating) or bool(np.isfinite(stacked).all())
 
 
-def _checked_mask(mask: Any, n_actions: int, agent_id: str) -> np.ndarray:
+def _checked_mask(mask: Any, n_actions: int, agent_id: str, where: str) -> np.ndarray:
     array = np.asarray(mask)
     if array.shape != (n_actions,) or not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_):
-        raise ValueError(f"predict(): the action mask of {agent_id!r} must be {n_actions} numbers, got {array!r}")
+        raise ValueError(f"{where} the action mask of {agent_id!r} must be {n_actions} numbers, got {array!r}")
     if not (array > 0).any():
-        raise ValueError(f"predict(): the action mask of {agent_id!r} allows no action: {array!r}")
+        raise ValueError(f"{where} the action mask of {agent_id!r} allows no action: {array!r}")
     return (array > 0).astype(np.float32)
 
 
@@ -110,7 +110,7 @@ class TeamPredictor:
     def predict_batch(
         self,
         observations: Sequence[dict[str, np.ndarray]],
-        inboxes: Sequence[dict[str, np.ndarray] | None],
+        inboxes: Sequence[dict[str, np.ndarray] | None] | None,
         deterministic: bool,
         action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
     ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
@@ -121,7 +121,13 @@ class TeamPredictor:
                 f"predict_batch() keeps no input windows; this team's policies see {team.window} steps "
                 "(window > 1): call predict() on one env at a time"
             )
+        for name, values in (("observations", observations), ("inboxes", inboxes), ("action_masks", action_masks)):
+            if values is not None and (
+                isinstance(values, Mapping) or not all(v is None or isinstance(v, Mapping) for v in values)
+            ):
+                raise ValueError(f"predict_batch() {name} must be a list with one dict per env copy, got {values!r:.200}")
         n_copies = len(observations)
+        inboxes = [None] * n_copies if inboxes is None else list(inboxes)
         action_masks = [None] * n_copies if action_masks is None else list(action_masks)
         if len(inboxes) != n_copies or len(action_masks) != n_copies:
             raise ValueError(
@@ -200,26 +206,26 @@ class TeamPredictor:
     ) -> dict[str, np.ndarray]:
         """Check the agent ids of one env's inputs to ``call`` (``copy`` names the env copy); its checked action masks."""
         team = self.team
-        masks = self._checked_masks(observations, action_masks or {})
+        masks = self._checked_masks(observations, action_masks or {}, f"{call}{copy}:")
         team._check_agent_ids(observations, f"{call} observations{copy}")
         team._check_agent_ids(inbox or {}, f"{call} inbox{copy}")
         if inbox and team.comm_dim == 0:
             raise ValueError(f"{call} inbox{copy} given for agents {sorted(inbox)}, but the team has no channel (comm_dim=0)")
         return masks
 
-    def _checked_masks(self, observations: dict[str, Any], action_masks: dict[str, Any]) -> dict[str, np.ndarray]:
+    def _checked_masks(self, observations: dict[str, Any], action_masks: dict[str, Any], where: str) -> dict[str, np.ndarray]:
         """The action masks of the acting agents that have one (each required), checked."""
         masked = self.team.masked_actions
         unknown = sorted(set(action_masks) - set(masked))
         if unknown:
-            raise ValueError(f"predict(): action masks given for {unknown}, whose env reports none (masked: {sorted(masked)})")
+            raise ValueError(f"{where} action masks given for {unknown}, whose env reports none (masked: {sorted(masked)})")
         missing = sorted(agent_id for agent_id in observations if agent_id in masked and agent_id not in action_masks)
         if missing:
             raise ValueError(
-                f"predict(): agents {missing} act with action masks: pass action_masks={{agent: infos[agent]['action_mask']}}"
+                f"{where} agents {missing} act with action masks: pass action_masks={{agent: infos[agent]['action_mask']}}"
             )
         return {
-            agent_id: _checked_mask(action_masks[agent_id], masked[agent_id], agent_id)
+            agent_id: _checked_mask(action_masks[agent_id], masked[agent_id], agent_id, where)
             for agent_id in observations
             if agent_id in masked
         }

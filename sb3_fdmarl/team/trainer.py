@@ -291,7 +291,7 @@ class FDMARL(TeamRollout):
     def predict_batch(
         self,
         observations: Sequence[dict[str, np.ndarray]],
-        inboxes: Sequence[dict[str, np.ndarray] | None],
+        inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
         deterministic: bool = False,
         action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
     ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
@@ -302,7 +302,7 @@ class FDMARL(TeamRollout):
 
         :param observations: per env, ``{agent_id: observation}`` of the agents that act now
         :param inboxes: per env, ``{sender_id: message}`` sent there at the previous step (``None`` at an
-            episode's first step)
+            episode's first step); ``None``: no env has an inbox
         :param deterministic: use the modes of the action and message distributions
         :param action_masks: per env, ``{agent_id: infos[agent_id]["action_mask"]}`` (required where the env
             reports masks)
