@@ -103,16 +103,7 @@ def main() -> None:
         parser.error("--n-envs must be >= 1, --episodes >= 2 and --repeats >= 1")
     th.set_num_threads(1)
     start = time.perf_counter()
-    report: dict[str, Any] = {
-        "benchmark": "eval_speed",
-        "date": time.strftime("%Y-%m-%d"),
-        "commit": provenance.git_commit(),
-        "modified_tracked_files": provenance.git("status", "--porcelain", "--untracked-files=no").splitlines(),
-        "machine": provenance.machine_info(torch_threads=1),
-        "command": " ".join(["benchmarks/eval_speed.py", *sys.argv[1:]]),
-        "settings": {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()},
-        "cases": {},
-    }
+    report = {**provenance.report_header("eval_speed", "benchmarks/eval_speed.py", args, torch_threads=1), "cases": {}}
     for name in args.cases:
         report["cases"][name] = measure_case(name, args)
         provenance.write_report(report, args.out, start)

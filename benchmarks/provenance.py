@@ -1,9 +1,11 @@
 """Where a benchmark result comes from: the git commit and the machine, shared by the benchmark scripts."""
 
+import argparse
 import json
 import os
 import platform
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,22 @@ def machine_info(**extra: Any) -> dict[str, Any]:
         "stable_baselines3": stable_baselines3.__version__,
         "sb3_fdmarl": sb3_fdmarl.__version__,
         **extra,
+    }
+
+
+def report_header(benchmark: str, script: str, args: argparse.Namespace, **machine_extra: Any) -> dict[str, Any]:
+    """
+    The first entries of a benchmark's JSON report: its name, the date, the commit and the tracked files that differ
+    from it, the machine (plus ``machine_extra``), the command line and the parsed ``args`` (paths as strings).
+    """
+    return {
+        "benchmark": benchmark,
+        "date": time.strftime("%Y-%m-%d"),
+        "commit": git_commit(),
+        "modified_tracked_files": git("status", "--porcelain", "--untracked-files=no").splitlines(),
+        "machine": machine_info(**machine_extra),
+        "command": " ".join([script, *sys.argv[1:]]),
+        "settings": {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()},
     }
 
 

@@ -190,13 +190,7 @@ def main() -> None:
     args = parser.parse_args()
 
     report: dict[str, Any] = {
-        "benchmark": "smax",
-        "date": time.strftime("%Y-%m-%d"),
-        "commit": provenance.git_commit(),
-        "modified_tracked_files": provenance.git("status", "--porcelain", "--untracked-files=no").splitlines(),
-        "machine": provenance.machine_info(torch_threads_per_worker=1),
-        "command": " ".join(["benchmarks/smax.py", *sys.argv[1:]]),
-        "settings": {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()},
+        **provenance.report_header("smax", "benchmarks/smax.py", args, torch_threads_per_worker=1),
         "adapter_speed_16_copies": {},
         "random_win_rate": {},
         "focus_fire_win_rate": {},
