@@ -89,9 +89,11 @@ def _play(
     for copy in range(len(envs)):
         start(copy)
     while any(state is not None for state in running):
-        active = [(copy, state) for copy, state in enumerate(running) if state is not None]
-        decisions = _decide(team, [(envs[copy], state) for copy, state in active], deterministic, len(envs) > 1)
-        for (copy, state), (actions, messages) in zip(active, decisions, strict=True):
+        decisions = _decide(team, envs, running, deterministic)
+        for copy, state in enumerate(running):
+            if state is None:
+                continue
+            actions, messages = decisions[copy]
             env = envs[copy]
             for agent_id in env.agents:
                 if agent_id not in actions:  # present in the env but not alive: its action is ignored
@@ -111,23 +113,25 @@ def _play(
 
 
 def _decide(
-    team: Team | BatchTeam,
-    playing: list[tuple[ParallelEnv, RunningEpisode]],
-    deterministic: bool,
-    batched: bool,
+    team: Team | BatchTeam, envs: list[ParallelEnv], running: list[RunningEpisode | None], deterministic: bool
 ) -> list[tuple[dict[str, Any], Inbox]]:
-    """Every playing copy's actions and messages: one ``predict``, or one ``predict_batch`` for all copies."""
-    requests = [state.acting(env) for env, state in playing]
-    if not batched:
-        (_, state), (acting, masks) = playing[0], requests[0]
+    """
+    Every copy's actions and messages: one ``predict`` for a single copy, else one ``predict_batch`` over all copies
+    in a fixed order (a finished copy asks nothing), so that windowed policies keep each copy's windows.
+    """
+    requests = [({}, {}) if state is None else state.acting(env) for env, state in zip(envs, running, strict=True)]
+    if len(envs) == 1:
+        state, (acting, masks) = running[0], requests[0]
+        assert state is not None
         mask_argument = {"action_masks": masks} if masks else {}  # teams written before masks keep working
         return [
             team.predict(acting, state.inbox, deterministic=deterministic, episode_start=state.length == 0, **mask_argument)
         ]
     actions, messages = cast("BatchTeam", team).predict_batch(
         [acting for acting, _ in requests],
-        [state.inbox for _, state in playing],
+        [None if state is None else state.inbox for state in running],
         deterministic=deterministic,
         action_masks=[masks for _, masks in requests],
+        episode_starts=[state is not None and state.length == 0 for state in running],
     )
     return list(zip(actions, messages, strict=True))

@@ -58,6 +58,7 @@ class BatchTeam(Team, Protocol):
         inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
         deterministic: bool = False,
         action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+        episode_starts: Sequence[bool] | None = None,
     ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]: ...
 
 
@@ -209,7 +210,7 @@ def _evaluate(
 def check_n_envs(team: Team, n_envs: int) -> None:
     """
     Raise a one-line ``ValueError`` unless ``team`` can be evaluated on ``n_envs`` env copies side by side: a positive
-    integer, and above 1 only for a team with ``predict_batch`` whose policies see one step (``window`` 1).
+    integer, and above 1 only for a team with ``predict_batch``.
 
     :param team: the team to evaluate
     :param n_envs: env copies, as given to :func:`evaluate_team`
@@ -221,9 +222,6 @@ def check_n_envs(team: Team, n_envs: int) -> None:
             f"n_envs={n_envs} needs a team with predict_batch() (FDMARL has one); {type(team).__name__} has only "
             "predict(): use n_envs=1"
         )
-    window = getattr(team, "window", 1)
-    if n_envs > 1 and window > 1:
-        raise ValueError(f"n_envs={n_envs} needs policies that see one step; this team's window is {window}: use n_envs=1")
 
 
 def _seeds(n_episodes: int, seed: int | None) -> list[int | None]:
@@ -276,10 +274,10 @@ def evaluate_team(
     :param messages: ``"live"``, ``"zero"`` or ``"shuffle"``, see above
     :param shuffle_seed: seed of the draws of ``"shuffle"`` (default: ``seed``)
     :param n_envs: env copies that play the episodes side by side (``env_fn`` is called that many times), the team
-        deciding for all of them in one ``predict_batch`` call per step (``FDMARL`` has it, for policies that see
-        one step, ``window`` 1). Episode ``i`` is still reset with ``seed + i`` and results are listed in episode
-        order, so a deterministic evaluation equals that of ``n_envs=1`` up to float rounding; sampled actions and
-        shuffle draws come in another order (reproducible for a given ``n_envs``)
+        deciding for all of them in one ``predict_batch`` call per step (``FDMARL`` has it; windowed policies keep
+        a window per copy). Episode ``i`` is still reset with ``seed + i``, results are listed in episode order and
+        the shuffle draws of episode ``i`` are its own, so a deterministic evaluation equals that of ``n_envs=1``
+        up to float rounding; sampled actions come in another order
     :return: ``{"episode_return": {"mean", "std", "n"}, "agent_returns": {agent: {...}},
         "episode_length": {...}, "metrics": {key: {...}}, "n_episodes": n, "messages": mode, "episodes": [per
         episode: {"return", "length", "agent_returns", "metrics"}]}``, and ``"n_unshuffled"`` for ``"shuffle"``

@@ -26,6 +26,7 @@ class InputWindow:
     """
 
     def __init__(self, input_space: spaces.Dict, window: int, n_envs: int):
+        self.n_envs = n_envs
         self.history = {
             key: np.zeros((n_envs, window, *space.shape), dtype=space.dtype)  # type: ignore[misc]
             for key, space in input_space.spaces.items()
@@ -39,6 +40,11 @@ class InputWindow:
             history[:, :-1] = history[:, 1:]
             history[:, -1] = inputs[key]
         return self._with_mask({key: history.copy() for key, history in self.history.items()}, inputs)
+
+    def clear(self, envs: np.ndarray) -> None:
+        """Empty the windows of the env copies where ``envs`` (bool, ``(n_envs,)``) is True."""
+        for history in self.history.values():
+            history[envs] = 0
 
     def peek(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
         """The windows that ``push(inputs, new_life)`` would give, without changing the state."""

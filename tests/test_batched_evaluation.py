@@ -10,12 +10,13 @@ from toy_envs import ReferentialGame, RelayEnv
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import traffic_junction_v0
 from sb3_fdmarl.evaluation import channel_values, evaluate_team
+from sb3_fdmarl.team.inference import TeamPredictor
 
 
 class BatchEchoTeam(EchoTeam):
     """:class:`EchoTeam` (stateless) with ``predict_batch``: its ``predict`` for every copy in turn."""
 
-    def predict_batch(self, observations, inboxes, deterministic=False, action_masks=None):
+    def predict_batch(self, observations, inboxes, deterministic=False, action_masks=None, episode_starts=None):
         decisions = [self.predict(copy, inbox, deterministic) for copy, inbox in zip(observations, inboxes, strict=True)]
         return [actions for actions, _ in decisions], [messages for _, messages in decisions]
 
@@ -104,7 +105,7 @@ class AwkwardTeam:
         actions = {agent: int(observation.sum() + 10 * heard) % 3 for agent, observation in observations.items()}
         return actions, {agent: np.array([0.1 * (observation[1] % 3)]) for agent, observation in observations.items()}
 
-    def predict_batch(self, observations, inboxes, deterministic=False, action_masks=None):
+    def predict_batch(self, observations, inboxes, deterministic=False, action_masks=None, episode_starts=None):
         decisions = [self.predict(copy, inbox) for copy, inbox in zip(observations, inboxes, strict=True)]
         return [actions for actions, _ in decisions], [messages for _, messages in decisions]
 
@@ -116,6 +117,43 @@ def test_silent_dead_and_empty_episodes_on_several_copies(messages):
     assert several == one
     lengths = [episode["length"] for episode in one["episodes"]]
     assert lengths[0] == lengths[3] == lengths[6] == 0 and len(set(lengths)) > 2
+
+
+@pytest.mark.parametrize("n_envs", [3, 16])
+def test_windowed_lstm_teams_keep_a_window_per_copy(n_envs):
+    """Cars leave and new ones take their slots: an absent agent's window starts again, per copy."""
+    team = FDMARL("LstmCommPolicy", tj_easy, n_envs=2, comm_dim=2, seed=0, agent_kwargs=dict(n_steps=8))
+    team.learn(2 * 8 * 10)
+    one = channel_values(team, tj_easy, n_episodes=8, seed=1, metric="episode_return")
+    several = channel_values(team, tj_easy, n_episodes=8, seed=1, metric="episode_return", n_envs=n_envs)
+    for mode in ("live", "zero", "shuffle"):
+        assert _episodes(several["evaluations"][mode]) == _episodes(one["evaluations"][mode])
+
+
+def test_predict_batch_windows_equal_one_predictor_per_copy():
+    """Agents leave and return, episodes start at different steps: each copy's windows are its own."""
+    team = FDMARL("LstmCommPolicy", tj_easy, n_envs=2, comm_dim=2, seed=0, policy_kwargs=dict(window=3))
+    agents, space = team.possible_agents, team.envs[0].observation_space(team.possible_agents[0])
+    rng = np.random.default_rng(0)
+    n_copies, batched, one_per_copy = 3, TeamPredictor(team), [TeamPredictor(team) for _ in range(3)]
+    inboxes: list = [None] * n_copies
+    for step in range(12):
+        observations = [
+            {agent: rng.uniform(0, 1, space.shape).astype(np.float32) for agent in agents if rng.random() < 0.7}
+            for _ in range(n_copies)
+        ]
+        starts = [step == 0 or rng.random() < 0.15 for _ in range(n_copies)]
+        inboxes = [None if start else inbox for start, inbox in zip(starts, inboxes, strict=True)]
+        actions, messages = batched.predict_batch(observations, inboxes, True, episode_starts=starts)
+        for copy in range(n_copies):
+            expected_actions, expected_messages = one_per_copy[copy].predict(
+                observations[copy], inboxes[copy], deterministic=True, episode_start=starts[copy]
+            )
+            assert actions[copy] == expected_actions
+            assert set(messages[copy]) == set(expected_messages)
+            for agent, message in expected_messages.items():
+                np.testing.assert_allclose(messages[copy][agent], message, atol=1e-5)
+        inboxes = messages
 
 
 def test_an_env_fn_that_returns_one_env_twice_is_an_error():
@@ -172,13 +210,15 @@ def test_bad_batched_calls_fail_early_on_one_line():
     assert without_inboxes[0] == team.predict_batch(observations, [None] * 3, deterministic=True)[0]
     with pytest.raises(ValueError, match=r"predict_batch\(\) observations must be a list with one dict per env copy"):
         team.predict_batch(observations[0], None)
-    with pytest.raises(ValueError, match="got 3 observation dicts, 2 inboxes and 3 action-mask dicts"):
+    with pytest.raises(ValueError, match="got 3 observation dicts, 2 inboxes, 3 action-mask dicts and 3 episode starts"):
         team.predict_batch(observations, [None] * 2)
     with pytest.raises(ValueError, match=r"agents \['nobody'\] from predict_batch\(\) observations of env copy 1"):
         team.predict_batch([observations[0], {"nobody": np.zeros(3)}], [None, None])
     windowed = FDMARL("LstmCommPolicy", RelayEnv, comm_dim=2, seed=0, policy_kwargs=dict(window=2))
-    with pytest.raises(ValueError, match=r"predict_batch\(\) keeps no input windows.*window > 1"):
+    with pytest.raises(ValueError, match=r"policies see 2 steps; give episode_starts"):
         windowed.predict_batch([{}], [None])
+    with pytest.raises(ValueError, match="2 observation dicts, 2 inboxes, 2 action-mask dicts and 3 episode starts"):
+        windowed.predict_batch([{}, {}], None, episode_starts=[True] * 3)
     for n_envs in (0, 2.0, True):
         with pytest.raises(ValueError, match="n_envs must be an integer >= 1"):
             evaluate_team(team, ReferentialGame, n_episodes=2, n_envs=n_envs)

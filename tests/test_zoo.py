@@ -247,10 +247,6 @@ def test_optimize_journal_storage(tmp_path: Path):
             "arrival_curriculum cannot drive 'grid_meet-8x8'",
         ),
         (["--env", ENV_ID, "--eval-envs", "0"], "--eval-envs must be >= 1"),
-        (
-            ["--env", ENV_ID, "-params", "policy:LstmCommPolicy", "--eval-envs", "2"],
-            "--eval-envs 2: n_envs=2 needs policies that see one step; this team's window is 4",
-        ),
     ],
 )
 def test_user_errors_are_one_line(tmp_path: Path, args: list[str], expected: str):

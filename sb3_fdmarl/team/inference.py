@@ -69,6 +69,7 @@ class TeamPredictor:
     def __init__(self, team: "FDMARL"):
         self.team = team
         self.windows: dict[str, InputWindow] = {}
+        self.copy_windows: dict[str, InputWindow] = {}  # predict_batch's, one row per env copy
 
     def predict(
         self,
@@ -113,13 +114,18 @@ class TeamPredictor:
         inboxes: Sequence[dict[str, np.ndarray] | None] | None,
         deterministic: bool,
         action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+        episode_starts: Sequence[bool] | None = None,
     ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
-        """:meth:`predict` for several env copies at once: one policy call per agent over the copies it acts in."""
+        """
+        :meth:`predict` for several env copies at once: one policy call per agent over the copies it acts in. For
+        windowed policies each copy keeps its own windows, as :meth:`predict` keeps one env's: emptied at an
+        episode start and for an agent that did not act in that copy at the previous call.
+        """
         team = self.team
-        if team.window > 1:
+        if team.window > 1 and episode_starts is None:
             raise ValueError(
-                f"predict_batch() keeps no input windows; this team's policies see {team.window} steps "
-                "(window > 1): call predict() on one env at a time"
+                f"predict_batch(): this team's policies see {team.window} steps; give episode_starts (True where an "
+                "env's episode starts) so that every env copy keeps its own windows"
             )
         for name, values in (("observations", observations), ("inboxes", inboxes), ("action_masks", action_masks)):
             if values is not None and (
@@ -129,10 +135,11 @@ class TeamPredictor:
         n_copies = len(observations)
         inboxes = [None] * n_copies if inboxes is None else list(inboxes)
         action_masks = [None] * n_copies if action_masks is None else list(action_masks)
-        if len(inboxes) != n_copies or len(action_masks) != n_copies:
+        starts = np.zeros(n_copies, dtype=bool) if episode_starts is None else np.asarray(episode_starts, dtype=bool)
+        if len(inboxes) != n_copies or len(action_masks) != n_copies or starts.shape != (n_copies,):
             raise ValueError(
-                f"predict_batch() got {n_copies} observation dicts, {len(inboxes)} inboxes and {len(action_masks)} "
-                "action-mask dicts; give one of each per env copy"
+                f"predict_batch() got {n_copies} observation dicts, {len(inboxes)} inboxes, {len(action_masks)} "
+                f"action-mask dicts and {starts.size} episode starts; give one of each per env copy"
             )
         masks = [
             self._checked_call(copy_observations, inbox, copy_masks, "predict_batch()", f" of env copy {index}")
@@ -148,6 +155,7 @@ class TeamPredictor:
         for agent_id in team.possible_agents:
             copies = [index for index, copy_observations in enumerate(observations) if agent_id in copy_observations]
             if not copies:
+                self.copy_windows.pop(agent_id, None)
                 continue
             stacked = _checked_rows(
                 [observations[index][agent_id] for index in copies],
@@ -157,12 +165,37 @@ class TeamPredictor:
             )
             agent_masks = np.stack([masks[index][agent_id] for index in copies]) if agent_id in masks[copies[0]] else None
             inputs = self._inputs(agent_id, stacked, router.inbox(agent_id)[copies], agent_masks)
+            if team.window > 1:
+                inputs = self._copy_window(agent_id, inputs, copies, starts)
             agent_actions, agent_messages = self._act(agent_id, inputs, deterministic)
             for row, index in enumerate(copies):
                 actions[index][agent_id] = agent_actions[row]
                 if agent_messages is not None:
                     messages[index][agent_id] = agent_messages[row]
         return actions, messages
+
+    def _copy_window(
+        self, agent_id: str, inputs: dict[str, np.ndarray], copies: list[int], starts: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The agent's windows in the env copies ``copies`` after pushing ``inputs`` (its rows there)."""
+        n_copies = len(starts)
+        window = self.copy_windows.get(agent_id)
+        if window is None or window.n_envs != n_copies:
+            space = self.team.agent_spaces(agent_id, window=1)[0]
+            window = self.copy_windows[agent_id] = InputWindow(space, self.team.window, n_copies)
+        full = {}
+        for key, rows in inputs.items():
+            if key != ACTION_MASK_KEY:
+                full[key] = np.zeros((n_copies, *rows.shape[1:]), dtype=rows.dtype)
+                full[key][copies] = rows
+        windows = window.push(full, starts)
+        absent = np.ones(n_copies, dtype=bool)
+        absent[copies] = False
+        window.clear(absent)  # an agent that does not act in a copy starts a new window there when it returns
+        windowed = {key: value[copies] for key, value in windows.items()}
+        if ACTION_MASK_KEY in inputs:
+            windowed[ACTION_MASK_KEY] = inputs[ACTION_MASK_KEY]
+        return windowed
 
     def _post_inboxes(self, router: MessageRouter, inboxes: Sequence[dict[str, np.ndarray] | None]) -> None:
         """Post every copy's inbox ``{sender: message}`` into ``router``'s rows, checked."""

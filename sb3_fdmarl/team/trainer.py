@@ -294,10 +294,11 @@ class FDMARL(TeamRollout):
         inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
         deterministic: bool = False,
         action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+        episode_starts: Sequence[bool] | None = None,
     ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
         """
         :meth:`predict` for several independent envs at once (one policy call per agent over the envs it acts in),
-        for policies that see one step (``window`` 1). Deterministic actions and messages are those of
+        each env copy with its own windows for windowed policies. Deterministic actions and messages are those of
         :meth:`predict` env by env, up to float rounding; sampled ones come from another order of draws.
 
         :param observations: per env, ``{agent_id: observation}`` of the agents that act now
@@ -306,9 +307,12 @@ class FDMARL(TeamRollout):
         :param deterministic: use the modes of the action and message distributions
         :param action_masks: per env, ``{agent_id: infos[agent_id]["action_mask"]}`` (required where the env
             reports masks)
+        :param episode_starts: per env, True at the first step of an episode; required for windowed policies
+            (``LstmCommPolicy``), whose windows are then kept per env copy across calls (pass the same envs in
+            the same order every call, ``{}`` for an env where nobody acts)
         :return: per env, ``({agent_id: env action}, {agent_id: message to deliver at its next step})``
         """
-        return self._predictor.predict_batch(observations, inboxes, deterministic, action_masks)
+        return self._predictor.predict_batch(observations, inboxes, deterministic, action_masks, episode_starts)
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | os.PathLike) -> None:
