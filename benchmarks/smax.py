@@ -11,10 +11,10 @@ Methods: ``fdmarl`` (the zoo's ``smax-<map>`` entry of ``hyperparams/fdmarl.yml`
 and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus ``random`` (uniform over the available
 actions) and ``focus_fire`` (scripted: attack the enemy in range with the least health, else chase the closest enemy
 seen; ``smax_references.py``). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies),
-then plays ``--eval-episodes`` deterministic episodes on ``--eval-envs`` env copies side by side (episode ``i`` of seed
+then plays ``--eval-episodes`` deterministic episodes on ``--n-eval-envs`` env copies side by side (episode ``i`` of seed
 ``s`` is reset with ``10**6 + 1000 * s + i``), with live messages and with shuffled content for FD-MARL
 (``channel_values``; the curves too play side by side). Deterministic results, shuffled ones included, are the same
-for every ``--eval-envs`` up to float rounding; the sampled curve points depend on it. The win rate is SMAX's ``won``
+for every ``--n-eval-envs`` up to float rounding; the sampled curve points depend on it. The win rate is SMAX's ``won``
 flag (every enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run:
 the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env
 steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps every trained team
@@ -60,13 +60,13 @@ def train_and_evaluate(
     curve_every: int = 0,
     curve_episodes: int = 50,
     save_dir: str | None = None,
-    eval_envs: int = 1,
+    n_eval_envs: int = 1,
 ) -> dict[str, Any]:
     """
     One training run and its evaluation (runs in a worker process with one torch thread); ``overrides`` as
     ``-params``. ``curve_every > 0`` also evaluates every ``curve_every`` env steps during training
     (``zoo.callbacks.TeamEvalCallback``, ``curve_episodes`` episodes, deterministic and sampled). With ``save_dir``
-    the trained team is saved as ``<save_dir>/<map>_<method>_seed<seed>/``. ``eval_envs`` env copies play the
+    the trained team is saved as ``<save_dir>/<map>_<method>_seed<seed>/``. ``n_eval_envs`` env copies play the
     evaluation and curve episodes side by side (``evaluate_team``'s ``n_envs``).
     """
     import torch as th
@@ -87,7 +87,7 @@ def train_and_evaluate(
 
     start, cpu_start = time.perf_counter(), time.process_time()
     team = FDMARL(env_fn=env_fn, seed=seed, **arguments.team_kwargs)
-    curve = curve_callbacks(env_fn, curve_every, curve_episodes, eval_seed=CURVE_SEED, n_envs=eval_envs)
+    curve = curve_callbacks(env_fn, curve_every, curve_episodes, eval_seed=CURVE_SEED, n_envs=n_eval_envs)
     team.learn(timesteps, callback=CallbackList(list(curve.values())) if curve else None)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     eval_start = time.perf_counter()
@@ -98,7 +98,7 @@ def train_and_evaluate(
         seed=EVAL_SEED_OFFSET + 1000 * seed,
         metric="success",
         deterministic=True,
-        n_envs=eval_envs,
+        n_envs=n_eval_envs,
     )
     eval_wall = time.perf_counter() - eval_start
     run: dict[str, Any] = {
@@ -112,7 +112,7 @@ def train_and_evaluate(
         "win_rate_shuffled": values.get("shuffle"),
         "content_value": values.get("content_value"),
         "eval_episodes": eval_episodes,
-        "eval_envs": eval_envs,
+        "n_eval_envs": n_eval_envs,
         "eval_wall_s": round(eval_wall, 1),
         "hyperparams": {key: str(value) for key, value in hyperparams.items()},
     }
@@ -164,7 +164,7 @@ def main() -> None:
     )
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument(
-        "--eval-envs", type=int, default=16, help="env copies that play the evaluation and curve episodes side by side"
+        "--n-eval-envs", type=int, default=16, help="env copies that play the evaluation and curve episodes side by side"
     )
     parser.add_argument(
         "--curve-every", type=int, default=0, metavar="N", help="also evaluate every N env steps of training (0: off)"
@@ -236,7 +236,7 @@ def main() -> None:
                 args.curve_every,
                 args.curve_episodes,
                 None if args.save_dir is None else str(args.save_dir),
-                args.eval_envs,
+                args.n_eval_envs,
             )
             for job in jobs
         ]

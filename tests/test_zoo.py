@@ -60,7 +60,7 @@ def trained_run(tmp_path_factory) -> Path:
     log_folder = tmp_path_factory.mktemp("logs")
     result = run_zoo(
         "train", "--algo", "fdmarl", "--env", ENV_ID, "-n", "512", "-f", str(log_folder), *TINY,
-        "--eval-freq", "128", "--eval-episodes", "3", "--eval-envs", "2", "--save-freq", "256",
+        "--eval-freq", "128", "--eval-episodes", "3", "--n-eval-envs", "2", "--save-freq", "256",
     )  # fmt: skip
     check_ok(result)
     return log_folder / "fdmarl" / f"{ENV_ID}_1"
@@ -246,7 +246,7 @@ def test_optimize_journal_storage(tmp_path: Path):
             ["--env", ENV_ID, "-params", "arrival_curriculum:{fraction: [0, 1]}"],
             "arrival_curriculum cannot drive 'grid_meet-8x8'",
         ),
-        (["--env", ENV_ID, "--eval-envs", "0"], "--eval-envs must be >= 1"),
+        (["--env", ENV_ID, "--n-eval-envs", "0"], "--n-eval-envs must be >= 1"),
     ],
 )
 def test_user_errors_are_one_line(tmp_path: Path, args: list[str], expected: str):

@@ -45,7 +45,7 @@ from zoo.utils import ZooError, get_latest_run_id
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation layouts differ from the training envs' first layouts
 JOURNAL_SUFFIXES = (".log", ".journal")
-LATER_ARGUMENTS = {"eval_envs": 1}  # defaults of arguments added after a resumable run may have been written
+LATER_ARGUMENTS = {"n_eval_envs": 1}  # defaults of arguments added after a resumable run may have been written
 DEFAULT_HEARTBEAT_S, MAX_TRIAL_RETRIES, STORAGE_ATTEMPTS = 60, 1, 5
 TEAM_FOLDER, BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, AGENTS_FOLDER = "team", "best_team", "checkpoints", "agents"
 
@@ -183,14 +183,14 @@ class ExperimentManager:
             team = FDMARL(env_fn=self.env_fn, seed=self.seed, device=self.args.device, **arguments.team_kwargs)
         except (ValueError, TypeError) as error:
             raise ZooError(f"cannot build the {self.algo} team on {self.env_id}: {error}") from None
-        self._check_eval_envs(team)
+        self._check_n_eval_envs(team)
         return team
 
-    def _check_eval_envs(self, team: FDMARL) -> None:
+    def _check_n_eval_envs(self, team: FDMARL) -> None:
         try:
-            check_n_envs(team, self.args.eval_envs)
+            check_n_envs(team, self.args.n_eval_envs)
         except ValueError as error:
-            raise ZooError(f"--eval-envs {self.args.eval_envs}: {error}") from None
+            raise ZooError(f"--n-eval-envs {self.args.n_eval_envs}: {error}") from None
 
     def _set_loggers(self, team: FDMARL, keep_until: int | None = None) -> None:
         assert self.save_path is not None
@@ -233,7 +233,7 @@ class ExperimentManager:
             team = FDMARL.load(folder, self.env_fn, device=self.args.device)
         except ValueError as error:
             raise ZooError(f"--resume: cannot load {folder}: {error}") from None
-        self._check_eval_envs(team)
+        self._check_n_eval_envs(team)
         self._append_command()
         self._set_loggers(team, keep_until=steps)
         if self.args.verbose >= 1:
@@ -261,7 +261,7 @@ class ExperimentManager:
                 best_model_save_path=os.path.join(self.save_path, BEST_TEAM_FOLDER),
                 eval_seed=self.seed + EVAL_SEED_OFFSET,
                 verbose=self.args.verbose,
-                n_eval_envs=self.args.eval_envs,
+                n_eval_envs=self.args.n_eval_envs,
             )
             callbacks.append(eval_callback)
         if self.args.save_freq > 0:
@@ -338,7 +338,7 @@ class ExperimentManager:
             eval_freq=max(arguments.n_timesteps // self.args.n_evaluations, 1),
             eval_seed=self.seed + EVAL_SEED_OFFSET,
             verbose=0,
-            n_eval_envs=self.args.eval_envs,
+            n_eval_envs=self.args.n_eval_envs,
         )
         try:
             team.learn(arguments.n_timesteps, callback=[*self._curriculum_callbacks(arguments), eval_callback])

@@ -39,7 +39,7 @@ def parse_args(argv: list[str] | None = None):
     parser.add_argument("-conf", "--conf-file", default=None, help="YAML file to use instead of hyperparams/<algo>.yml")
     parser.add_argument("--eval-freq", type=int, default=10_000, help="evaluate the team every N env steps (<= 0: never)")
     parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
-    parser.add_argument("--eval-envs", type=int, default=1, help="env copies that play the evaluation episodes side by side")
+    parser.add_argument("--n-eval-envs", type=int, default=1, help="env copies that play the evaluation episodes side by side")
     parser.add_argument("--save-freq", type=int, default=-1, help="checkpoint the team every N env steps (<= 0: never)")
     parser.add_argument("--log-interval", type=int, default=10, help="write the agents' logs every N rollouts")
     parser.add_argument("-tb", "--tensorboard-log", default=None, help="TensorBoard log folder")
@@ -68,7 +68,7 @@ def parse_args(argv: list[str] | None = None):
         parser.error("--algo and --env are required (unless --resume)")
     if args.resume is not None and args.optimize:
         parser.error("--resume continues a training run; it cannot be combined with --optimize")
-    for name in ("eval_episodes", "eval_envs", "n_trials", "n_jobs", "n_evaluations"):
+    for name in ("eval_episodes", "n_eval_envs", "n_trials", "n_jobs", "n_evaluations"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
     if args.heartbeat_interval < 0:
