@@ -1,4 +1,4 @@
-"""Acting with a trained team, in one env or in several side by side: each agent's own policy on its own observation and inbox."""
+"""Acting with a trained team, in one env or several side by side: each agent's own policy on its own observation and inbox."""
 
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
