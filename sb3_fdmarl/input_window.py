@@ -35,8 +35,8 @@ class InputWindow:
 
     def push(self, inputs: dict[str, np.ndarray], new_life: np.ndarray) -> dict[str, np.ndarray]:
         """Append the newest inputs (after emptying the windows where ``new_life``) and return the windows."""
+        self.clear(new_life.astype(bool))
         for key, history in self.history.items():
-            history[new_life.astype(bool)] = 0
             history[:, :-1] = history[:, 1:]
             history[:, -1] = inputs[key]
         return self._with_mask({key: history.copy() for key, history in self.history.items()}, inputs)

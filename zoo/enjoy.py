@@ -16,7 +16,6 @@ import yaml
 from PIL import Image
 
 from sb3_fdmarl import FDMARL, evaluate_team
-from sb3_fdmarl.evaluation import check_n_envs
 from sb3_fdmarl.team import EnvFn
 from zoo.callbacks import latest_checkpoint
 from zoo.envs import AtCurriculumEnd, curriculum_env_fn, make_env_fn
@@ -150,10 +149,6 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as error:
             raise ZooError(f"cannot load {folder}: {error}") from None
         seed = train_seed + EVAL_SEED_OFFSET if args.seed is None else args.seed
-        try:
-            check_n_envs(team, args.n_envs)
-        except ValueError as error:
-            raise ZooError(f"--n-envs {args.n_envs}: {error}") from None
         results = evaluate_team(
             team, env_fn, n_episodes=args.n_episodes, deterministic=not args.stochastic, seed=seed, n_envs=args.n_envs
         )

@@ -34,7 +34,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
 
 from sb3_fdmarl import FDMARL
-from sb3_fdmarl.evaluation import check_n_envs
 from sb3_fdmarl.team import EnvFn
 from zoo.callbacks import TeamCheckpointCallback, TeamEvalCallback, TrialEvalCallback, latest_checkpoint
 from zoo.envs import curriculum_env_fn, make_env_fn
@@ -180,17 +179,9 @@ class ExperimentManager:
     def _build_team(self, arguments: TeamArguments) -> FDMARL:
         set_random_seed(self.seed)
         try:
-            team = FDMARL(env_fn=self.env_fn, seed=self.seed, device=self.args.device, **arguments.team_kwargs)
+            return FDMARL(env_fn=self.env_fn, seed=self.seed, device=self.args.device, **arguments.team_kwargs)
         except (ValueError, TypeError) as error:
             raise ZooError(f"cannot build the {self.algo} team on {self.env_id}: {error}") from None
-        self._check_n_eval_envs(team)
-        return team
-
-    def _check_n_eval_envs(self, team: FDMARL) -> None:
-        try:
-            check_n_envs(team, self.args.n_eval_envs)
-        except ValueError as error:
-            raise ZooError(f"--n-eval-envs {self.args.n_eval_envs}: {error}") from None
 
     def _set_loggers(self, team: FDMARL, keep_until: int | None = None) -> None:
         assert self.save_path is not None
@@ -233,7 +224,6 @@ class ExperimentManager:
             team = FDMARL.load(folder, self.env_fn, device=self.args.device)
         except ValueError as error:
             raise ZooError(f"--resume: cannot load {folder}: {error}") from None
-        self._check_n_eval_envs(team)
         self._append_command()
         self._set_loggers(team, keep_until=steps)
         if self.args.verbose >= 1:
