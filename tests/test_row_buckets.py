@@ -56,3 +56,21 @@ def test_call_cost_trades_buckets_for_padding() -> None:
     assert [len(bucket.members) for bucket in row_buckets(flags, 0.0)] == [1, 1, 1]
     assert [len(bucket.members) for bucket in row_buckets(flags, 1e6)] == [3]
     assert [bucket.members.tolist() for bucket in row_buckets(flags, 50.0)] == [[0, 1], [2]]
+
+
+@pytest.mark.parametrize("trailing", [(), (3,), (2, 5)], ids=["2d", "3d", "4d"])
+def test_gather_rows_picks_each_members_rows_of_any_width(trailing: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(0)
+    flags = rng.random((5, 9)) < 0.5
+    flags[:, 0] = True
+    values = th.randn(9, 5, *trailing).transpose(0, 1).requires_grad_()  # not contiguous, and differentiable
+    reference = values.detach().clone().requires_grad_()
+    for bucket in row_buckets(flags, 0.0):
+        gathered = gather_rows(values, bucket)
+        expected = th.stack([reference[member, rows] for member, rows in zip(bucket.members, bucket.rows, strict=True)])
+        assert th.equal(gathered, expected)
+        weights = th.randn(gathered.shape)
+        (gathered * weights).sum().backward()
+        (expected * weights).sum().backward()
+    assert values.grad is not None and reference.grad is not None
+    assert th.allclose(values.grad, reference.grad)

@@ -218,6 +218,17 @@ def test_influence_in_chunks_of_steps_equals_one_call(monkeypatch):
         np.testing.assert_allclose(chunked[agent_id], values, atol=1e-6)
 
 
+def test_pair_rows_equal_the_advanced_index():
+    from sb3_fdmarl.team.stacked_influence import _pair_rows
+
+    generator = th.Generator().manual_seed(0)
+    mixture = th.randn(3, 4, 5, 6, 7, generator=generator)  # (agents, counterfactuals, steps, partners, outputs)
+    pairs = th.nonzero(th.rand(3, 5, 6, generator=generator) < 0.3, as_tuple=True)
+    assert 0 < len(pairs[0]) < 90
+    expected = mixture[pairs[0], :, pairs[1], pairs[2]].transpose(0, 1)
+    assert th.equal(_pair_rows(mixture, *pairs), expected)
+
+
 def test_rollout_batches_equal_the_influence_and_moc_batches_built_apart():
     team = make_team(traffic_junction_env, "stacked")
     collect_rollout(team)

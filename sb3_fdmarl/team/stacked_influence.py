@@ -104,7 +104,7 @@ def _influence_of_steps(
         own = group.nets["moc"](th.cat([next_features, steps["sent_messages"]], dim=-1), weights["moc"])
         own = own.reshape(n_agents, width, group.n_other_agents, 2 * d)[pair_agent, pair_step, pair_partner]  # (P, 2d)
         mixture = _moc_counterfactuals(group, next_features, counterfactuals, weights["moc"])  # (n, M, W, n_o, 2d)
-        mixture = mixture[pair_agent, :, pair_step, pair_partner].transpose(0, 1)  # (M, P, 2d)
+        mixture = _pair_rows(mixture, pair_agent, pair_step, pair_partner)  # (M, P, 2d)
         own_mean, own_std = moc_gaussian(own, 1, d)
         mix_mean, mix_std = moc_gaussian(mixture, 1, d)
         pair_influence = influence_from_predictions(
@@ -119,6 +119,21 @@ def _influence_of_steps(
         )
         influence.index_put_((pair_agent, pair_step), pair_influence, accumulate=True)
     return influence
+
+
+def _pair_rows(mixture: th.Tensor, pair_agent: th.Tensor, pair_step: th.Tensor, pair_partner: th.Tensor) -> th.Tensor:
+    """
+    ``mixture[pair_agent, :, pair_step, pair_partner].transpose(0, 1)`` as one ``index_select`` of whole rows (the
+    advanced index with a slice between its index tensors costs 5-7x as much on CPU at TJ hard's shapes).
+
+    :param mixture: ``(N, M, W, n_other_agents, F)`` the MOC's output given each counterfactual message
+    :return: ``(M, P, F)`` the rows of the ``P`` pairs, counterfactual-major
+    """
+    n_agents, n_counterfactuals, width, n_partners, n_outputs = mixture.shape
+    first = (pair_agent * n_counterfactuals * width + pair_step) * n_partners + pair_partner  # the rows of m = 0
+    stride = th.arange(n_counterfactuals, device=mixture.device) * (width * n_partners)
+    rows = (stride.unsqueeze(1) + first.unsqueeze(0)).reshape(-1)
+    return mixture.reshape(-1, n_outputs).index_select(0, rows).view(n_counterfactuals, len(pair_agent), n_outputs)
 
 
 def _moc_counterfactuals(
