@@ -179,6 +179,20 @@ def test_three_updates_equal_the_loop_engine(env_fn, influence_first):
 
 
 @pytest.mark.parametrize(
+    "team_overrides",
+    [dict(comm_dim=0), dict(policy_kwargs=dict(net_arch=[])), dict(comm_dim=0, policy_kwargs=dict(net_arch=[]))],
+    ids=["no_channel", "no_hidden_layers", "no_channel_no_hidden_layers"],
+)
+def test_three_updates_equal_the_loop_engine_without_a_channel_or_hidden_layers(team_overrides):
+    settings = {**copy.deepcopy(SETTINGS), **team_overrides}
+    teams = [FDMARL("MlpCommPolicy", traffic_junction_env, engine=engine, **settings) for engine in ("loop", "stacked")]
+    for team in teams:
+        team.learn(0)
+    assert sorted(teams[1].engine.stacked_agents) == sorted(teams[1].possible_agents)
+    train_on_the_same_rollouts(*teams, n_updates=3, influence_first=True)
+
+
+@pytest.mark.parametrize(
     "policy_overrides",
     [{}, dict(moc_net_arch=[]), dict(moc_net_arch=[8], activation_fn=th.nn.ReLU)],
     ids=["tanh_moc", "moc_without_hidden_layers", "relu_moc"],

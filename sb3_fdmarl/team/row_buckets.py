@@ -66,7 +66,7 @@ def gather_rows(tensor: th.Tensor, bucket: RowBucket) -> th.Tensor:
         return tensor[bucket.members].gather(1, rows)
     # Whole rows of the flattened tensor: on CPU, 4-25x faster than a gather along dim 1 with an expanded index.
     flat_rows = bucket.members.to(tensor.device).unsqueeze(1) * tensor.shape[1] + rows
-    selected = tensor.reshape(-1, *tensor.shape[2:]).index_select(0, flat_rows.reshape(-1))
+    selected = tensor.flatten(0, 1).index_select(0, flat_rows.reshape(-1))  # flatten: also for (N, B, 0)
     return selected.view(*rows.shape, *tensor.shape[2:])
 
 
@@ -75,9 +75,9 @@ def bucket_weights(
 ) -> dict[str, list[tuple[th.Tensor, th.Tensor]]]:
     """The members' slices of stacked weights (differentiable)."""
     members = bucket.members
-    first_layer = next(iter(weights.values()))[0][0]
-    if len(members) == len(first_layer) and bool((members == th.arange(len(members))).all()):
-        return weights  # every agent in order: the stacked weights themselves
+    n_agents = next((len(layers[0][0]) for layers in weights.values() if layers), None)
+    if n_agents is None or (len(members) == n_agents and bool((members == th.arange(n_agents)).all())):
+        return weights  # every agent in order (or no layers at all): the stacked weights themselves
     # type(layers): sigmoid-form weights stay marked as such
     return {
         name: type(layers)((weight[members], bias[members]) for weight, bias in layers) for name, layers in weights.items()
