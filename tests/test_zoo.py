@@ -140,7 +140,7 @@ def test_enjoy_reproduces_the_training_evaluation(trained_run: Path, tmp_path: P
         assert sum(durations) == (first_length + 1) * 200  # the default --fps 5: 200 ms a frame
         assert image.size == (64, 64)
 
-    side_by_side = tmp_path / "side_by_side.json"
+    side_by_side = tmp_path / "new" / "folder" / "side_by_side.json"  # enjoy creates the folders
     result = run_zoo(
         "enjoy", "--algo", "fdmarl", "--env", ENV_ID, "-f", str(trained_run.parents[1]), "--load-checkpoint", "512",
         "--n-episodes", "3", "--n-envs", "3", "--json", str(side_by_side),
@@ -189,6 +189,23 @@ def test_resume_after_kill(tmp_path: Path):
 
     again = run_zoo("train", "--resume", str(run_folder))
     assert again.returncode == 2 and "already finished" in again.stderr
+
+
+def test_resumed_evaluations_keep_the_uninterrupted_schedule(tmp_path: Path):
+    from zoo.callbacks import TeamEvalCallback
+
+    timesteps = np.array([1504, 3008])
+    results = np.array([[1.0, 2.0], [3.0, 5.0]])
+    np.savez(tmp_path / "evaluations.npz", timesteps=timesteps, results=results, ep_lengths=np.ones((2, 2), dtype=int))
+    callback = TeamEvalCallback(lambda: None, eval_freq=1500, log_path=str(tmp_path))
+    callback.restore(2016)  # a checkpoint between the two evaluations: the next one is due 1500 steps after 1504
+    assert callback.last_eval_timestep == 1504 and callback.evaluations["timesteps"] == [1504]
+    assert callback.best_mean_reward == callback.last_mean_reward == 1.5
+    callback.restore(1008)  # before the first evaluation: due at 1500, as in the uninterrupted run
+    assert callback.last_eval_timestep == 0 and callback.evaluations["timesteps"] == []
+    unlogged = TeamEvalCallback(lambda: None, eval_freq=1500, log_path=None)
+    unlogged.restore(2016)
+    assert unlogged.last_eval_timestep == 2016
 
 
 def test_optimize_continues_the_study(tmp_path: Path):
@@ -247,6 +264,9 @@ def test_optimize_journal_storage(tmp_path: Path):
             "arrival_curriculum cannot drive 'grid_meet-8x8'",
         ),
         (["--env", ENV_ID, "--n-eval-envs", "0"], "--n-eval-envs must be >= 1"),
+        (["--env", ENV_ID, "--device", "foo"], "--device 'foo' is not a torch device; e.g. auto, cpu, cuda, cuda:1"),
+        (["--env", ENV_ID, "--seed", "4294967296"], "--seed must be -1 (draw one) or an integer in [0, 2147483647]"),
+        (["--env", ENV_ID, "-params", "policy_kwargs:{net_arch: [-2]}"], "net_arch must be a list of layer widths"),
     ],
 )
 def test_user_errors_are_one_line(tmp_path: Path, args: list[str], expected: str):
@@ -256,6 +276,24 @@ def test_user_errors_are_one_line(tmp_path: Path, args: list[str], expected: str
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert expected in result.stderr
     assert not (tmp_path / "fdmarl").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--seed", "-5"], "--seed must be an integer >= 0, got -5"),
+        (["--fps", "0"], "--fps must be an integer >= 1, got 0"),
+        (["--device", "foo"], "--device 'foo' is not a torch device"),
+    ],
+)
+def test_enjoy_argument_errors_are_one_line(capsys: pytest.CaptureFixture, args: list[str], expected: str):
+    from zoo.enjoy import parse_args as parse_enjoy_args
+
+    with pytest.raises(SystemExit) as exit_info:
+        parse_enjoy_args(["--algo", "fdmarl", "--env", ENV_ID, *args])
+    assert exit_info.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert expected in line
 
 
 def test_bad_yaml_key_names_the_allowed_keys(tmp_path: Path):

@@ -72,8 +72,12 @@ class TeamEvalCallback(BaseCallback):
         check_n_envs(self.model, self.n_eval_envs)  # before training, not at the first evaluation
 
     def restore(self, keep_until: int) -> None:
-        """Continue the evaluations saved in ``log_path`` up to ``keep_until`` timesteps (when resuming a run)."""
-        self.last_eval_timestep = keep_until
+        """
+        Continue the evaluations saved in ``log_path`` up to ``keep_until`` timesteps (when resuming a run): the next
+        one comes ``eval_freq`` steps after the last kept one, as in the uninterrupted run (after step 0 when none
+        was kept; ``keep_until`` itself when there is no ``log_path`` to tell).
+        """
+        self.last_eval_timestep = keep_until if self.log_path is None else 0
         if self.log_path is None or not os.path.isfile(self.log_path):
             return
         with np.load(self.log_path) as data:
@@ -81,6 +85,8 @@ class TeamEvalCallback(BaseCallback):
             for key in self.evaluations:
                 if key in data:
                     self.evaluations[key] = list(data[key][kept])
+        if self.evaluations["timesteps"]:
+            self.last_eval_timestep = int(self.evaluations["timesteps"][-1])
         if self.evaluations["results"]:
             self.best_mean_reward = max(float(np.mean(results)) for results in self.evaluations["results"])
             self.last_mean_reward = float(np.mean(self.evaluations["results"][-1]))
