@@ -152,6 +152,9 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.message_autoencoder_coef = float(message_autoencoder_coef)
         self.comm_std_final = None if comm_std_final is None else float(comm_std_final)
         self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
+        n_steps = kwargs.get("n_steps", 5)  # A2C's default
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim
         if self.message_autoencoder_coef > 0 and self.comm_dim > 0:

@@ -61,3 +61,26 @@ def check_comm_options(
                 f"comm_std_final={comm_std_final} anneals the message std, which a trained std would fight: "
                 "set policy_kwargs['learn_comm_std'] = False"
             )
+
+
+def check_layer_widths(name: str, widths: object, allow_dict: bool = False) -> None:
+    """
+    Raise a ``ValueError`` unless ``widths`` is a list of hidden-layer widths, each an integer >= 1 (``[]``: no
+    hidden layer); with ``allow_dict``, also SB3's ``dict(pi=[...], vf=[...])``.
+
+    :param name: the option's name in the message
+    :param widths: the option's value
+    :param allow_dict: accept SB3's separate actor and critic layers (``net_arch``)
+    """
+    if allow_dict and isinstance(widths, dict):
+        unknown = sorted(set(widths) - {"pi", "vf"})
+        if unknown:
+            raise ValueError(f"{name} keys must be 'pi' and 'vf', got {unknown}")
+        for key, value in widths.items():
+            check_layer_widths(f"{name}[{key!r}]", value)
+        return
+    if not isinstance(widths, (list, tuple)) or any(
+        isinstance(width, bool) or not isinstance(width, (int, np.integer)) or width < 1 for width in widths
+    ):
+        allowed = "a list of layer widths, integers >= 1" + (" (or dict(pi=[...], vf=[...]))" if allow_dict else "")
+        raise ValueError(f"{name} must be {allowed}, got {widths!r}")

@@ -56,6 +56,8 @@ def play_episodes(
     :param n_envs: env copies (at most ``len(seeds)`` are built)
     :return: per episode, in the order of ``seeds``: the agents' returns, the length and each agent's last infos
     """
+    if not callable(env_fn):
+        raise ValueError(f"env_fn must be a callable that builds one env (e.g. a lambda), got {type(env_fn).__name__}")
     envs = [env_fn() for _ in range(min(n_envs, len(seeds)))]
     try:
         if len({id(env) for env in envs}) < len(envs):

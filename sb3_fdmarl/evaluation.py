@@ -23,6 +23,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sb3_fdmarl.episode_player import play_episodes
+from sb3_fdmarl.seeding import check_seed
 
 EnvFn = Callable[[], ParallelEnv]
 DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_return")
@@ -225,9 +226,10 @@ def check_n_envs(team: Team, n_envs: int) -> None:
 
 
 def _seeds(n_episodes: int, seed: int | None) -> list[int | None]:
-    if n_episodes < 1:
-        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    return [None if seed is None else seed + episode for episode in range(n_episodes)]
+    if isinstance(n_episodes, bool) or not isinstance(n_episodes, numbers.Integral) or n_episodes < 1:
+        raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
+    check_seed(seed, maximum=None)  # episode i is reset with seed + i: any integer >= 0
+    return [None if seed is None else int(seed) + episode for episode in range(int(n_episodes))]
 
 
 def evaluate_team(
@@ -285,6 +287,7 @@ def evaluate_team(
     _check_messages(messages)
     check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
+    check_seed(shuffle_seed, name="shuffle_seed", maximum=None)
     draws = EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
     bank = None
     if messages == "shuffle" and team.comm_dim > 0:
@@ -340,6 +343,7 @@ def channel_values(
         raise ValueError(f"channel_values shuffles messages across episodes: n_episodes must be >= 2, got {n_episodes}")
     check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
+    check_seed(shuffle_seed, name="shuffle_seed", maximum=None)
     draws = EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
     bank = MessageBank(n_episodes)  # the live pass is also the shuffle's first pass (same episodes)
     evaluations = {

@@ -20,6 +20,7 @@ from sb3_fdmarl.agent_inputs import (  # noqa: F401 (re-exported)
     check_agent_observation_space,
     check_comm_dim,
 )
+from sb3_fdmarl.comm_options import check_layer_widths
 from sb3_fdmarl.factored_actions import FactoredActionNet, check_action_factors
 from sb3_fdmarl.learning_aids import listening, resent_message, shuffled_inbox
 from sb3_fdmarl.moc import ModelOfOtherCommunication
@@ -100,6 +101,15 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         **kwargs: Any,
     ):
         self.n_other_agents = check_agent_observation_space(observation_space, comm_dim)
+        if kwargs.get("net_arch") is not None:
+            check_layer_widths("net_arch", kwargs["net_arch"], allow_dict=True)
+        for name, widths in (
+            ("comm_net_arch", comm_net_arch),
+            ("moc_net_arch", moc_net_arch),
+            ("message_decoder_net_arch", message_decoder_net_arch),
+        ):
+            if widths is not None:
+                check_layer_widths(name, widths)
         self.comm_dim = comm_dim
         self.comm_net_arch = [64] if comm_net_arch is None else list(comm_net_arch)
         self.comm_log_std_init = comm_log_std_init

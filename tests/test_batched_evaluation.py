@@ -212,7 +212,7 @@ def test_bad_batched_calls_fail_early_on_one_line():
         team.predict_batch(observations[0], None)
     with pytest.raises(ValueError, match="got 3 observation dicts, 2 inboxes, 3 action-mask dicts and 3 episode starts"):
         team.predict_batch(observations, [None] * 2)
-    with pytest.raises(ValueError, match=r"agents \['nobody'\] from predict_batch\(\) observations of env copy 1"):
+    with pytest.raises(ValueError, match=r"predict_batch\(\) observations of env copy 1 names agents \['nobody'\]"):
         team.predict_batch([observations[0], {"nobody": np.zeros(3)}], [None, None])
     windowed = FDMARL("LstmCommPolicy", RelayEnv, comm_dim=2, seed=0, policy_kwargs=dict(window=2))
     with pytest.raises(ValueError, match=r"policies see 2 steps; give episode_starts"):

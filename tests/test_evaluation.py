@@ -196,6 +196,16 @@ def test_channel_values():
 
 
 def test_bad_arguments():
+    for n_episodes in (0, 2.5, 2.0, "3", True):
+        with pytest.raises(ValueError, match=f"n_episodes must be an integer >= 1, got {n_episodes!r}"):
+            evaluate_team(EchoTeam(), SeedEchoEnv, n_episodes=n_episodes)
+    assert evaluate_team(EchoTeam(), SeedEchoEnv, n_episodes=np.int64(2), seed=3)["n_episodes"] == 2
+    with pytest.raises(ValueError, match="seed must be None or an integer >= 0, got -1"):
+        evaluate_team(EchoTeam(), SeedEchoEnv, n_episodes=2, seed=-1)
+    with pytest.raises(ValueError, match="shuffle_seed must be None or an integer >= 0, got -2"):
+        channel_values(EchoTeam(), SeedEchoEnv, n_episodes=2, shuffle_seed=-2)
+    with pytest.raises(ValueError, match="env_fn must be a callable that builds one env"):
+        evaluate_team(EchoTeam(), SeedEchoEnv(), n_episodes=2)
     with pytest.raises(ValueError, match="messages='zeros' is not a message mode; allowed: 'live', 'zero', 'shuffle'"):
         evaluate_team(EchoTeam(), SeedEchoEnv, n_episodes=2, messages="zeros")
     with pytest.raises(ValueError, match="n_episodes must be >= 2"):

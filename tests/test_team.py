@@ -199,7 +199,16 @@ def test_load_rejects_mismatched_envs(tmp_path):
         (dict(policy="MlpPolicy"), r"unknown policy 'MlpPolicy'; allowed: \['LstmCommPolicy', 'MlpCommPolicy'\]"),
         (dict(comm_dim=-1), "comm_dim must be an integer >= 0"),
         (dict(comm_dim=2.5), "comm_dim must be an integer >= 0"),
-        (dict(n_envs=0), "n_envs must be >= 1"),
+        (dict(n_envs=0), "n_envs must be an integer >= 1, got 0"),
+        (dict(n_envs=2.5), "n_envs must be an integer >= 1, got 2.5"),
+        (dict(env_fn=grid_env()), "env_fn must be a callable that builds one env"),
+        (dict(seed=-1), "seed must be None or an integer >= 0, got -1"),
+        (dict(seed=True), "seed must be None or an integer >= 0, got True"),
+        (dict(seed=2**32 - 1), r"seed=4294967295 is too large: 2 seeds are derived from it"),
+        (dict(policy_kwargs=dict(net_arch=[-2])), r"net_arch must be a list of layer widths, integers >= 1.*got \[-2\]"),
+        (dict(policy_kwargs=dict(net_arch=dict(pi=[8], vf=[0]))), r"net_arch\['vf'\] must be a list of layer widths"),
+        (dict(policy_kwargs=dict(moc_net_arch=[8, "a"])), "moc_net_arch must be a list of layer widths"),
+        (dict(agent_kwargs=dict(n_steps=0)), "n_steps must be an integer >= 1, got 0"),
         (
             dict(agent_kwargs=dict(n_steps=4, seed=3, comm_dim=4)),
             r"agent_kwargs \['comm_dim', 'seed'\] are FDMARL's own arguments.*FDMARL\(policy, env_fn, comm_dim=...\)",
@@ -211,6 +220,25 @@ def test_bad_arguments_are_rejected_early(kwargs, message):
     arguments.update(kwargs)
     with pytest.raises(ValueError, match=message):
         FDMARL(**arguments)
+
+
+def test_largest_seed_and_unusual_layers_are_accepted():
+    assert FDMARL("MlpCommPolicy", grid_env, comm_dim=2, seed=2**32 - 2).seed == 2**32 - 2  # two agents, one copy
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, policy_kwargs=dict(net_arch=dict(pi=[8], vf=[4, 4])))
+    assert team.agents["alpha"].policy.mlp_extractor.latent_dim_vf == 4
+
+
+def test_bad_learn_and_predict_arguments_are_named():
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, **TINY)
+    with pytest.raises(ValueError, match="log_interval must be None or an integer >= 1, got 0"):
+        team.learn(16, log_interval=0)
+    observation = grid_env().reset(seed=0)[0]["alpha"]
+    with pytest.raises(ValueError, match=r"predict\(\) observations must be a dict \{agent_id: array\}, got ndarray"):
+        team.predict(observation)
+    with pytest.raises(ValueError, match=r"predict\(\) inbox must be a dict \{agent_id: array\}, got list"):
+        team.predict({"alpha": observation}, inbox=[observation])
+    with pytest.raises(ValueError, match=r"predict\(\) inbox names agents \['gamma'\], which are not in possible_agents"):
+        team.predict({"alpha": observation}, inbox={"gamma": np.zeros(2)})
 
 
 def test_agents_renamed_mid_episode_are_rejected():

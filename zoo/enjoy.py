@@ -21,7 +21,7 @@ from zoo.callbacks import latest_checkpoint
 from zoo.envs import AtCurriculumEnd, curriculum_env_fn, make_env_fn
 from zoo.exp_manager import BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, EVAL_SEED_OFFSET, TEAM_FOLDER
 from zoo.hyperparams import ALGOS, curriculum_arguments
-from zoo.utils import ArgumentParser, StoreDict, ZooError, get_latest_run_id
+from zoo.utils import ArgumentParser, StoreDict, ZooError, device_error, get_latest_run_id
 
 
 def parse_args(argv: list[str] | None = None):
@@ -48,6 +48,12 @@ def parse_args(argv: list[str] | None = None):
         parser.error("--n-episodes must be >= 1")
     if args.n_envs < 1:
         parser.error("--n-envs must be >= 1")
+    if args.seed is not None and args.seed < 0:
+        parser.error(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.fps < 1:
+        parser.error(f"--fps must be an integer >= 1, got {args.fps}")
+    if (message := device_error(args.device)) is not None:
+        parser.error(message)
     if sum([args.load_best, args.load_checkpoint is not None, args.load_last_checkpoint]) > 1:
         parser.error("use at most one of --load-best, --load-checkpoint, --load-last-checkpoint")
     return args
@@ -138,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``python -m zoo.enjoy``; user errors are printed on one line and give exit code 2."""
     args = parse_args(argv)
     th.set_num_threads(1)
+    for path in (args.json, args.render_gif):  # before the evaluation, not after it
+        if path is not None:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     try:
         run_folder = find_run_folder(args.log_folder, args.algo, args.env, args.exp_id)
         hyperparams = read_yaml(os.path.join(run_folder, args.env, "config.yml"))

@@ -43,6 +43,8 @@ from zoo.loggers import run_logger
 from zoo.utils import ZooError, get_latest_run_id
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation layouts differ from the training envs' first layouts
+MAX_RUN_SEED = 2**31 - 1
+"""The largest ``--seed``: the run derives agents', envs', evaluations' and samplers' seeds from it by small offsets."""
 JOURNAL_SUFFIXES = (".log", ".journal")
 LATER_ARGUMENTS = {"n_eval_envs": 1}  # defaults of arguments added after a resumable run may have been written
 DEFAULT_HEARTBEAT_S, MAX_TRIAL_RETRIES, STORAGE_ATTEMPTS = 60, 1, 5
@@ -139,7 +141,7 @@ class ExperimentManager:
         self.hyperparams = hyperparams
         self.arguments: TeamArguments = team_arguments(hyperparams, self.algo)
         if args.seed is None or args.seed < 0:
-            args.seed = int(np.random.randint(2**31 - 1 - EVAL_SEED_OFFSET))
+            args.seed = int(np.random.randint(MAX_RUN_SEED - EVAL_SEED_OFFSET))
         self.seed: int = args.seed
         self.env_fn = make_env_fn(self.env_id, self.arguments.env_kwargs)
         self.eval_env_fn: EnvFn = self.env_fn  # evaluation envs: at the end of the arrival curriculum, if any
@@ -177,8 +179,8 @@ class ExperimentManager:
 
     # ----------------------------------------------------------------- training
     def _build_team(self, arguments: TeamArguments) -> FDMARL:
-        set_random_seed(self.seed)
         try:
+            set_random_seed(self.seed)
             return FDMARL(env_fn=self.env_fn, seed=self.seed, device=self.args.device, **arguments.team_kwargs)
         except (ValueError, TypeError) as error:
             raise ZooError(f"cannot build the {self.algo} team on {self.env_id}: {error}") from None

@@ -21,9 +21,9 @@ import sys
 
 import torch as th
 
-from zoo.exp_manager import DEFAULT_HEARTBEAT_S, ExperimentManager
+from zoo.exp_manager import DEFAULT_HEARTBEAT_S, MAX_RUN_SEED, ExperimentManager
 from zoo.hyperparams import ALGOS
-from zoo.utils import ArgumentParser, StoreDict, ZooError
+from zoo.utils import ArgumentParser, StoreDict, ZooError, device_error
 
 
 def parse_args(argv: list[str] | None = None):
@@ -71,6 +71,10 @@ def parse_args(argv: list[str] | None = None):
     for name in ("eval_episodes", "n_eval_envs", "n_trials", "n_jobs", "n_evaluations"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    if args.seed > MAX_RUN_SEED:
+        parser.error(f"--seed must be -1 (draw one) or an integer in [0, {MAX_RUN_SEED}], got {args.seed}")
+    if (message := device_error(args.device)) is not None:
+        parser.error(message)
     if args.heartbeat_interval < 0:
         parser.error(f"--heartbeat-interval must be >= 0 (0: off), got {args.heartbeat_interval}")
     return args

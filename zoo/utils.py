@@ -6,6 +6,7 @@ import os
 import re
 from typing import Any
 
+import torch as th
 import yaml
 from stable_baselines3.common.utils import LinearSchedule
 
@@ -52,6 +53,17 @@ class StoreDict(argparse.Action):
             except ZooError as error:
                 raise argparse.ArgumentError(self, f"{key}: {error}") from None
         setattr(namespace, self.dest, parsed)
+
+
+def device_error(device: str) -> str | None:
+    """Why ``device`` is not a torch device name (SB3's ``"auto"`` included), or ``None`` when it is one."""
+    if device == "auto":
+        return None
+    try:
+        th.device(device)
+    except (RuntimeError, ValueError):
+        return f"--device {device!r} is not a torch device; e.g. auto, cpu, cuda, cuda:1"
+    return None
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -99,9 +99,16 @@ class BatchedParallelEnv(ABC):
         """
 
 
-def check_agent_ids(agent_ids: Any, possible_agents: Sequence[str], where: str) -> None:
-    """A ``ValueError`` naming the ids of ``agent_ids`` (returned by ``where``) that are not ``possible_agents``."""
+def check_agent_ids(agent_ids: Any, possible_agents: Sequence[str], where: str, from_env: bool = True) -> None:
+    """
+    A ``ValueError`` naming the ids of ``agent_ids`` that are not ``possible_agents``.
+
+    :param where: what returned them (``from_env``: an env call) or where the caller passed them
+    :param from_env: whether the env returned them (else the caller gave them, e.g. to ``predict``)
+    """
     unknown = [agent_id for agent_id in agent_ids if agent_id not in possible_agents]
+    if unknown and not from_env:
+        raise ValueError(f"{where} names agents {unknown}, which are not in possible_agents {list(possible_agents)}")
     if unknown:
         raise ValueError(
             f"the env returned agents {unknown} from {where}, which are not in possible_agents {list(possible_agents)}; "

@@ -239,9 +239,12 @@ class TeamPredictor:
     ) -> dict[str, np.ndarray]:
         """Check the agent ids of one env's inputs to ``call`` (``copy`` names the env copy); its checked action masks."""
         team = self.team
+        for name, value in (("observations", observations), ("inbox", inbox), ("action_masks", action_masks)):
+            if not isinstance(value, Mapping) and (value is not None or name == "observations"):
+                raise ValueError(f"{call} {name}{copy} must be a dict {{agent_id: array}}, got {type(value).__name__}")
         masks = self._checked_masks(observations, action_masks or {}, f"{call}{copy}:")
-        team._check_agent_ids(observations, f"{call} observations{copy}")
-        team._check_agent_ids(inbox or {}, f"{call} inbox{copy}")
+        team._check_agent_ids(observations, f"{call} observations{copy}", from_env=False)
+        team._check_agent_ids(inbox or {}, f"{call} inbox{copy}", from_env=False)
         if inbox and team.comm_dim == 0:
             raise ValueError(f"{call} inbox{copy} given for agents {sorted(inbox)}, but the team has no channel (comm_dim=0)")
         return masks

@@ -52,8 +52,8 @@ class TeamRollout:
         raise NotImplementedError
 
     # ----------------------------------------------------------- episode state
-    def _check_agent_ids(self, agent_ids: Any, where: str) -> None:
-        check_agent_ids(agent_ids, self.possible_agents, where)
+    def _check_agent_ids(self, agent_ids: Any, where: str, from_env: bool = True) -> None:
+        check_agent_ids(agent_ids, self.possible_agents, where, from_env)
 
     def _reset_state(self) -> None:
         shape = (len(self.possible_agents), self.n_envs)

@@ -22,6 +22,7 @@ from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.router import MessageRouter
+from sb3_fdmarl.seeding import check_seed
 from sb3_fdmarl.team import persistence
 from sb3_fdmarl.team.engines import make_engine
 from sb3_fdmarl.team.inference import TeamPredictor
@@ -79,8 +80,11 @@ class FDMARL(TeamRollout):
         _init_setup_model: bool = True,
     ):
         comm_dim = check_comm_dim(comm_dim)
-        if n_envs < 1:
-            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        if not callable(env_fn):
+            raise ValueError(f"env_fn must be a callable that builds one env (e.g. a lambda), got {type(env_fn).__name__}")
+        check_seed(seed, n_envs)
         self.policy = policy
         self.policy_class = resolve_policy_class(policy)
         self.env_fn = env_fn
@@ -103,6 +107,7 @@ class FDMARL(TeamRollout):
         self.window = int(self.policy_kwargs.get("window", self.policy_class.default_window))
         self.envs = [env_fn() for _ in range(n_envs)]
         self.possible_agents = self._check_env(self.envs[0])
+        check_seed(seed, max(n_envs, len(self.possible_agents)))  # agent k is seeded with seed + k
         self.masked_actions = self._masked_actions(self.envs[0])
         if self.comm_dim > 0 and len(self.possible_agents) < 2:
             raise ValueError(f"a message channel needs at least 2 agents, the env has {self.possible_agents}; use comm_dim=0")
@@ -213,6 +218,10 @@ class FDMARL(TeamRollout):
         :param reset_num_timesteps: start counting from 0 (False continues a loaded or earlier run)
         :param progress_bar: show SB3's progress bar (tqdm + rich)
         """
+        if log_interval is not None and (
+            isinstance(log_interval, bool) or not isinstance(log_interval, (int, np.integer)) or log_interval < 1
+        ):
+            raise ValueError(f"log_interval must be None or an integer >= 1, got {log_interval!r}")
         if reset_num_timesteps:
             self.num_timesteps = 0
         else:

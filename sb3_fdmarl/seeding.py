@@ -1,0 +1,27 @@
+"""The seeds a team and an evaluation derive their random generators from: one clear error per bad value."""
+
+import numbers
+
+MAX_SEED = 2**32 - 1
+"""The largest seed NumPy's legacy generator (and so SB3's ``set_random_seed``) accepts."""
+
+
+def check_seed(seed: object, n_derived: int = 1, name: str = "seed", maximum: int | None = MAX_SEED) -> None:
+    """
+    Raise a one-line ``ValueError`` unless ``seed`` is ``None`` or an integer ``>= 0`` whose derived seeds
+    ``seed .. seed + n_derived - 1`` stay at most ``maximum``.
+
+    :param seed: the seed to check
+    :param n_derived: how many consecutive seeds are derived from it (agent ``k`` gets ``seed + k``, ...)
+    :param name: the argument's name in the message
+    :param maximum: the largest seed allowed (``None``: no limit)
+    """
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"{name} must be None or an integer >= 0, got {seed!r}")
+    if maximum is not None and int(seed) + n_derived - 1 > maximum:
+        raise ValueError(
+            f"{name}={seed} is too large: {n_derived} seeds are derived from it ({name} + 0 .. {name} + {n_derived - 1}), "
+            f"all of which must be <= {maximum}"
+        )
