@@ -1,7 +1,8 @@
 """The keys of an agent's Dict input and the checks of its space and message length."""
 
-import numpy as np
 from gymnasium import spaces
+
+from sb3_fdmarl.argument_checks import is_integer
 
 OBS_KEY = "obs"
 INBOX_KEY = "inbox"
@@ -11,7 +12,7 @@ ACTION_MASK_KEY = "action_mask"
 
 def check_comm_dim(comm_dim: object) -> int:
     """``comm_dim`` as an int, or a ``ValueError`` unless it is an integer >= 0 (0 means no channel)."""
-    if isinstance(comm_dim, bool) or not isinstance(comm_dim, (int, np.integer)) or comm_dim < 0:
+    if not is_integer(comm_dim) or comm_dim < 0:
         raise ValueError(f"comm_dim must be an integer >= 0 (0 means no channel), got {comm_dim!r}")
     return int(comm_dim)
 

@@ -11,6 +11,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
 
 from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
+from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.comm_batches import (
     InfluenceBatch,
@@ -153,7 +154,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.comm_std_final = None if comm_std_final is None else float(comm_std_final)
         self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
         n_steps = kwargs.get("n_steps", 5)  # A2C's default
-        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+        if not is_integer(n_steps) or n_steps < 1:
             raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim

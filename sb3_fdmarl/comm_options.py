@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.influence import KL_ESTIMATORS
 from sb3_fdmarl.learning_aids import LISTENING_COUNTERFACTUALS
 
@@ -32,7 +33,7 @@ def check_comm_options(
         ("n_kl_samples", n_kl_samples, 1),
         ("moc_gradient_steps", moc_gradient_steps, 0),
     ):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        if not is_integer(value) or value < minimum:
             raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     if listening_counterfactual not in LISTENING_COUNTERFACTUALS:
         raise ValueError(
@@ -79,8 +80,6 @@ def check_layer_widths(name: str, widths: object, allow_dict: bool = False) -> N
         for key, value in widths.items():
             check_layer_widths(f"{name}[{key!r}]", value)
         return
-    if not isinstance(widths, (list, tuple)) or any(
-        isinstance(width, bool) or not isinstance(width, (int, np.integer)) or width < 1 for width in widths
-    ):
+    if not isinstance(widths, (list, tuple)) or any(not is_integer(width) or width < 1 for width in widths):
         allowed = "a list of layer widths, integers >= 1" + (" (or dict(pi=[...], vf=[...]))" if allow_dict else "")
         raise ValueError(f"{name} must be {allowed}, got {widths!r}")

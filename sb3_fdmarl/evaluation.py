@@ -15,15 +15,14 @@ used, intervene on it rather than measure correlations):
 and the **content value** (live - shuffle) of a metric.
 """
 
-import numbers
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from sb3_fdmarl.argument_checks import check_seed, is_integer
 from sb3_fdmarl.episode_player import play_episodes
-from sb3_fdmarl.seeding import check_seed
 
 EnvFn = Callable[[], ParallelEnv]
 DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_return")
@@ -216,7 +215,7 @@ def check_n_envs(team: Team, n_envs: int) -> None:
     :param team: the team to evaluate
     :param n_envs: env copies, as given to :func:`evaluate_team`
     """
-    if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral) or n_envs < 1:
+    if not is_integer(n_envs) or n_envs < 1:
         raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
     if n_envs > 1 and not callable(getattr(team, "predict_batch", None)):
         raise ValueError(
@@ -226,7 +225,7 @@ def check_n_envs(team: Team, n_envs: int) -> None:
 
 
 def _seeds(n_episodes: int, seed: int | None) -> list[int | None]:
-    if isinstance(n_episodes, bool) or not isinstance(n_episodes, numbers.Integral) or n_episodes < 1:
+    if not is_integer(n_episodes) or n_episodes < 1:
         raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
     check_seed(seed, maximum=None)  # episode i is reset with seed + i: any integer >= 0
     return [None if seed is None else int(seed) + episode for episode in range(int(n_episodes))]

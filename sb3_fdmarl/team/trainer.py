@@ -17,12 +17,12 @@ from stable_baselines3.common.vec_env import VecTransposeImage
 
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.agent_inputs import check_comm_dim
+from sb3_fdmarl.argument_checks import check_seed, is_integer
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.router import MessageRouter
-from sb3_fdmarl.seeding import check_seed
 from sb3_fdmarl.team import persistence
 from sb3_fdmarl.team.engines import make_engine
 from sb3_fdmarl.team.inference import TeamPredictor
@@ -80,7 +80,7 @@ class FDMARL(TeamRollout):
         _init_setup_model: bool = True,
     ):
         comm_dim = check_comm_dim(comm_dim)
-        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        if not is_integer(n_envs) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         if not callable(env_fn):
             raise ValueError(f"env_fn must be a callable that builds one env (e.g. a lambda), got {type(env_fn).__name__}")
@@ -218,9 +218,7 @@ class FDMARL(TeamRollout):
         :param reset_num_timesteps: start counting from 0 (False continues a loaded or earlier run)
         :param progress_bar: show SB3's progress bar (tqdm + rich)
         """
-        if log_interval is not None and (
-            isinstance(log_interval, bool) or not isinstance(log_interval, (int, np.integer)) or log_interval < 1
-        ):
+        if log_interval is not None and (not is_integer(log_interval) or log_interval < 1):
             raise ValueError(f"log_interval must be None or an integer >= 1, got {log_interval!r}")
         if reset_num_timesteps:
             self.num_timesteps = 0

@@ -1,9 +1,15 @@
-"""The seeds a team and an evaluation derive their random generators from: one clear error per bad value."""
+"""Checks of argument values shared across the package (integers, seeds): one clear error per bad value."""
 
 import numbers
+from typing import TypeGuard
 
 MAX_SEED = 2**32 - 1
 """The largest seed NumPy's legacy generator (and so SB3's ``set_random_seed``) accepts."""
+
+
+def is_integer(value: object) -> TypeGuard[int]:
+    """Whether ``value`` is an integer (Python or NumPy), not a ``bool``."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def check_seed(seed: object, n_derived: int = 1, name: str = "seed", maximum: int | None = MAX_SEED) -> None:
@@ -18,7 +24,7 @@ def check_seed(seed: object, n_derived: int = 1, name: str = "seed", maximum: in
     """
     if seed is None:
         return
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+    if not is_integer(seed) or seed < 0:
         raise ValueError(f"{name} must be None or an integer >= 0, got {seed!r}")
     if maximum is not None and int(seed) + n_derived - 1 > maximum:
         raise ValueError(
