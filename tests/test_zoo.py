@@ -233,17 +233,29 @@ def test_optimize_continues_the_study(tmp_path: Path):
 
 
 def test_optimize_journal_storage(tmp_path: Path):
-    journal = tmp_path / "study.log"
+    journal = tmp_path / "studies" / "study.log"  # a folder that does not exist yet
     command = [
-        "--algo", "ia2c", "--env", ENV_ID, "-n", "64", "-f", str(tmp_path), *TINY, "--optimize", "--n-trials", "1",
+        "--env", ENV_ID, "-n", "64", "-f", str(tmp_path), *TINY, "--optimize", "--n-trials", "1",
         "--n-evaluations", "1", "--eval-episodes", "1", "--storage", str(journal), "--study-name", "shared",
     ]  # fmt: skip
-    check_ok(run_zoo("train", *command))
-    check_ok(run_zoo("train", *command))
+    check_ok(run_zoo("train", "--algo", "ia2c", *command))
+    check_ok(run_zoo("train", "--algo", "ia2c", *command))
     storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
     study = optuna.load_study(study_name="shared", storage=storage)
     assert len(study.trials) == 2 and "comm_dim" not in study.trials[0].params
+    assert study.user_attrs == {"algo": "ia2c", "env": ENV_ID}
     assert len(pd.read_csv(tmp_path / "ia2c" / "report_shared.csv")) == 2
+
+    other_algo = run_zoo("train", "--algo", "fdmarl", *command)  # its best trial would be an ia2c entry
+    assert other_algo.returncode == 2 and "Traceback" not in other_algo.stderr
+    assert "study 'shared' in this storage holds ia2c trials on grid_meet-8x8, not fdmarl" in other_algo.stderr
+    assert len(optuna.load_study(study_name="shared", storage=storage).trials) == 2
+
+    not_a_journal = tmp_path / "notes.log"
+    not_a_journal.write_text("not a journal\n")
+    bad = run_zoo("train", "--algo", "ia2c", *command[:-4], "--storage", str(not_a_journal))
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert f"--storage '{not_a_journal}' cannot be opened as an Optuna journal file" in bad.stderr
 
 
 @pytest.mark.parametrize(

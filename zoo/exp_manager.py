@@ -15,6 +15,7 @@ Hyperparameter optimisation writes ``logs/<algo>/report_<study>.csv`` and ``logs
 """
 
 import argparse
+import json
 import os
 import random
 import socket
@@ -63,20 +64,25 @@ def make_storage(storage: str, heartbeat_interval: int = DEFAULT_HEARTBEAT_S) ->
     :raises ZooError: a URL Optuna cannot open (unknown dialect, missing driver, server unreachable), password hidden
     """
     if storage.endswith(JOURNAL_SUFFIXES):
-        return JournalStorage(JournalFileBackend(storage))
-    heartbeat = (
-        dict(
-            heartbeat_interval=heartbeat_interval,
-            grace_period=2 * heartbeat_interval,
-            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_TRIAL_RETRIES),
-        )
-        if heartbeat_interval > 0
-        else {}
-    )
+        try:
+            os.makedirs(os.path.dirname(os.path.abspath(storage)), exist_ok=True)
+            _check_journal(storage)
+            return JournalStorage(JournalFileBackend(storage))
+        except (OSError, ValueError) as error:  # JSONDecodeError is a ValueError
+            raise ZooError(f"--storage {storage!r} cannot be opened as an Optuna journal file: {error}") from None
     for attempt in range(STORAGE_ATTEMPTS):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                heartbeat = (
+                    dict(
+                        heartbeat_interval=heartbeat_interval,
+                        grace_period=2 * heartbeat_interval,
+                        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_TRIAL_RETRIES),
+                    )
+                    if heartbeat_interval > 0
+                    else {}
+                )
                 return RDBStorage(storage, engine_kwargs={"pool_pre_ping": True}, **heartbeat)  # type: ignore[arg-type]
         except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
             # Workers that start together on an empty database race to create Optuna's tables; the loser retries.
@@ -86,6 +92,22 @@ def make_storage(storage: str, heartbeat_interval: int = DEFAULT_HEARTBEAT_S) ->
         except (ImportError, ValueError, sqlalchemy.exc.SQLAlchemyError) as error:
             raise ZooError(_storage_error(storage, error)) from None
     raise AssertionError("unreachable")
+
+
+def _check_journal(path: str) -> None:
+    """
+    A ``ValueError`` unless every complete line of the journal file at ``path`` (if any) is JSON. Optuna reads a bad
+    line as a torn write while it is the last one, and fails once a trial is appended after it.
+    """
+    if not os.path.isfile(path):
+        return
+    with open(path, "rb") as file:
+        for number, line in enumerate(file, start=1):
+            if line.endswith(b"\n"):
+                try:
+                    json.loads(line)
+                except ValueError as error:
+                    raise ValueError(f"line {number} is not a journal entry ({error})") from None
 
 
 def _storage_error(storage: str, error: Exception) -> str:
@@ -356,11 +378,28 @@ class ExperimentManager:
             load_if_exists=True,
             direction="maximize",
         )
+        self._claim_study(study)
         if self.args.verbose >= 1:
             print(f"Study {self.study_name!r}: {n_existing} earlier trials, running {self.args.n_trials} more")
         study.optimize(self.objective, n_trials=self.args.n_trials, n_jobs=self.args.n_jobs)
         self.write_report(study)
         return study
+
+    def _claim_study(self, study: optuna.Study) -> None:
+        """
+        Record this run's algo and env id in a new study; refuse a study that records others (its best trial
+        would be another algo's or env's entry). Studies created before the record are claimed as they are.
+        """
+        owner = {"algo": self.algo, "env": self.env_id}
+        recorded = {key: study.user_attrs[key] for key in owner if key in study.user_attrs}
+        if recorded and recorded != owner:
+            raise ZooError(
+                f"study {self.study_name!r} in this storage holds {recorded.get('algo')} trials on {recorded.get('env')}, "
+                f"not {self.algo} on {self.env_id}: use another --study-name"
+            )
+        for key, value in owner.items():
+            if key not in recorded:
+                study.set_user_attr(key, value)
 
     def write_report(self, study: optuna.Study) -> None:
         """Write ``report_<study>.csv`` (every trial) and, once a trial completed, ``best_<study>.yml`` (a YAML entry)."""
