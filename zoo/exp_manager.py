@@ -391,15 +391,16 @@ class ExperimentManager:
         would be another algo's or env's entry). Studies created before the record are claimed as they are.
         """
         owner = {"algo": self.algo, "env": self.env_id}
-        recorded = {key: study.user_attrs[key] for key in owner if key in study.user_attrs}
-        if recorded and recorded != owner:
+        for key, value in owner.items():
+            if key not in study.user_attrs:
+                study.set_user_attr(key, value)
+        # read back: a worker that started at the same moment may have recorded its own first (Optuna keeps one)
+        recorded = {key: study.user_attrs.get(key) for key in owner}
+        if recorded != owner:
             raise ZooError(
-                f"study {self.study_name!r} in this storage holds {recorded.get('algo')} trials on {recorded.get('env')}, "
+                f"study {self.study_name!r} in this storage holds {recorded['algo']} trials on {recorded['env']}, "
                 f"not {self.algo} on {self.env_id}: use another --study-name"
             )
-        for key, value in owner.items():
-            if key not in recorded:
-                study.set_user_attr(key, value)
 
     def write_report(self, study: optuna.Study) -> None:
         """Write ``report_<study>.csv`` (every trial) and, once a trial completed, ``best_<study>.yml`` (a YAML entry)."""
