@@ -1,4 +1,4 @@
-"""Checks of argument values shared across the package (integers, seeds): one clear error per bad value."""
+"""Checks of argument values shared across the package (integers, seeds, env builders): one clear error per bad value."""
 
 import numbers
 from typing import TypeGuard
@@ -31,3 +31,9 @@ def check_seed(seed: object, n_derived: int = 1, name: str = "seed", maximum: in
             f"{name}={seed} is too large: {n_derived} seeds are derived from it ({name} + 0 .. {name} + {n_derived - 1}), "
             f"all of which must be <= {maximum}"
         )
+
+
+def check_env_fn(env_fn: object) -> None:
+    """Raise a one-line ``ValueError`` unless ``env_fn`` is a callable (it builds one env per call)."""
+    if not callable(env_fn):
+        raise ValueError(f"env_fn must be a callable that builds one env (e.g. a lambda), got {type(env_fn).__name__}")

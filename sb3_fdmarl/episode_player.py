@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from sb3_fdmarl.argument_checks import check_env_fn
+
 if TYPE_CHECKING:
     from sb3_fdmarl.evaluation import BatchTeam, EnvFn, Inbox, Team
 
@@ -56,8 +58,7 @@ def play_episodes(
     :param n_envs: env copies (at most ``len(seeds)`` are built)
     :return: per episode, in the order of ``seeds``: the agents' returns, the length and each agent's last infos
     """
-    if not callable(env_fn):
-        raise ValueError(f"env_fn must be a callable that builds one env (e.g. a lambda), got {type(env_fn).__name__}")
+    check_env_fn(env_fn)
     envs = [env_fn() for _ in range(min(n_envs, len(seeds)))]
     try:
         if len({id(env) for env in envs}) < len(envs):

@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecTransposeImage
 
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.agent_inputs import check_comm_dim
-from sb3_fdmarl.argument_checks import check_seed, is_integer
+from sb3_fdmarl.argument_checks import check_env_fn, check_seed, is_integer
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
@@ -82,9 +82,8 @@ class FDMARL(TeamRollout):
         comm_dim = check_comm_dim(comm_dim)
         if not is_integer(n_envs) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        if not callable(env_fn):
-            raise ValueError(f"env_fn must be a callable that builds one env (e.g. a lambda), got {type(env_fn).__name__}")
-        check_seed(seed, n_envs)
+        check_env_fn(env_fn)
+        check_seed(seed, n_envs)  # before building the envs; the agents' seeds are checked once their number is known
         self.policy = policy
         self.policy_class = resolve_policy_class(policy)
         self.env_fn = env_fn
