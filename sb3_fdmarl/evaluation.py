@@ -231,6 +231,11 @@ def _seeds(n_episodes: int, seed: int | None) -> list[int | None]:
     return [None if seed is None else int(seed) + episode for episode in range(int(n_episodes))]
 
 
+def _shuffle_draws(seed: int | None, shuffle_seed: int | None) -> EpisodeGenerators:
+    check_seed(shuffle_seed, name="shuffle_seed", maximum=None)
+    return EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
+
+
 def evaluate_team(
     team: Team,
     env_fn: EnvFn,
@@ -286,8 +291,7 @@ def evaluate_team(
     _check_messages(messages)
     check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
-    check_seed(shuffle_seed, name="shuffle_seed", maximum=None)
-    draws = EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
+    draws = _shuffle_draws(seed, shuffle_seed)
     bank = None
     if messages == "shuffle" and team.comm_dim > 0:
         if n_episodes < 2:
@@ -342,8 +346,7 @@ def channel_values(
         raise ValueError(f"channel_values shuffles messages across episodes: n_episodes must be >= 2, got {n_episodes}")
     check_n_envs(team, n_envs)
     seeds = _seeds(n_episodes, seed)
-    check_seed(shuffle_seed, name="shuffle_seed", maximum=None)
-    draws = EpisodeGenerators(seed if shuffle_seed is None else shuffle_seed)
+    draws = _shuffle_draws(seed, shuffle_seed)
     bank = MessageBank(n_episodes)  # the live pass is also the shuffle's first pass (same episodes)
     evaluations = {
         "live": _evaluate(team, env_fn, seeds, deterministic, metric_keys, "live", draws, record=bank, n_envs=n_envs)
