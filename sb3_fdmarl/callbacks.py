@@ -14,8 +14,9 @@ class InfluenceRewardCallback(BaseCallback):
     returns and advantages (SB3 does not recompute GAE after a callback). The env head's rewards, returns and
     advantages are left untouched.
 
-    The influence is always estimated and logged (``comm/influence_mean``), also when the coefficient is 0,
-    so the no-influence ablation reports how much its messages influence the partners.
+    The influence is estimated and logged (``comm/influence_mean``) when a loss uses it, and as a diagnostic on every
+    ``influence_log_interval``-th update of an agent that does not use it (:meth:`CommA2C.influence_due`); on the
+    other rollouts nothing is estimated and the comm returns are the env reward's.
 
     The team's stacked engine computes the influence of a whole group of agents in one call and hands each
     agent its own share through ``influence_source``.
@@ -35,7 +36,7 @@ class InfluenceRewardCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        if self.model.comm_dim == 0:
+        if self.model.comm_dim == 0 or not self.model.influence_due():
             return
         influence = self.influence_source(self.model) if self.influence_source is not None else None
         if influence is None:

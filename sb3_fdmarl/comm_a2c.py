@@ -10,6 +10,13 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
 
+from sb3_fdmarl.action_influence import (
+    action_influence,
+    action_moc_nll,
+    build_action_influence_batch,
+    build_action_moc_batch,
+    seeded_generator,
+)
 from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
 from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
@@ -74,6 +81,17 @@ class CommA2C(SafeLoadingMixin, A2C):
         observation (Lin et al. 2021, "Learning to Ground Multi-Agent Communication with Autoencoders"): a decoder
         of the agent's own (``policy_kwargs["message_decoder_net_arch"]``, default ``[64]``) reconstructs its own
         observation from the message it sent, and the mean squared error trains decoder and message head; 0: off
+    :param influence_target: what the influence reward measures: ``"message"`` (the paper's eq. (2): the change of the
+        partners' next messages, :mod:`sb3_fdmarl.influence`) or ``"action"`` (the change of what the partners do,
+        seen in their messages two steps later with what they heard held fixed, :mod:`sb3_fdmarl.action_influence`)
+    :param counterfactual_messages: where the influence's counterfactual messages come from: ``"policy"`` (the
+        paper: the agent's own message policy at the step's input and action) or ``"marginal"`` (messages the agent
+        itself sent at other steps of the rollout: a noise-free channel's policy barely varies at one input, so its
+        policy counterfactuals stay within the message noise of what it sent)
+    :param influence_log_interval: when no loss uses the influence (``comm_coef=0`` or a constant
+        ``influence_coef=0``) the influence estimate and the MOC update are skipped; with ``k > 0`` they run on every
+        ``k``-th update as a diagnostic (``comm/influence_mean``, ``train/moc_loss``; the MOC then learns from those
+        rollouts only); 0: never
     :param comm_std_final: a message noise that anneals: the std goes geometrically (linear in log-std, by the
         progress of each ``learn`` call) from ``exp(policy_kwargs["comm_log_std_init"])`` to this value, so that
         messages explore early and carry their sender's input precisely later (DIAL, Foerster et al. 2016, trains
@@ -109,6 +127,9 @@ class CommA2C(SafeLoadingMixin, A2C):
         influence_warmup: float = 0.0,
         message_autoencoder_coef: float = 0.0,
         comm_std_final: float | None = None,
+        influence_target: str = "message",
+        counterfactual_messages: str = "policy",
+        influence_log_interval: int = 0,
         policy_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -130,6 +151,9 @@ class CommA2C(SafeLoadingMixin, A2C):
             influence_warmup=influence_warmup,
             message_autoencoder_coef=message_autoencoder_coef,
             comm_std_final=comm_std_final,
+            influence_target=influence_target,
+            counterfactual_messages=counterfactual_messages,
+            influence_log_interval=influence_log_interval,
             learn_comm_std=(policy_kwargs or {}).get("learn_comm_std", True),
         )
         if kwargs.get("use_sde"):
@@ -152,12 +176,16 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.influence_warmup = float(influence_warmup)
         self.message_autoencoder_coef = float(message_autoencoder_coef)
         self.comm_std_final = None if comm_std_final is None else float(comm_std_final)
+        self.influence_target = influence_target
+        self.counterfactual_messages = counterfactual_messages
+        self.influence_log_interval = int(influence_log_interval)
         self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
         n_steps = kwargs.get("n_steps", 5)  # A2C's default
         if not is_integer(n_steps) or n_steps < 1:
             raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
         policy_kwargs = dict(policy_kwargs or {})
         policy_kwargs["comm_dim"] = self.comm_dim
+        policy_kwargs["influence_target"] = self.influence_target
         if self.message_autoencoder_coef > 0 and self.comm_dim > 0:
             policy_kwargs.setdefault("message_decoder_net_arch", [64])
         super().__init__(
@@ -176,6 +204,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.rollout_buffer_kwargs = dict(self.rollout_buffer_kwargs, comm_dim=self.comm_dim, n_other_agents=n_other_agents)
         super()._setup_model()
         self.influence_coef_schedule = FloatSchedule(self.influence_coef)
+        self.influence_generator = seeded_generator(self.seed, self.device)
         if self.message_autoencoder_coef > 0 and self.comm_dim > 0 and self.policy.message_decoder is None:
             raise ValueError(
                 f"message_autoencoder_coef={self.message_autoencoder_coef} needs a message decoder: "
@@ -196,7 +225,12 @@ class CommA2C(SafeLoadingMixin, A2C):
                 self.policy.comm_log_std.fill_(float(log_std))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "influence_coef_schedule", "channel_diagnostics_due"]
+        return [
+            *super()._excluded_save_params(),
+            "influence_coef_schedule",
+            "channel_diagnostics_due",
+            "influence_generator",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
@@ -209,6 +243,19 @@ class CommA2C(SafeLoadingMixin, A2C):
         if 1.0 - self._current_progress_remaining < self.influence_warmup:
             return 0.0
         return float(self.influence_coef_schedule(self._current_progress_remaining))
+
+    def trains_on_influence(self) -> bool:
+        """Whether a loss uses the influence reward: a message policy gradient and an influence coefficient that is
+        not a constant 0."""
+        constant_zero = isinstance(self.influence_coef, (int, float, np.floating)) and self.influence_coef == 0
+        return self.comm_dim > 0 and self.comm_coef > 0 and not constant_zero
+
+    def influence_due(self) -> bool:
+        """Whether this rollout's influence is estimated and the MOC trained on it (see ``influence_log_interval``)."""
+        if self.policy.moc is None:
+            return False
+        interval = self.influence_log_interval
+        return self.trains_on_influence() or (interval > 0 and self._n_updates % interval == 0)
 
     def _buffer_tensor(self, array: np.ndarray) -> th.Tensor:
         return th.as_tensor(flatten_steps(array), device=self.device)
@@ -240,45 +287,78 @@ class CommA2C(SafeLoadingMixin, A2C):
         features = next_features(self, steps)
         return build_influence_batch(self, steps, features), build_moc_batch(self, steps, features)
 
+    def sample_counterfactuals(self, current_obs: Any, actions: th.Tensor, source: str | None = None) -> th.Tensor:
+        """
+        ``(n_counterfactuals, B, d)`` squashed counterfactual messages (no gradient), drawn with the agent's own
+        generator (``influence_generator``): from its own message policy at the stored inputs and actions
+        (``counterfactual_messages="policy"``), or among the messages it sent at the active steps of this rollout
+        (``"marginal"``).
+
+        :param source: ``"policy"`` or ``"marginal"``; ``None``: the agent's ``counterfactual_messages``
+        """
+        if (source or self.counterfactual_messages) == "marginal":
+            buffer = self.rollout_buffer
+            sent_at = buffer.active > 0 if (buffer.active > 0).any() else np.ones_like(buffer.active, dtype=bool)
+            sent = th.tanh(th.as_tensor(buffer.messages[sent_at], device=self.device))  # (n_sent, d)
+            n_steps = buffer.messages.shape[0] * buffer.messages.shape[1]
+            generator = self.influence_generator
+            drawn = th.randint(len(sent), (self.n_counterfactuals, n_steps), generator=generator, device=generator.device)
+            return sent[drawn]
+        with th.no_grad():
+            distribution = self.policy.message_distribution(current_obs, actions).distribution
+            mean, std = distribution.mean, distribution.stddev
+            noise = th.randn(
+                (self.n_counterfactuals, *mean.shape), generator=self.influence_generator, device=mean.device, dtype=mean.dtype
+            )
+            return th.tanh(mean + std * noise)
+
     def compute_influence_rewards(self) -> np.ndarray:
         """
-        Influence reward of every stored step, ``(n_steps, n_envs)``, from this agent's MOC (no gradient).
+        Influence reward of every stored step, ``(n_steps, n_envs)``, from this agent's MOC (no gradient), for its
+        ``influence_target``.
 
         Step ``t`` gets 0 where the agent was absent or its life ended at ``t`` (it cannot hear the answers).
         The partners counted are those that answer at ``t+1`` (their message is in the inbox at ``t+2``); for the
-        last step of the rollout, whose ``t+2`` is not known yet, those that were present at ``t``.
+        last step of the rollout, whose ``t+2`` is not known yet, those that were present at ``t``. The action
+        influence (:mod:`sb3_fdmarl.action_influence`) counts the partners that answer at ``t+2``.
         """
-        batch = self.influence_batch()
-        if batch is None:
+        if self.policy.moc is None:
             return np.zeros_like(self.rollout_buffer.rewards)
-        assert self.policy.moc is not None
+        if self.influence_target == "action":  # evaluated on the pairs that count only
+            batch: Any = build_action_influence_batch(self, self.rollout_buffer.with_final())
+            batch = batch._replace(receivers=batch.receivers * self._buffer_tensor(batch.valid.astype(np.float32))[:, None])
+        else:
+            batch = self.influence_batch()
+        counterfactuals = self.sample_counterfactuals(batch.current_obs, batch.actions)
+        estimate = action_influence if self.influence_target == "action" else influence_reward
         with th.no_grad():
-            message_distribution = self.policy.message_distribution(batch.current_obs, batch.actions)
-            counterfactuals = th.tanh(message_distribution.distribution.sample((self.n_counterfactuals,)))
-            influence = influence_reward(
+            influence = estimate(
                 self.policy.moc,
-                batch.next_features,
+                batch.contexts if self.influence_target == "action" else batch.next_features,
                 batch.sent_messages,
                 counterfactuals,
                 batch.receivers,
                 estimator=self.kl_estimator,
                 n_kl_samples=self.n_kl_samples,
                 clip=self.influence_clip,
+                generator=self.influence_generator,
             )
         return influence.cpu().numpy().reshape(batch.valid.shape) * batch.valid
 
     def apply_influence_rewards(self, influence: np.ndarray) -> None:
         """
-        Add ``influence_coef * influence`` to the comm rewards, recompute the comm head's returns and advantages
-        (only those) and log ``comm/influence_mean`` and ``comm/influence_coef``.
+        Add ``influence_coef * influence`` to the comm rewards and recompute the comm head's returns and advantages
+        (only those) when a loss uses them (:meth:`trains_on_influence`; otherwise the influence is a diagnostic and
+        changes nothing), and log ``comm/influence_mean`` and ``comm/influence_coef``.
 
         :param influence: ``(n_steps, n_envs)`` from :meth:`compute_influence_rewards`
         """
         buffer = self.rollout_buffer
-        coef = self.current_influence_coef()
+        coef = self.current_influence_coef() if self.trains_on_influence() else 0.0
         buffer.influence_rewards = influence.astype(buffer.comm_rewards.dtype)
-        buffer.comm_rewards = buffer.comm_rewards + coef * buffer.influence_rewards
-        buffer.compute_comm_returns_and_advantage()
+        if coef != 0.0:
+            buffer.comm_rewards = buffer.comm_rewards + coef * buffer.influence_rewards
+            buffer.compute_comm_returns_and_advantage()
         active = buffer.active > 0
         self.logger.record("comm/influence_mean", float(influence[active].mean()) if active.any() else 0.0)
         self.logger.record("comm/influence_coef", coef)
@@ -291,6 +371,8 @@ class CommA2C(SafeLoadingMixin, A2C):
         if not trains_moc(self):
             return None
         steps = self.rollout_buffer.with_final()
+        if self.influence_target == "action":
+            return build_action_moc_batch(self, steps)
         if moc_pair_mask(self, steps).sum() == 0:
             return None
         return build_moc_batch(self, steps, next_features(self, steps))
@@ -301,15 +383,19 @@ class CommA2C(SafeLoadingMixin, A2C):
 
         :return: the last MOC loss and the NLL under the batch marginal, or ``None`` when no transition is usable
         """
-        batch = self.moc_batch()
+        batch = self.moc_batch() if self.influence_due() else None
         if batch is None:
             return None
-        assert self.policy.moc is not None and self.policy.moc_optimizer is not None
+        moc, optimizer = self.policy.moc, self.policy.moc_optimizer
+        assert moc is not None and optimizer is not None
         for _ in range(self.moc_gradient_steps):
-            loss = self.policy.moc.nll(batch.features, batch.own_messages, batch.targets, batch.target_mask)
-            self.policy.moc_optimizer.zero_grad()
+            if self.influence_target == "action":
+                loss = action_moc_nll(moc, batch)
+            else:
+                loss = moc.nll(batch.features, batch.own_messages, batch.targets, batch.target_mask)
+            optimizer.zero_grad()
             loss.backward()
-            self.policy.moc_optimizer.step()
+            optimizer.step()
         return MocStats(loss.item(), marginal_gaussian_nll(batch.targets, batch.target_mask).item())
 
     def collect_rollouts(self, *args: Any, **kwargs: Any) -> bool:

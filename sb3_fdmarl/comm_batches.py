@@ -113,9 +113,18 @@ def build_moc_batch(agent: "CommA2C", steps: StepsWithFinal, features: th.Tensor
     :param features: :func:`next_features` of ``steps``
     :return: the batch, ``None`` when the MOC trains on no transition of this rollout
     """
-    if not trains_moc(agent):
-        return None
+    return moc_batch_of_pairs(agent, steps, features) if trains_moc(agent) else None
+
+
+def moc_batch_of_pairs(agent: "CommA2C", steps: StepsWithFinal, features: th.Tensor) -> MocBatch | None:
+    """
+    :func:`build_moc_batch` whether or not the agent's own MOC trains (a probe's model may, on the agent's data).
+
+    :return: the batch, ``None`` when no transition of the rollout has a target
+    """
     buffer = agent.rollout_buffer
+    if buffer.buffer_size < 2:
+        return None
     pair_mask = moc_pair_mask(agent, steps)
     if pair_mask.sum() == 0:
         return None

@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from sb3_fdmarl.action_influence import COUNTERFACTUAL_MESSAGES, INFLUENCE_TARGETS
 from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.influence import KL_ESTIMATORS
 from sb3_fdmarl.learning_aids import LISTENING_COUNTERFACTUALS
@@ -21,11 +22,20 @@ def check_comm_options(
     message_autoencoder_coef: float,
     comm_std_final: float | None,
     learn_comm_std: object,
+    influence_target: str = "message",
+    influence_log_interval: int = 0,
+    counterfactual_messages: str = "policy",
 ) -> None:
     """
     Raise a ``ValueError`` naming the first bad option and what is allowed (the parameters are
     :class:`~sb3_fdmarl.comm_a2c.CommA2C`'s, ``learn_comm_std`` its policy's).
     """
+    if influence_target not in INFLUENCE_TARGETS:
+        raise ValueError(f"unknown influence_target {influence_target!r}; allowed: {INFLUENCE_TARGETS}")
+    if counterfactual_messages not in COUNTERFACTUAL_MESSAGES:
+        raise ValueError(f"unknown counterfactual_messages {counterfactual_messages!r}; allowed: {COUNTERFACTUAL_MESSAGES}")
+    if not is_integer(influence_log_interval) or influence_log_interval < 0:
+        raise ValueError(f"influence_log_interval must be an integer >= 0, got {influence_log_interval!r}")
     if kl_estimator not in KL_ESTIMATORS:
         raise ValueError(f"unknown kl_estimator {kl_estimator!r}; allowed: {KL_ESTIMATORS}")
     for name, value, minimum in (

@@ -1,7 +1,7 @@
 """Training curricula driven by team callbacks.
 
 Traffic Junction's arrival rate rises from the level's start value to its end value while the team trains
-(DESIGN.md section 3.1, IC3Net's ``curr_start`` / ``curr_end``). The env itself only knows how far along the
+(IC3Net's ``curr_start`` / ``curr_end``). The env itself only knows how far along the
 curriculum it is, through ``env.unwrapped.set_training_progress(fraction)``; the callback below is what turns
 the team's training steps into that fraction::
 

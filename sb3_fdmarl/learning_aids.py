@@ -1,6 +1,8 @@
 """Channel diagnostics and decentralized learning aids, each computed from one agent's own batch only.
 
-Why a channel stays silent and what breaks the deadlock: ``DESIGN.md`` §1.3. The measures here are shared by
+Why a channel stays silent: with messages trained by REINFORCE and no gradient through the channel, speaker and
+listener wait for each other (Eccles et al. 2019, "Biases for Emergent Communication in Multi-agent RL"); the aids
+here break that deadlock from one agent's own data. The measures are shared by
 the loop engine (:class:`~sb3_fdmarl.comm_a2c.CommA2C`) and the stacked engine, and are logged by both:
 
 - :func:`message_snr`: signal-to-noise of the message head, the batch variance of the (squashed) message mean over

@@ -16,7 +16,7 @@ class ModelOfOtherCommunication(nn.Module):
 
     Input: the agent's own features at ``t+1`` (its observation and the inbox it received) and its own sent
     message ``c_t``; target: ``atanh(c_{t+1}^j)``, read from the inbox at ``t+2``. Everything it sees is the
-    agent's own data or a message it received (DESIGN.md §1.1).
+    agent's own data or a message it received: no partner's parameters, observations, actions or rewards.
 
     :param features_dim: size of the agent's features
     :param comm_dim: message length

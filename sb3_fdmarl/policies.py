@@ -13,6 +13,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_fdmarl.action_influence import INFLUENCE_TARGETS, action_context_dim
 from sb3_fdmarl.agent_inputs import (  # noqa: F401 (re-exported)
     ACTION_MASK_KEY,
     INBOX_KEY,
@@ -53,7 +54,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         for spread in the partners' next messages, so a trained std can grow until the sampled messages are mostly
         noise (measured: 1.8-2.4 on grid_meet_v1 16x16 at influence 1.0)
     :param comm_mean_gain: orthogonal-init gain of the message-mean layer (0.01: messages start almost constant;
-        about 1: they vary with the input from the start, DESIGN.md §1.3)
+        about 1: they vary with the input from the start)
     :param message_sees_inbox: whether the message head reads the inbox. ``False``: it reads the actor latent of
         the agent's input with the inbox zeroed (the trunk's own counterfactual pass) and the action just chosen, so a
         message says what its sender sees and does and cannot relay what it heard; the inbox still reaches the
@@ -70,6 +71,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         ``"observation_and_action"``, the observation followed by the encoded action the message was sent with, so
         that the message also says what its sender just did (a message is heard one step late: with the action the
         receiver knows where the sender is now, not only where it was)
+    :param influence_target: what the MOC predicts, set by ``CommA2C(influence_target=...)``: ``"message"`` (the
+        partners' next messages, eq. (2)) or ``"action"`` (each partner's message two steps later given the messages
+        it heard, :mod:`sb3_fdmarl.action_influence`)
     :param action_factors: sizes of the sub-actions a ``Discrete`` action encodes, most significant first (mpe2's
         moving speakers: ``[dim_c, 5]`` for ``say * 5 + move``): the action head is then one categorical per factor
         (:class:`~sb3_fdmarl.factored_actions.FactoredActionNet`, as SB3's ``MultiCategoricalDistribution``), and
@@ -95,6 +99,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         moc_learning_rate: float = 1e-3,
         message_decoder_net_arch: list[int] | None = None,
         message_decoder_target: str = "observation",
+        influence_target: str = "message",
         action_factors: list[int] | None = None,
         window: int | None = None,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
@@ -128,6 +133,9 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 f"message_decoder_target must be one of {MESSAGE_DECODER_TARGETS}, got {message_decoder_target!r}"
             )
         self.message_decoder_target = message_decoder_target
+        if influence_target not in INFLUENCE_TARGETS:
+            raise ValueError(f"influence_target must be one of {INFLUENCE_TARGETS}, got {influence_target!r}")
+        self.influence_target = influence_target
         self.action_factors = None if action_factors is None else check_action_factors(action_factors, action_space)
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
@@ -219,8 +227,11 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 self.comm_net.apply(lambda module: self.init_weights(module, gain=self.comm_mean_gain))
                 self.comm_value_net.apply(lambda module: self.init_weights(module, gain=1.0))
         if self.has_moc:
+            moc_features_dim = self.features_dim
+            if self.influence_target == "action":  # conditioned on each partner's context (action_influence)
+                moc_features_dim = action_context_dim(self.features_dim, self.comm_dim, self.n_other_agents)
             self.moc = ModelOfOtherCommunication(
-                self.features_dim,
+                moc_features_dim,
                 self.comm_dim,
                 self.n_other_agents,
                 net_arch=self.moc_net_arch,
@@ -254,6 +265,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
                 moc_learning_rate=self.moc_learning_rate,
                 message_decoder_net_arch=self.message_decoder_net_arch,
                 message_decoder_target=self.message_decoder_target,
+                influence_target=self.influence_target,
                 action_factors=self.action_factors,
                 window=self.window,
                 share_features_extractor=self.share_features_extractor,  # SB3 leaves it out

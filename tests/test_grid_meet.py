@@ -1,4 +1,4 @@
-"""grid_meet_v0 against DESIGN.md §3.2."""
+"""grid_meet_v0 against its specification (the env module's docstring)."""
 
 import numpy as np
 import pytest

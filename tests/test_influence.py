@@ -1,4 +1,4 @@
-"""The influence estimator (DESIGN.md §1.1): zero without dependence, exact on a toy, monotone."""
+"""The influence estimator of eq. (2): zero without dependence, exact on a toy, monotone."""
 
 import math
 

@@ -178,6 +178,15 @@ def test_three_updates_equal_the_loop_engine(env_fn, influence_first):
         assert agent._n_updates == reference._n_updates == 3
 
 
+def test_three_updates_with_the_action_influence_equal_the_loop_engine():
+    # the action MOC is not stacked: each agent of a group computes its own influence and trains its own MOC
+    policy_overrides = dict(message_sees_inbox=False)
+    loop_team = make_team(traffic_junction_env, "loop", policy_overrides, influence_target="action", comm_coef=0.1)
+    stacked_team = make_team(traffic_junction_env, "stacked", policy_overrides, influence_target="action", comm_coef=0.1)
+    assert len(stacked_team.engine.groups) == 1 and not stacked_team.engine.groups[0][1].stacks_moc
+    train_on_the_same_rollouts(loop_team, stacked_team, n_updates=3, influence_first=True)
+
+
 @pytest.mark.parametrize(
     "team_overrides",
     [dict(comm_dim=0), dict(policy_kwargs=dict(net_arch=[])), dict(comm_dim=0, policy_kwargs=dict(net_arch=[]))],

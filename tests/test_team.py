@@ -397,3 +397,36 @@ def test_evaluate_team_reports_episode_metrics_from_final_infos():
     assert grid["metrics"]["success"]["n"] == 4
     successes = [episode["metrics"]["success"] for episode in grid["episodes"]]
     assert grid["metrics"].get("trajectory_difference", {"n": 0})["n"] == sum(successes)
+
+
+class ThreadCount(BaseCallback):
+    """Records torch's thread count at every step of training."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen: set[int] = set()
+
+    def _on_step(self) -> bool:
+        self.seen.add(th.get_num_threads())
+        return True
+
+
+@pytest.mark.parametrize(("n_threads", "expected"), [(1, 1), (None, 2)])
+def test_learn_runs_on_the_teams_torch_threads_and_restores_them(n_threads, expected):
+    before = th.get_num_threads()
+    th.set_num_threads(2)
+    try:
+        team = FDMARL("MlpCommPolicy", lambda: make("grid_meet_v1-8x8"), n_envs=2, seed=0, n_threads=n_threads)
+        counter = ThreadCount()
+        team.learn(64, callback=counter)
+        assert counter.seen == {expected} and th.get_num_threads() == 2
+    finally:
+        th.set_num_threads(before)
+
+
+def test_bad_thread_counts_and_budgets_are_rejected():
+    with pytest.raises(ValueError, match="n_threads must be None or an integer >= 1, got 0"):
+        FDMARL("MlpCommPolicy", lambda: make("grid_meet_v1-8x8"), n_threads=0)
+    team = FDMARL("MlpCommPolicy", lambda: make("grid_meet_v1-8x8"), seed=0)
+    with pytest.raises(ValueError, match="total_timesteps must be an integer >= 0, got -5"):
+        team.learn(-5)

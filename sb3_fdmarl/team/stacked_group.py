@@ -57,6 +57,9 @@ TRAINING_SETTINGS = (
     "positive_listening_coef",
     "listening_counterfactual",
     "message_autoencoder_coef",
+    "influence_target",
+    "influence_log_interval",
+    "counterfactual_messages",
 )
 """Settings that must be equal within a group (learning rates, clips and schedules may differ: they stay per agent)."""
 
@@ -82,7 +85,7 @@ def _stackable_modules(policy: CommActorCriticPolicy) -> dict[str, nn.Module]:
     }
     if policy.has_channel:
         modules.update(comm_latent=policy.comm_latent_net, comm=policy.comm_net, comm_value=policy.comm_value_net)
-    if policy.moc is not None:
+    if policy.moc is not None and policy.influence_target == "message":  # the action MOC runs agent by agent
         modules["moc"] = policy.moc.net
     if policy.message_decoder is not None:
         modules["decoder"] = policy.message_decoder
@@ -152,6 +155,8 @@ class StackedGroup:
         self.comm_dim = first.comm_dim
         self.n_other_agents = first.policy.n_other_agents
         self.has_moc = first.policy.moc is not None
+        # the group's batched estimate draws policy counterfactuals for eq. (2); any other estimate runs agent by agent
+        self.stacks_moc = self.has_moc and first.influence_target == "message" and first.counterfactual_messages == "policy"
         self.message_sees_inbox = first.policy.message_sees_inbox or self.n_other_agents == 0
         self.decoder_reconstructs_action = first.policy.message_decoder_target == "observation_and_action"
         policies = [agent.policy for agent in agents]
@@ -302,8 +307,17 @@ class StackedGroup:
         (:func:`~sb3_fdmarl.team.stacked_influence.group_influence`). The agents' MOC batches are built in the same
         pass over their buffers and kept for :meth:`train`.
         """
+        due = [agent.influence_due() for agent in self.agents]
+        self._moc_batches = None
+        if not any(due):  # nothing uses it (influence_log_interval): no estimate, no MOC batches
+            return [np.zeros_like(agent.rollout_buffer.rewards) for agent in self.agents]
+        if not self.stacks_moc:  # the action influence: each agent's own estimate
+            return [
+                agent.compute_influence_rewards() if agent_due else np.zeros_like(agent.rollout_buffer.rewards)
+                for agent, agent_due in zip(self.agents, due, strict=True)
+            ]
         batches = [agent.rollout_batches() for agent in self.agents]
-        self._moc_batches = [moc_batch for _, moc_batch in batches]
+        self._moc_batches = [moc_batch if agent_due else None for (_, moc_batch), agent_due in zip(batches, due, strict=True)]
         self._moc_batch_buffers = [agent.rollout_buffer for agent in self.agents]
         return group_influence(self, [influence_batch for influence_batch, _ in batches])
 
@@ -324,11 +338,13 @@ class StackedGroup:
         One MOC update of every agent, as :meth:`CommA2C._train_moc`; only transitions with a received target enter
         the batched calls (the others have zero weight in the loss).
         """
+        if not self.stacks_moc:
+            return [agent._train_moc() for agent in self.agents]  # the action MOC, or none
         batches = self._moc_batches
         if batches is None or any(
             a.rollout_buffer is not b for a, b in zip(self.agents, self._moc_batch_buffers, strict=True)
         ):
-            batches = [agent.moc_batch() for agent in self.agents]  # no influence pass on these buffers
+            batches = [agent.moc_batch() if agent.influence_due() else None for agent in self.agents]
         self._moc_batches = None
         usable = [batch for batch in batches if batch is not None]
         losses: list[float | None] = [None] * self.n_agents

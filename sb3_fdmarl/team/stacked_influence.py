@@ -93,7 +93,7 @@ def _influence_of_steps(
         x = steps["x"] if group.message_sees_inbox else group.without_inbox(steps["x"])
         mean = group._message_mean(group.nets["pi"](x, weights["pi"]), steps["actions"], weights)
         n_agents, width, _ = mean.shape
-        noise = th.randn(n_agents, n_counterfactuals, width, d)
+        noise = th.randn(n_agents, n_counterfactuals, width, d, generator=first.influence_generator)
         counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
         receivers = steps["receivers"] * flagged.unsqueeze(-1)
         pair_agent, pair_step, pair_partner = th.nonzero(receivers > 0, as_tuple=True)
@@ -116,6 +116,7 @@ def _influence_of_steps(
             estimator=first.kl_estimator,
             n_kl_samples=first.n_kl_samples,
             clip=first.influence_clip,
+            generator=first.influence_generator,
         )
         influence.index_put_((pair_agent, pair_step), pair_influence, accumulate=True)
     return influence

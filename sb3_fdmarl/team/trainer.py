@@ -1,9 +1,10 @@
 """FDMARL: the team trainer, a thin round-robin orchestrator over one CommA2C per agent."""
 
+import contextlib
 import functools
 import os
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,18 @@ TEAM_OWNED_AGENT_KWARGS = (
 )  # fmt: skip
 
 
+@contextlib.contextmanager
+def torch_threads(n_threads: int | None) -> Iterator[None]:
+    """Run the block with ``n_threads`` torch threads (``None``: as they are), then restore torch's count."""
+    previous = th.get_num_threads()
+    if n_threads is not None:
+        th.set_num_threads(n_threads)
+    try:
+        yield
+    finally:
+        th.set_num_threads(previous)
+
+
 class FDMARL(TeamRollout):
     """
     Fully decentralized team of communicating A2C agents (FD-MARL).
@@ -60,6 +73,9 @@ class FDMARL(TeamRollout):
         ``"loop"``: every agent's own SB3 methods one agent at a time (the reference implementation)
     :param native_env_batching: step the env copies with the env's own batched implementation where it has one
         (Traffic Junction, grid_meet, Cleanup); False loops over the PettingZoo copies
+    :param n_threads: torch threads while :meth:`learn` runs (torch's count is restored when it returns): 1 by default,
+        as the zoo sets, because the agents' small networks run many times slower on torch's default of one thread
+        per core (measured 11-25x on grid_meet_v1 8x8 with the other core busy); ``None``: torch's own setting
     """
 
     def __init__(
@@ -77,12 +93,16 @@ class FDMARL(TeamRollout):
         agent_kwargs: dict[str, Any] | None = None,
         engine: str = "stacked",
         native_env_batching: bool = True,
+        n_threads: int | None = 1,
         _init_setup_model: bool = True,
     ):
         comm_dim = check_comm_dim(comm_dim)
         if not is_integer(n_envs) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         check_env_fn(env_fn)
+        if n_threads is not None and (not is_integer(n_threads) or n_threads < 1):
+            raise ValueError(f"n_threads must be None or an integer >= 1, got {n_threads!r}")
+        self.n_threads = n_threads
         check_seed(seed, n_envs)  # before building the envs; the agents' seeds are checked once their number is known
         self.policy = policy
         self.policy_class = resolve_policy_class(policy)
@@ -219,6 +239,20 @@ class FDMARL(TeamRollout):
         """
         if log_interval is not None and (not is_integer(log_interval) or log_interval < 1):
             raise ValueError(f"log_interval must be None or an integer >= 1, got {log_interval!r}")
+        if not is_integer(total_timesteps) or total_timesteps < 0:
+            raise ValueError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
+        with torch_threads(self.n_threads):
+            return self._learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+
+    def _learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        log_interval: int | None,
+        tb_log_name: str,
+        reset_num_timesteps: bool,
+        progress_bar: bool,
+    ) -> "FDMARL":
         if reset_num_timesteps:
             self.num_timesteps = 0
         else:
@@ -336,6 +370,7 @@ class FDMARL(TeamRollout):
         verbose: int = 0,
         engine: str = "stacked",
         trusted: bool = False,
+        n_threads: int | None = 1,
     ) -> "FDMARL":
         """
         Load a team saved by :meth:`save` onto ``env_fn``'s environment.
@@ -350,6 +385,7 @@ class FDMARL(TeamRollout):
         :param tensorboard_log: TensorBoard folder of further training
         :param verbose: verbosity of the agents
         :param engine: ``"stacked"`` or ``"loop"``, as in the constructor
+        :param n_threads: torch threads while :meth:`learn` runs, as in the constructor
         :param trusted: ``True`` lets SB3 unpickle the agent files' ``:serialized:`` entries (custom policies or
             classes, files of older versions); only for folders whose origin you trust
         :raises ValueError: when the manifest is malformed, the env's agents or spaces do not match the saved ones,
@@ -367,6 +403,7 @@ class FDMARL(TeamRollout):
             device=device,
             policy_kwargs={"window": manifest["window"]},
             engine=engine,
+            n_threads=n_threads,
             _init_setup_model=False,
         )
         team.agents = persistence.load_agents(team, path, manifest, device, tensorboard_log, verbose, trusted)
