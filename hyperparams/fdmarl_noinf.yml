@@ -1,12 +1,10 @@
-# FD-MARL without the influence reward (fdmarl_noinf): the message channel follows the env reward only.
-# influence_coef is 0 by definition and not an allowed key; the other values mirror fdmarl.yml.
+# The paper's method without the influence reward (fdmarl_noinf): the message head follows the env reward only.
+# influence_coef is 0 by definition and not an allowed key; every other value is fdmarl.yml's (tests/test_zoo.py checks).
 # Keyed by env id; `default` is used for ids not listed (an entry replaces `default`, it is not merged).
-# Keys: see zoo/hyperparams.py (python -m zoo.train reports the allowed keys on a typo).
-# Status: every entry is an UNTUNED starting point (not measured here) unless its comment says otherwise.
-# grid_meet-8x8 uses fdmarl's starting values; larger grids scale the budget only.
-# grid_meet uses distance_reward: true, the protocol of the paper's Table V numbers (both agents rewarded).
+# Keys: see zoo/hyperparams.py (python -m zoo.train reports the allowed keys on a typo); python -m zoo.train --list
+# names the algos and env ids. The learner settings (budget, copies, rollout, learning rate) are each id's, the same in
+# every algo's file; an entry is an UNTUNED starting point unless its comment gives a measurement.
 
-# `default`: fdmarl.yml's `default` (the grounded channel) without the influence reward.
 default:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -15,14 +13,9 @@ default:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
 
 grid_meet-8x8:
   n_timesteps: !!float 2e5
@@ -66,8 +59,6 @@ grid_meet-32x32:
   env_kwargs:
     distance_reward: true
 
-# grid_meet_v1: episodes end at the shortest meeting time + slack (default 2), potential-based distance shaping;
-# same starting values as grid_meet (UNTUNED).
 grid_meet_v1-8x8:
   n_timesteps: !!float 3e5
   policy: MlpCommPolicy
@@ -76,15 +67,9 @@ grid_meet_v1-8x8:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
-    message_decoder_target: observation_and_action
   env_kwargs:
     distance_reward: potential
 
@@ -96,18 +81,12 @@ grid_meet_v1-16x16:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 
-# grid_meet_v1-32x32 since 2026-12-20: fdmarl's grounded channel (see fdmarl.yml) minus the influence reward
 grid_meet_v1-32x32:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -116,20 +95,12 @@ grid_meet_v1-32x32:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
   env_kwargs:
     distance_reward: potential
 
-# Traffic Junction: fixed-length episodes (20 / 40 / 80 steps); one rollout covers a fifth of an episode.
-# arrival_curriculum: the arrival rate rises from p_arrive[0] to p_arrive[1] over that fraction of training
-# (IC3Net raises it from epoch 250 to 1250 of 2000), and evaluation (eval callback, zoo.enjoy) runs at p_arrive[1].
 traffic_junction-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -141,7 +112,7 @@ traffic_junction-easy:
   comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
@@ -156,7 +127,7 @@ traffic_junction-medium:
   comm_dim: 8
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
@@ -171,13 +142,10 @@ traffic_junction-hard:
   comm_dim: 18
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 
-# Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
-# as the v0 entries above (UNTUNED).
-# easy: benchmarks/communication.py's settings (n_steps 10, constant learning rate), as the fdmarl entry.
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -186,20 +154,13 @@ traffic_junction_v1-easy:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  # fdmarl's grounded channel: with comm_coef 0 the influence reward trains no message, so this is fdmarl's training
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
-# traffic_junction_v1-medium since 2026-12-20: fdmarl's grounded channel (see fdmarl.yml) minus the influence reward
 traffic_junction_v1-medium:
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
@@ -208,20 +169,13 @@ traffic_junction_v1-medium:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
-# traffic_junction_v1-hard since 2026-12-20: fdmarl's grounded channel (see fdmarl.yml; not measured on hard) minus
-#   the influence reward
 traffic_junction_v1-hard:
   n_timesteps: !!float 1e7
   policy: MlpCommPolicy
@@ -230,20 +184,13 @@ traffic_junction_v1-hard:
   learning_rate: !!float 7e-4
   gamma: 0.99
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 18
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 
-# Cleanup: 15x15x3 uint8 images; SmallCnnExtractor is the reference network scale (one 3x3 conv with 6 filters,
-# two 32-unit layers), so the policy adds no further layers (net_arch: []).
 cleanup:
   n_timesteps: !!float 5e7
   policy: MlpCommPolicy
@@ -257,7 +204,6 @@ cleanup:
     features_extractor_class: SmallCnnExtractor
     net_arch: []
 
-# mpe2 (25-step episodes).
 simple_speaker_listener_v4:
   n_timesteps: !!float 1e6
   policy: MlpCommPolicy
@@ -266,17 +212,10 @@ simple_speaker_listener_v4:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
 
-# simple_reference_v3 since 2026-12-20: fdmarl's grounded channel with the factored action head (see fdmarl.yml) minus
-#   the influence reward
 simple_reference_v3:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -285,19 +224,10 @@ simple_reference_v3:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
-    action_factors: [10, 5]
-  env_kwargs:
-    local_ratio: 0.0
 
-# simple_reference_v3 with five moves per agent and local_ratio 0: fdmarl.yml's entry without the influence reward.
 simple_reference_v3-moves:
   n_timesteps: !!float 2e6
   policy: MlpCommPolicy
@@ -306,24 +236,12 @@ simple_reference_v3-moves:
   learning_rate: !!float 7e-4
   gamma: 0.95
   ent_coef: 0.01
-  comm_dim: 16
-  comm_coef: 0.0
-  message_autoencoder_coef: 1.0
+  comm_dim: 8
   policy_kwargs:
     net_arch: [64, 64]
-    learn_comm_std: false
-    comm_log_std_init: -3.0
-    message_sees_inbox: false
   env_kwargs:
     local_ratio: 0.0
 
-# SMAC scenarios through JaxMARL's SMAX (pip install "sb3_fdmarl[smax]"; 2c_vs_64zg has no SMAX counterpart).
-# Learner settings (README, "SMAX learner settings"): 256 copies, n_steps 16, linear learning-rate decay from 4e-3,
-# GAE 0.95, entropy 0.001; on 2s3z 128 copies x 64 steps (its entry); on 3m 128 copies, entropy 0.01 and 5M env steps (independent A2C 84.2 % over five seeds, 77.8 %
-# at 2M, 71.2 % with the old 2M entry, 500 episodes each; entropy 0.01 on 2s3z learned nothing). Every entry ends a battle at the time limit as
-# a termination (timeout_terminates: independent A2C on 2s3z 73 % at 5M against 36 % with the bootstrapped truncation,
-# seed 0); untuned on 5m_vs_6m (5M, three seeds: independent A2C wins 25.7 %, FD-MARL 2.0 %) and
-# 3s5z_vs_3s6z (4M: FD-MARL 0 % on three seeds, independent A2C 0 % on three; 2M: both 0 %). Invalid actions are masked. Both learners use the same settings.
 smax-3m:
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
@@ -340,10 +258,6 @@ smax-3m:
     timeout_terminates: true
 
 smax-2s3z:
-  # 128 copies x 64 steps per update (README, "SMAX 2s3z: 64-step rollouts"): independent A2C 100 / 22 / 42 / 99 / 96 %
-  # over seeds 0-4 (mean 71.8 %) against 73 / 88 / 27 / 23 / 28 % with 256 x 16 (47.8 %); paired gain 24 +- 25 points.
-  # 10M env steps (README, "SMAX 2s3z at 10M env steps"), learning rate decaying over 10M, seeds 0-4: FD-MARL
-  # 100 / 98 / 99 / 68 / 99 % (92.8 %), independent A2C 98 / 100 / 100 / 100 / 63 % (92.2 %).
   n_timesteps: !!float 1e7
   policy: MlpCommPolicy
   n_envs: 128
@@ -359,8 +273,6 @@ smax-2s3z:
     timeout_terminates: true
 
 smax-5m_vs_6m:
-  # 5M env steps (README, "SMAX 5m_vs_6m at 5M env steps"), learning rate decaying over 5M, seeds 0-2: FD-MARL
-  # 4 / 2 / 0 % (2.0 %), independent A2C 60 / 14 / 3 % (25.7 %); at 2M 0 % and 4.0 %.
   n_timesteps: !!float 5e6
   policy: MlpCommPolicy
   n_envs: 256
@@ -376,8 +288,6 @@ smax-5m_vs_6m:
     timeout_terminates: true
 
 smax-3s5z_vs_3s6z:
-  # 4M env steps (README, "SMAX 3s5z_vs_3s6z at 4M env steps"), learning rate decaying over 4M, seeds 0-2: FD-MARL
-  # 0 / 0 / 0 %, independent A2C 0 / 0 / 0 %; at 2M both learners 0 %.
   n_timesteps: !!float 4e6
   policy: MlpCommPolicy
   n_envs: 256

@@ -4,7 +4,6 @@ import importlib.util
 import inspect
 import json
 import os
-import shlex
 import subprocess
 import sys
 import time
@@ -21,10 +20,11 @@ from stable_baselines3 import A2C
 from sb3_fdmarl import FDMARL, CommA2C
 from sb3_fdmarl.envs.registry import SHIPPED_IDS
 from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
+from zoo.algos import ALGO_CATALOGUE, ALGOS, method_of
 from zoo.enjoy import evaluation_env
 from zoo.envs import make_env_fn
 from zoo.exp_manager import ExperimentManager
-from zoo.hyperparams import ALGOS, allowed_keys, hyperparams_file, load_hyperparams, team_arguments, validate
+from zoo.hyperparams import INFLUENCE_KEYS, allowed_keys, hyperparams_file, load_hyperparams, team_arguments, validate
 from zoo.train import parse_args
 from zoo.utils import ZooError, parse_value
 
@@ -101,18 +101,22 @@ def test_train_writes_the_zoo_layout(trained_run: Path):
         assert progress["train/value_loss"].notna().sum() == len(progress) - 1  # train/* of a rollout shows in the next dump
 
 
-@pytest.mark.parametrize(("algo", "comm_dim", "influence_coef"), [("fdmarl_noinf", 8, 0.0), ("ia2c", 0, None)])
-def test_train_baselines(tmp_path: Path, algo: str, comm_dim: int, influence_coef: float | None):
+@pytest.mark.parametrize(
+    ("algo", "comm_dim", "influence_coef"),
+    [("fdmarl_noinf", 8, None), ("fdmarl_grounded", 16, None), ("fdmarl_grounded_influence", 16, 1.0), ("ia2c", 0, None)],
+)
+def test_train_every_algo(tmp_path: Path, algo: str, comm_dim: int, influence_coef: float | None):
     for run in (1, 2):  # a second run gets the next run id
         check_ok(run_zoo("train", "--algo", algo, "--env", ENV_ID, "-n", "64", "-f", str(tmp_path), *TINY, "--eval-freq", "0"))
         run_folder = tmp_path / algo / f"{ENV_ID}_{run}"
         assert json.loads((run_folder / "team" / "manifest.json").read_text())["comm_dim"] == comm_dim
     assert not (run_folder / "evaluations.npz").exists()
     progress = pd.read_csv(run_folder / "agents" / "alpha" / "progress.csv")
-    if influence_coef is None:
+    if influence_coef is None:  # no loss uses an influence: none is estimated
         assert not [column for column in progress.columns if column.startswith("comm/")]
     else:
         assert (progress["comm/influence_coef"] == influence_coef).all()
+        assert (progress["comm/influence_mean"] >= 0).all()
 
 
 def test_enjoy_reproduces_the_training_evaluation(trained_run: Path, tmp_path: Path):
@@ -338,18 +342,70 @@ def test_tensorboard_option(tmp_path: Path):
 
 
 @pytest.mark.parametrize("algo", ALGOS)
-def test_shipped_yaml_covers_every_env(algo: str):
+def test_every_algo_trains_its_own_method_on_every_env_id(algo: str):
     content = yaml.safe_load(Path(hyperparams_file(algo)).read_text())
     assert set(SHIPPED_IDS) | {"default"} <= set(content)
     for env_id in content:
         arguments = team_arguments(load_hyperparams(algo, env_id), algo)
+        kwargs = arguments.team_kwargs
+        assert method_of(kwargs["comm_dim"], kwargs["influence_coef"], kwargs["agent_kwargs"]) == algo, env_id
         assert arguments.n_timesteps >= 100_000
-        assert arguments.team_kwargs["comm_dim"] == (0 if algo == "ia2c" else content[env_id]["comm_dim"])
-        expected_influence = content[env_id]["influence_coef"] if algo == "fdmarl" else 0.0
-        assert arguments.team_kwargs["influence_coef"] == expected_influence
-        assert (expected_influence > 0) == (algo == "fdmarl")
+        assert kwargs["comm_dim"] == (0 if algo == "ia2c" else content[env_id]["comm_dim"])
+        expected_influence = content[env_id]["influence_coef"] if ALGO_CATALOGUE[algo].influence else 0.0
+        assert kwargs["influence_coef"] == expected_influence
+        assert (expected_influence > 0) == ALGO_CATALOGUE[algo].influence
+        policy_kwargs = kwargs["policy_kwargs"]
+        if algo in ("fdmarl", "fdmarl_noinf"):  # the paper's architecture: messages read the inbox, a trained std
+            assert policy_kwargs.get("message_sees_inbox", True) and policy_kwargs.get("learn_comm_std", True)
+        if algo.startswith("fdmarl_grounded"):
+            assert policy_kwargs["message_sees_inbox"] is False
+        if algo == "fdmarl_grounded_influence":
+            assert kwargs["agent_kwargs"]["influence_target"] == "action"
     grid = load_hyperparams(algo, ENV_ID)
     assert (grid["n_envs"], grid["n_steps"], grid["learning_rate"], grid["ent_coef"]) == (16, 8, 7e-4, 0.01)
+
+
+def test_files_of_one_family_differ_only_in_what_names_their_method():
+    files = {algo: yaml.safe_load(Path(hyperparams_file(algo)).read_text()) for algo in ALGOS}
+    for env_id, paper in files["fdmarl"].items():
+        without_influence = {key: value for key, value in paper.items() if key != "influence_coef"}
+        assert files["fdmarl_noinf"][env_id] == without_influence, env_id
+        grounded, combined = files["fdmarl_grounded"][env_id], files["fdmarl_grounded_influence"][env_id]
+        assert {key: value for key, value in combined.items() if key not in INFLUENCE_KEYS} == {
+            **grounded,
+            "comm_coef": combined["comm_coef"],
+            "r_env_weight": 0.0,
+        }, env_id
+        learner_keys = ("n_timesteps", "n_envs", "n_steps", "learning_rate", "gamma", "ent_coef", "arrival_curriculum")
+        for algo in ("fdmarl_noinf", "fdmarl_grounded", "fdmarl_grounded_influence"):  # ia2c has its own best rates
+            assert all(files[algo][env_id].get(key) == paper.get(key) for key in learner_keys), (algo, env_id)
+
+
+def test_an_override_that_changes_the_method_names_the_algo_it_would_be(tmp_path: Path):
+    result = run_zoo("train", "--algo", "fdmarl_grounded", "--env", ENV_ID, "-params", "comm_coef:1.0", "-f", str(tmp_path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert "message_autoencoder_coef 1.0" in line and "not fdmarl_grounded" in line
+    paper = run_zoo(
+        "train", "--algo", "fdmarl", "--env", ENV_ID, "-params", "message_autoencoder_coef:1.0", "-f", str(tmp_path)
+    )
+    assert paper.returncode == 2 and "not fdmarl" in paper.stderr and "Traceback" not in paper.stderr
+    assert not (tmp_path / "fdmarl_grounded").exists() and not (tmp_path / "fdmarl").exists()
+
+
+def test_a_run_folders_config_resumes_as_written_even_if_another_algo_names_its_method_now():
+    # before 2026-12-24, logs/fdmarl/grid_meet_v1-8x8_N held grounded-channel runs: their config.yml still resumes
+    grounded = load_hyperparams("fdmarl_grounded", "grid_meet_v1-8x8")
+    with pytest.raises(ZooError, match="is the fdmarl_grounded method"):
+        team_arguments(grounded, "fdmarl")
+    assert team_arguments(grounded, "fdmarl", check=False).team_kwargs["agent_kwargs"]["comm_coef"] == 0.0
+
+
+def test_list_names_every_algo_and_env_id():
+    result = run_zoo("train", "--list")
+    check_ok(result)
+    names = {line.split()[0] for line in result.stdout.splitlines() if line.startswith("  ")}
+    assert set(ALGOS) | set(SHIPPED_IDS) <= names
 
 
 def test_values_and_schedules(tmp_path: Path):
@@ -447,26 +503,15 @@ def test_engine_and_learning_aid_keys():
         validate(dict(n_timesteps=64, positive_listening_coef=0.1), "ia2c", "test")
 
 
-def test_demo_trains_and_evaluates_both_teams_with_its_slack(tmp_path: Path):
+def test_demo_trains_and_evaluates_its_three_teams_with_its_slack(tmp_path: Path):
     result = run_zoo("demo", "-n", "1024", "--eval-episodes", "4", "-f", str(tmp_path), "--slack", "3")
     check_ok(result)
     assert "grid_meet_v1-8x8, slack 3, 4 evaluation episodes" in result.stdout
-    for algo in ("fdmarl", "ia2c"):
+    for algo in ("fdmarl_grounded", "fdmarl", "ia2c"):
+        assert any(line.startswith(algo) for line in result.stdout.splitlines()), algo
         (run,) = (tmp_path / algo).glob("grid_meet_v1-8x8_*")
         config = yaml.safe_load((run / "grid_meet_v1-8x8" / "config.yml").read_text())
         assert config["env_kwargs"] == {"distance_reward": "potential", "slack": 3}
-
-
-def _documented_paper_command(env_id: str) -> str:
-    """The ``python -m zoo.train ...`` line in the comment block right above ``env_id``'s fdmarl entry."""
-    lines = (REPO_ROOT / "hyperparams" / "fdmarl.yml").read_text().splitlines()
-    comment_block = []
-    for line in reversed(lines[: lines.index(f"{env_id}:")]):
-        if not line.startswith("#"):
-            break
-        comment_block.append(line)
-    (documented,) = [line for line in comment_block if "python -m zoo.train ... " in line]
-    return documented.lstrip("# ").split("python -m zoo.train ... ")[1]
 
 
 @pytest.mark.parametrize(
@@ -480,12 +525,12 @@ def _documented_paper_command(env_id: str) -> str:
         "default",
     ],
 )
-def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configuration_reachable(entry: str):
+def test_grounded_entries_ship_their_measured_channel_and_fdmarl_is_the_papers_method(entry: str):
     comm_dim, paper_comm_dim = 16, 8
     # `default` is the entry of every id without its own (a user's env); a registered env builds its team here
     env_id = "grid_meet_v1-8x8" if entry == "default" else entry
     lookup_id = "a_user_env_v0" if entry == "default" else entry
-    shipped = team_arguments(load_hyperparams("fdmarl", lookup_id), "fdmarl").team_kwargs
+    shipped = team_arguments(load_hyperparams("fdmarl_grounded", lookup_id), "fdmarl_grounded").team_kwargs
     assert shipped["policy_kwargs"]["learn_comm_std"] is False and shipped["policy_kwargs"]["message_sees_inbox"] is False
     assert shipped["policy_kwargs"]["comm_log_std_init"] == -3.0
     assert shipped["agent_kwargs"]["comm_coef"] == 0.0 and shipped["agent_kwargs"]["message_autoencoder_coef"] == 1.0
@@ -495,19 +540,11 @@ def test_grounded_entries_ship_their_measured_channel_and_keep_the_paper_configu
     # grid_meet_v1-8x8 measured best with the sent action reconstructed too; the others ship the observation only
     decoder_target = "observation_and_action" if entry == "grid_meet_v1-8x8" else "observation"
     assert shipped["policy_kwargs"].get("message_decoder_target", "observation") == decoder_target
-    argv = ["--algo", "fdmarl", "--env", lookup_id, *shlex.split(_documented_paper_command(entry))]
-    paper = team_arguments(load_hyperparams("fdmarl", lookup_id, overrides=parse_args(argv).hyperparams), "fdmarl")
-    paper_policy_kwargs = dict(paper.team_kwargs["policy_kwargs"])
-    assert paper_policy_kwargs.pop("message_decoder_target", "observation") == "observation"  # the policy's default
-    assert paper_policy_kwargs == {
-        "net_arch": [64, 64],
-        "learn_comm_std": True,
-        "comm_log_std_init": 0.0,
-        "message_sees_inbox": True,
-    }
+    paper = team_arguments(load_hyperparams("fdmarl", lookup_id), "fdmarl")
+    assert paper.team_kwargs["policy_kwargs"] == {"net_arch": [64, 64]}  # the policy's defaults: the paper's architecture
     assert paper.team_kwargs["agent_kwargs"]["learning_rate"] == 7e-4
-    assert paper.team_kwargs["agent_kwargs"]["comm_coef"] == 1.0
-    assert paper.team_kwargs["agent_kwargs"]["message_autoencoder_coef"] == 0.0
+    assert "comm_coef" not in paper.team_kwargs["agent_kwargs"]  # CommA2C's default, 1.0
+    assert "message_autoencoder_coef" not in paper.team_kwargs["agent_kwargs"]
     assert paper.team_kwargs["comm_dim"] == paper_comm_dim
     assert paper.team_kwargs["influence_coef"] == 0.1
     env_fn = make_env_fn(env_id, paper.env_kwargs)
@@ -529,3 +566,21 @@ def test_fdmarl_noinf_entries_are_fdmarl_without_the_influence_reward():
     assert set(noinf) == set(fdmarl)
     for env_id, entry in fdmarl.items():
         assert noinf[env_id] == {key: value for key, value in entry.items() if key != "influence_coef"}, env_id
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_sampled_trial_trains_its_algos_method(algo: str):
+    import optuna
+
+    from zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
+
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    for env_id in ("grid_meet_v1-8x8", "traffic_junction_v1-easy"):
+        for _ in range(5):
+            sampled = HYPERPARAMS_SAMPLER[algo](study.ask())
+            hyperparams = {**load_hyperparams(algo, env_id), **sampled}
+            validate(hyperparams, algo, "trial")
+            kwargs = team_arguments(hyperparams, algo).team_kwargs
+            assert method_of(kwargs["comm_dim"], kwargs["influence_coef"], kwargs["agent_kwargs"]) == algo
+    if ALGO_CATALOGUE[algo].influence:
+        assert {"influence_coef", "comm_dim"} <= set(sampled)

@@ -1,9 +1,10 @@
 """
-``make demo``: train an FD-MARL team and independent A2C learners on grid_meet_v1 8x8 with ``slack=1`` (episodes end
-one step after the shortest meeting time, so meeting by a fixed convention often fails: go-to-centre succeeds in 51 %
-of them, the memoryless informed reference in 87.5 %) with ``zoo.train``, then evaluate both final teams on the same
-200 fresh layouts and print their success rates with the channel value (live - zeroed messages) and the content value
-(live - each message replaced by one its sender sent in another episode).
+``make demo``: train the shipped method (``fdmarl_grounded``, the grounded channel), the paper's method (``fdmarl``) and
+independent A2C learners (``ia2c``) on grid_meet_v1 8x8 with ``slack=1`` (episodes end one step after the shortest
+meeting time, so meeting by a fixed convention often fails: go-to-centre succeeds in 51 % of them, the memoryless
+informed reference in 87.5 %) with ``zoo.train``, then evaluate the three final teams on the same 200 fresh layouts and
+print their success rates with the channel value (live - zeroed messages) and the content value (live - each message
+replaced by one its sender sent in another episode).
 
     python -m zoo.demo [--n-timesteps 250000] [--slack 1] [--log-folder logs] [--seed 0]
 """
@@ -22,10 +23,13 @@ from zoo.enjoy import evaluation_env, read_yaml
 
 ENV_ID = "grid_meet_v1-8x8"
 DEMO_SLACK = 1
-"""Where the channel shows at the demo's budget: 250k env steps, seeds 0 / 1 / 2, FD-MARL (the entry's grounded channel)
-89.0 / 87.5 / 90.5 % against independent A2C's 57.5 / 53.0 / 56.5 %
-(benchmarks/results/demo_slack1_250k_grounded_actiontarget.json)."""
-ALGOS = {"fdmarl": "FD-MARL (the entry's grounded channel)", "ia2c": "independent A2C (no channel)"}
+"""Where the channel shows at the demo's budget: 250k env steps, seeds 0 / 1 / 2, the grounded channel 89.0 / 87.5 /
+90.5 % against independent A2C's 57.5 / 53.0 / 56.5 % (benchmarks/results/demo_slack1_250k_grounded_actiontarget.json)."""
+ALGOS = {
+    "fdmarl_grounded": "fdmarl_grounded (shipped)",
+    "fdmarl": "fdmarl (the paper's method)",
+    "ia2c": "ia2c (no channel)",
+}
 
 
 def latest_run_folder(log_folder: str, algo: str) -> str:

@@ -161,7 +161,9 @@ class ExperimentManager:
         else:
             validate(hyperparams, self.algo, "config.yml")
         self.hyperparams = hyperparams
-        self.arguments: TeamArguments = team_arguments(hyperparams, self.algo)
+        # a run folder's config.yml trains what it trained when it was written (before 2026-12-24, logs/fdmarl/ of the
+        # v1, mpe2 and default ids hold grounded-channel runs): only new runs are held to their algo's method
+        self.arguments: TeamArguments = team_arguments(hyperparams, self.algo, check=save_path is None)
         if args.seed is None or args.seed < 0:
             args.seed = int(np.random.randint(MAX_RUN_SEED - EVAL_SEED_OFFSET))
         self.seed: int = args.seed
@@ -203,7 +205,8 @@ class ExperimentManager:
     def _build_team(self, arguments: TeamArguments) -> FDMARL:
         try:
             set_random_seed(self.seed)
-            return FDMARL(env_fn=self.env_fn, seed=self.seed, device=self.args.device, **arguments.team_kwargs)
+            # n_threads None: the process's torch threads, which zoo.train sets from --num-threads
+            return FDMARL(env_fn=self.env_fn, seed=self.seed, device=self.args.device, n_threads=None, **arguments.team_kwargs)
         except (ValueError, TypeError) as error:
             raise ZooError(f"cannot build the {self.algo} team on {self.env_id}: {error}") from None
 
@@ -245,7 +248,7 @@ class ExperimentManager:
             raise ZooError(f"--resume: {self.save_path} has no checkpoint to resume from (train with --save-freq)")
         steps, folder = checkpoint
         try:
-            team = FDMARL.load(folder, self.env_fn, device=self.args.device)
+            team = FDMARL.load(folder, self.env_fn, device=self.args.device, n_threads=None)
         except ValueError as error:
             raise ZooError(f"--resume: cannot load {folder}: {error}") from None
         self._append_command()
@@ -293,7 +296,7 @@ class ExperimentManager:
             eval_callback.restore(team.num_timesteps)
         try:
             team.learn(
-                self.arguments.n_timesteps - team.num_timesteps,
+                max(self.arguments.n_timesteps - team.num_timesteps, 0),  # a last rollout may overrun the budget
                 callback=callbacks,
                 log_interval=self.args.log_interval,
                 tb_log_name=self.algo,

@@ -16,14 +16,15 @@ import yaml
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from torch import nn
 
+from sb3_fdmarl.action_influence import COUNTERFACTUAL_MESSAGES, INFLUENCE_TARGETS
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.learning_aids import LISTENING_COUNTERFACTUALS
 from sb3_fdmarl.team import ENGINES
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
+from zoo.algos import ALGO_CATALOGUE, ALGOS, check_method
 from zoo.utils import ZooError, linear_schedule
 
-ALGOS = ("fdmarl", "fdmarl_noinf", "ia2c")
 HYPERPARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "hyperparams")
 DEFAULT_ENTRY = "default"
 POLICIES = ("MlpCommPolicy", "LstmCommPolicy")
@@ -130,7 +131,11 @@ TEAM_KEYS: dict[str, Check] = {
     "engine": _choice(ENGINES),
 }
 CHANNEL_KEYS: dict[str, Check] = {"comm_dim": _integer(1)}
-INFLUENCE_KEYS: dict[str, Check] = {"influence_coef": _float_or_schedule(0.0, low_open=True)}
+INFLUENCE_KEYS: dict[str, Check] = {
+    "influence_coef": _float_or_schedule(0.0, low_open=True),
+    "influence_target": _choice(INFLUENCE_TARGETS),
+    "counterfactual_messages": _choice(COUNTERFACTUAL_MESSAGES),
+}
 AGENT_KEYS: dict[str, Check] = {
     "n_steps": _integer(1),
     "learning_rate": _float_or_schedule(0.0, low_open=True),
@@ -160,6 +165,7 @@ COMM_AGENT_KEYS: dict[str, Check] = {
     "influence_warmup": _float(0.0, 1.0),
     "comm_std_final": _float(0.0, low_open=True),
     "message_autoencoder_coef": _float(0.0),
+    "influence_log_interval": _integer(0),
 }
 
 
@@ -167,15 +173,15 @@ def allowed_keys(algo: str) -> dict[str, Check]:
     """
     Keys a hyperparameter entry of ``algo`` may hold, with their checks.
 
-    ``ia2c`` has no channel (no ``comm_dim`` and no comm keys); ``fdmarl_noinf`` has a channel but no
-    ``influence_coef`` (it is 0 by definition).
+    ``ia2c`` has no channel (no ``comm_dim`` and no comm keys); ``fdmarl_noinf`` and ``fdmarl_grounded`` have a
+    channel but no ``influence_coef`` (it is 0 by definition) and no ``influence_target``.
     """
     if algo not in ALGOS:
         raise ZooError(f"unknown algo {algo!r}; allowed: {', '.join(ALGOS)}")
     keys = {**TEAM_KEYS, **AGENT_KEYS}
-    if algo != "ia2c":
+    if ALGO_CATALOGUE[algo].channel:
         keys.update({**CHANNEL_KEYS, **COMM_AGENT_KEYS})
-    if algo == "fdmarl":
+    if ALGO_CATALOGUE[algo].influence:
         keys.update(INFLUENCE_KEYS)
     return keys
 
@@ -293,7 +299,7 @@ def curriculum_arguments(hyperparams: dict[str, Any], n_timesteps: int) -> tuple
     """
     The env kwargs and the curriculum span of an entry's ``arrival_curriculum``.
 
-    ``arrival_curriculum`` (Traffic Junction, DESIGN.md section 3.1) drives
+    ``arrival_curriculum`` (Traffic Junction) drives
     :class:`~sb3_fdmarl.curriculum.ArrivalCurriculumCallback`: the training envs' arrival rate rises from
     ``p_arrive[0]`` to ``p_arrive[1]`` (the env's ``p_arrive`` kwarg; without it, the level's own rates) over
     ``fraction`` of ``n_timesteps`` or over the absolute ``timesteps`` span, and evaluation runs at the final rate.
@@ -317,21 +323,25 @@ def curriculum_arguments(hyperparams: dict[str, Any], n_timesteps: int) -> tuple
     return env_kwargs, (round(f0 * n_timesteps), round(f1 * n_timesteps))
 
 
-def team_arguments(hyperparams: dict[str, Any], algo: str) -> TeamArguments:
+def team_arguments(hyperparams: dict[str, Any], algo: str, check: bool = True) -> TeamArguments:
     """
     Convert a validated entry into ``FDMARL`` keyword arguments (``agent_kwargs`` gathered), the budget and the env kwargs.
 
-    ``fdmarl_noinf`` gets ``influence_coef=0`` and ``ia2c`` gets ``comm_dim=0``.
+    Algos without an influence get ``influence_coef=0`` and ``ia2c`` gets ``comm_dim=0``; settings that train another
+    algo's method than ``algo`` are an error (:func:`zoo.algos.check_method`) unless ``check`` is False (a run folder's
+    saved config, resumed as it was written).
     """
     if "n_timesteps" not in hyperparams:
         raise ZooError(f"no n_timesteps for {algo}: set it in the YAML entry or pass -n")
     agent_kwargs = {}
-    for key in (*AGENT_KEYS, *COMM_AGENT_KEYS):
+    for key in (*AGENT_KEYS, *COMM_AGENT_KEYS, *(key for key in INFLUENCE_KEYS if key != "influence_coef")):
         if key in hyperparams:
             value = hyperparams[key]
             agent_kwargs[key] = to_value(value) if key == "learning_rate" else value
-    comm_dim = hyperparams.get("comm_dim", 8) if algo != "ia2c" else 0
-    influence_coef = to_value(hyperparams.get("influence_coef", 0.1)) if algo == "fdmarl" else 0.0
+    comm_dim = hyperparams.get("comm_dim", 8) if ALGO_CATALOGUE[algo].channel else 0
+    influence_coef = to_value(hyperparams.get("influence_coef", 0.1)) if ALGO_CATALOGUE[algo].influence else 0.0
+    if check:
+        check_method(algo, comm_dim, influence_coef, agent_kwargs, f"{algo} settings")
     team_kwargs = {
         "policy": hyperparams.get("policy", POLICIES[0]),
         "n_envs": hyperparams.get("n_envs", 1),

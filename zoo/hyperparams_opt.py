@@ -35,8 +35,24 @@ def sample_fdmarl_params(trial: optuna.Trial) -> dict[str, Any]:
     return {**sample_fdmarl_noinf_params(trial), "influence_coef": trial.suggest_float("influence_coef", 1e-3, 1.0, log=True)}
 
 
+def sample_fdmarl_grounded_params(trial: optuna.Trial) -> dict[str, Any]:
+    """:func:`sample_ia2c_params` plus the message length (the grounded channel has no message policy gradient)."""
+    return {**sample_ia2c_params(trial), "comm_dim": trial.suggest_categorical("comm_dim", COMM_DIMS)}
+
+
+def sample_fdmarl_grounded_influence_params(trial: optuna.Trial) -> dict[str, Any]:
+    """:func:`sample_fdmarl_grounded_params` plus the influence weight and the message policy gradient's weight."""
+    return {
+        **sample_fdmarl_grounded_params(trial),
+        "influence_coef": trial.suggest_float("influence_coef", 1e-2, 10.0, log=True),
+        "comm_coef": trial.suggest_float("comm_coef", 1e-3, 1.0, log=True),
+    }
+
+
 HYPERPARAMS_SAMPLER: dict[str, Callable[[optuna.Trial], dict[str, Any]]] = {
     "fdmarl": sample_fdmarl_params,
     "fdmarl_noinf": sample_fdmarl_noinf_params,
+    "fdmarl_grounded": sample_fdmarl_grounded_params,
+    "fdmarl_grounded_influence": sample_fdmarl_grounded_influence_params,
     "ia2c": sample_ia2c_params,
 }

@@ -21,16 +21,19 @@ import sys
 
 import torch as th
 
+from zoo.algos import ALGO_CATALOGUE, ALGOS
 from zoo.exp_manager import DEFAULT_HEARTBEAT_S, MAX_RUN_SEED, ExperimentManager
-from zoo.hyperparams import ALGOS
 from zoo.utils import ArgumentParser, StoreDict, ZooError, device_error
 
 
 def parse_args(argv: list[str] | None = None):
     """Command-line arguments of ``python -m zoo.train``."""
     parser = ArgumentParser(prog="python -m zoo.train", description=__doc__.splitlines()[1])
-    parser.add_argument("--algo", choices=ALGOS, help="fdmarl (influence on), fdmarl_noinf (channel only), ia2c (no channel)")
-    parser.add_argument("--env", help="environment id of sb3_fdmarl.envs.registry")
+    parser.add_argument(
+        "--algo", choices=ALGOS, help="; ".join(f"{name}: {algo.title}" for name, algo in ALGO_CATALOGUE.items())
+    )
+    parser.add_argument("--env", help="environment id of sb3_fdmarl.envs.registry (--list names them)")
+    parser.add_argument("--list", action="store_true", help="print the algos and the env ids, then exit")
     parser.add_argument("-n", "--n-timesteps", type=int, default=-1, help="env steps (summed over env copies); overrides YAML")
     parser.add_argument("-f", "--log-folder", default="logs", help="log folder")
     parser.add_argument("--seed", type=int, default=-1, help="random seed (-1: draw one, recorded in args.yml)")
@@ -64,6 +67,8 @@ def parse_args(argv: list[str] | None = None):
         help="seconds between trial heartbeats in an RDB storage; a dead worker's trial is failed and retried (0: off)",
     )
     args = parser.parse_args(argv)
+    if args.list:
+        return args
     if args.resume is None and (args.algo is None or args.env is None):
         parser.error("--algo and --env are required (unless --resume)")
     if args.resume is not None and args.optimize:
@@ -80,9 +85,24 @@ def parse_args(argv: list[str] | None = None):
     return args
 
 
+def print_catalogue() -> None:
+    """The algos (each with its own ``hyperparams/<algo>.yml``) and the registered env ids."""
+    from sb3_fdmarl.envs import registered_ids
+
+    print("algos:")
+    for name, algo in ALGO_CATALOGUE.items():
+        print(f"  {name:<27} {algo.title}")
+    print("env ids:")
+    for env_id in registered_ids():
+        print(f"  {env_id}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m zoo.train``; user errors are printed on one line and give exit code 2."""
     args = parse_args(argv)
+    if args.list:
+        print_catalogue()
+        return 0
     if args.num_threads > 0:
         th.set_num_threads(args.num_threads)
     command = shlex.join(["python", "-m", "zoo.train", *(sys.argv[1:] if argv is None else argv)])

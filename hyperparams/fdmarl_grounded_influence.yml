@@ -1,0 +1,478 @@
+# The grounded channel with the action influence (fdmarl_grounded_influence): fdmarl_grounded.yml's entries (the same
+# channel, decoder target included), plus a message policy gradient (comm_coef) on a comm reward
+# of influence_coef times the action influence alone (r_env_weight 0): how much my message changes what each partner
+# does, seen in its message two steps later with what it heard held fixed (sb3_fdmarl.action_influence). With the env
+# reward in the comm reward (r_env_weight 1) the message policy gradient's noise drowns the autoencoder (README).
+# Keyed by env id; `default` is used for ids not listed (an entry replaces `default`, it is not merged).
+# Keys: see zoo/hyperparams.py (python -m zoo.train reports the allowed keys on a typo); python -m zoo.train --list
+# names the algos and env ids. The learner settings (budget, copies, rollout, learning rate) are each id's, the same in
+# every algo's file; an entry is an UNTUNED starting point unless its comment gives a measurement.
+
+default:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+
+grid_meet-8x8:
+  n_timesteps: !!float 2e5
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    distance_reward: true
+
+grid_meet-16x16:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    distance_reward: true
+
+grid_meet-32x32:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    distance_reward: true
+
+grid_meet_v1-8x8:
+  n_timesteps: !!float 3e5
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+    message_decoder_target: observation_and_action
+  env_kwargs:
+    distance_reward: potential
+
+grid_meet_v1-16x16:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    distance_reward: potential
+
+grid_meet_v1-32x32:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    distance_reward: potential
+
+traffic_junction-easy:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  arrival_curriculum:
+    p_arrive: [0.1, 0.2]
+    fraction: [0.125, 0.625]
+
+traffic_junction-medium:
+  n_timesteps: !!float 5e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [128, 128]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  arrival_curriculum:
+    p_arrive: [0.02, 0.05]
+    fraction: [0.125, 0.625]
+
+traffic_junction-hard:
+  n_timesteps: !!float 1e7
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 16
+  learning_rate: lin_7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [128, 128]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  arrival_curriculum:
+    p_arrive: [0.03, 0.05]
+    fraction: [0.125, 0.625]
+
+traffic_junction_v1-easy:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 10
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  arrival_curriculum:
+    p_arrive: [0.1, 0.2]
+    fraction: [0.125, 0.625]
+
+traffic_junction_v1-medium:
+  n_timesteps: !!float 5e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 10
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  arrival_curriculum:
+    p_arrive: [0.02, 0.05]
+    fraction: [0.125, 0.625]
+
+traffic_junction_v1-hard:
+  n_timesteps: !!float 1e7
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 10
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  arrival_curriculum:
+    p_arrive: [0.03, 0.05]
+    fraction: [0.125, 0.625]
+
+cleanup:
+  n_timesteps: !!float 5e7
+  policy: MlpCommPolicy
+  n_envs: 8
+  n_steps: 20
+  learning_rate: !!float 1e-4
+  gamma: 0.99
+  ent_coef: 0.001
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    features_extractor_class: SmallCnnExtractor
+    net_arch: []
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+
+simple_speaker_listener_v4:
+  n_timesteps: !!float 1e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: !!float 7e-4
+  gamma: 0.95
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+
+simple_reference_v3:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: !!float 7e-4
+  gamma: 0.95
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+    action_factors: [10, 5]
+  env_kwargs:
+    local_ratio: 0.0
+
+simple_reference_v3-moves:
+  n_timesteps: !!float 2e6
+  policy: MlpCommPolicy
+  n_envs: 16
+  n_steps: 5
+  learning_rate: !!float 7e-4
+  gamma: 0.95
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    local_ratio: 0.0
+
+smax-3m:
+  n_timesteps: !!float 5e6
+  policy: MlpCommPolicy
+  n_envs: 128
+  n_steps: 16
+  learning_rate: lin_0.004
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.01
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    timeout_terminates: true
+
+smax-2s3z:
+  n_timesteps: !!float 1e7
+  policy: MlpCommPolicy
+  n_envs: 128
+  n_steps: 64
+  learning_rate: lin_0.004
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.001
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    timeout_terminates: true
+
+smax-5m_vs_6m:
+  n_timesteps: !!float 5e6
+  policy: MlpCommPolicy
+  n_envs: 256
+  n_steps: 16
+  learning_rate: lin_0.004
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.001
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    timeout_terminates: true
+
+smax-3s5z_vs_3s6z:
+  n_timesteps: !!float 4e6
+  policy: MlpCommPolicy
+  n_envs: 256
+  n_steps: 16
+  learning_rate: lin_0.004
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.001
+  comm_dim: 16
+  influence_coef: 1.0
+  influence_target: action
+  comm_coef: 0.1
+  r_env_weight: 0.0
+  message_autoencoder_coef: 1.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    learn_comm_std: false
+    comm_log_std_init: -3.0
+    message_sees_inbox: false
+  env_kwargs:
+    timeout_terminates: true
