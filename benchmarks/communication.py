@@ -3,12 +3,12 @@ Communication benchmark (issue 8): does a learned channel carry information, and
 
     python benchmarks/communication.py                                   # the full benchmark (hours)
     python benchmarks/communication.py --quick                           # a smoke test (minutes; numbers meaningless)
-    python benchmarks/communication.py --tasks grid_meet_v1-8x8 --methods fdmarl_paper ia2c --seeds 0 1 2 \\
+    python benchmarks/communication.py --tasks grid_meet_v1-8x8 --methods fdmarl ia2c --seeds 0 1 2 \\
         --timesteps 300000 --workers 2
     python benchmarks/communication.py --timesteps grid_meet_v1-8x8=500000 simple_reference_v3=1000000
-    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_paper -params comm_log_std_init:-1.0
-    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_grounded --timesteps 1000000 \
-        -params comm_dim:16                                              # the README's headline row
+    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl -params comm_log_std_init:-1.0
+    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_grounded --timesteps 1000000
+                                                                         # the README's headline row
     python benchmarks/communication.py --tasks grid_meet_v1-16x16-partners --methods ia2c --timesteps 1000000
         # a privileged perfect-channel reference (partners' observations in every input)
 
@@ -20,7 +20,11 @@ and messages, each with live, zeroed and shuffled messages on the same episodes.
 and team return, deterministic and sampled, the **channel value** (live - zero: presence and content of the
 messages) and the **content value** (live - shuffle: each present sender's message replaced by one it sent in
 another episode), in success and in return, plus env steps (``team.num_timesteps``, summed over env copies) and
-wall / CPU time. The scripted references of each task play the same episodes.
+wall / CPU time. The scripted references of each task play the same episodes. Last, ``influence_message`` and
+``influence_action`` are the trained team's mean influence per counted step with either target, measured by
+:func:`sb3_fdmarl.influence_probe.probe_influence` (fresh partner models trained on 200 rollouts of the frozen team,
+averaged over 40 more; ``influence_message_marginal`` / ``influence_action_marginal`` with counterfactuals among the
+messages each agent sent), so methods trained with or without an influence are measured alike.
 
 The methods and tasks are defined in ``communication_setup.py``, the scripted references in
 ``communication_references.py``, the summaries, targets and tables in ``communication_report.py``.
@@ -29,7 +33,10 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 ``influence_coef``, policy arguments listed in ``POLICY_OPTIONS`` such as ``comm_mean_gain``, and everything else
 ``CommA2C`` arguments; they override the task's settings):
 
-- ``fdmarl_paper``: ``comm_dim=8``, ``influence_coef=0.1``, the paper's configuration (the library defaults);
+The methods named as the zoo's algos (``python -m zoo.train --list``) are those algos; results written before
+2026-12-24 call ``fdmarl`` ``fdmarl_paper`` (``communication_merge.py`` reads them under today's name):
+
+- ``fdmarl``: ``comm_dim=8``, ``influence_coef=0.1``, the paper's configuration (the library defaults);
 - ``fdmarl_aids``: the same plus the decentralized learning aids of ``LEARNING_AIDS`` (placeholder values, to tune);
 - ``fdmarl_noinf``: ``influence_coef=0`` (the channel is trained by the env reward only);
 - ``fdmarl_wide``: the paper's configuration with a [128, 128] network (a capacity ablation);
@@ -40,11 +47,13 @@ Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments 
 - ``fdmarl_no_relay``: fixed std 1, positive signalling 0.1, positive listening 0.1 and ``message_sees_inbox=False``
   (the message head reads the sender's observation and action, not its inbox, so messages cannot relay what their
   sender heard); the ``traffic_junction_v1-easy`` zoo entry until 2026-12-18;
-- ``fdmarl_grounded``: the no-relay message head with the message autoencoder (1.0), the message std fixed at
-  ``exp(-3)`` (0.05: messages almost noise-free) and ``comm_coef=0`` (no message policy gradient: what a message
-  says is learned from the sender's own observation alone, and the influence reward trains no message), no
-  signalling or listening; with ``-params comm_dim:16`` the ``traffic_junction_v1-easy``, ``grid_meet_v1-8x8`` and
-  ``grid_meet_v1-16x16`` zoo entries;
+- ``fdmarl_grounded``: the no-relay message head with the message autoencoder (1.0), 16 message dims (8 before
+  2026-12-24: older results ran it with ``-params comm_dim:16``), the message std fixed at ``exp(-3)`` (0.05: messages
+  almost noise-free) and ``comm_coef=0`` (no message policy gradient: what a message says is learned from the sender's
+  own observation alone, and no influence is estimated), no signalling or listening;
+- ``fdmarl_grounded_influence``: ``fdmarl_grounded`` (the same channel) plus a message policy gradient
+  (``comm_coef=0.1``) on the action influence alone (``r_env_weight=0``, ``influence_target="action"``,
+  ``influence_coef=1.0``: how much a message changes what each partner does, ``sb3_fdmarl.action_influence``);
 - ``ia2c``: ``comm_dim=0``, independent A2C learners without a channel.
 
 A method whose options this version of the library rejects (e.g. aids not there yet) is skipped when ``--methods``
@@ -114,6 +123,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.evaluation import channel_values
+from sb3_fdmarl.influence_probe import probe_influence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import provenance  # noqa: E402  (benchmarks/ is not a package)
@@ -196,6 +206,11 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
         if channel[mode][metric] is not None:
             run["channel_value" + suffix] = channel[mode][metric]["channel_value"]
             run["content_value" + suffix] = channel[mode][metric]["content_value"]
+    if job.get("influence_probe", True):  # after the evaluation: the probe's rollouts move the team's env state on
+        start = time.perf_counter()
+        for target, value in probe_influence(team, n_train_rollouts=200, n_measure_rollouts=40, seed=job["seed"]).items():
+            run[f"influence_{target}"] = value
+        run["influence_probe_wall_s"] = round(time.perf_counter() - start, 2)
     return run
 
 
@@ -359,7 +374,9 @@ def main() -> None:
                 success = f"success {run['success']:.3f}" if "success" in run else ""
                 extra = (
                     f" content {run.get('content_value', float('nan')):+.3f}, {run['env_steps']} env steps in "
-                    f"{run['train_wall_s']:.0f} s ({run['env_steps_per_s']:.0f}/s), eval {run['eval_wall_s']:.0f} s"
+                    f"{run['train_wall_s']:.0f} s ({run['env_steps_per_s']:.0f}/s), eval {run['eval_wall_s']:.0f} s, "
+                    f"influence message {run.get('influence_message', float('nan')):.4f} "
+                    f"action {run.get('influence_action', float('nan')):.4f}"
                     if run["kind"] == "learner"
                     else ""
                 )

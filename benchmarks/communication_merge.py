@@ -21,13 +21,19 @@ from typing import Any
 import provenance
 from communication_references import REFERENCES, evaluate_reference
 from communication_report import check_targets, print_tables, summarize
+from communication_setup import LEGACY_METHOD_NAMES
 
 
 def load_runs(paths: list[Path]) -> list[dict[str, Any]]:
-    """Every run of the files, once (a run is identified by its task, kind, method and seed)."""
+    """
+    Every run of the files, once (a run is identified by its task, kind, method and seed); a method named before the
+    zoo's algos and these methods had one name each (``fdmarl_paper``) gets its name of today (``fdmarl``).
+    """
     runs: dict[tuple[str, str, str, int], dict[str, Any]] = {}
     for path in paths:
         for run in json.loads(path.read_text()).get("runs", []):
+            if run["kind"] == "learner":
+                run = {**run, "method": LEGACY_METHOD_NAMES.get(run["method"], run["method"])}
             key = (run["task"], run["kind"], run["method"], run["seed"])
             run = {**run, "file": run.get("file", str(path))}
             seen = runs.get(key)

@@ -37,8 +37,19 @@ LEARNING_AIDS: dict[str, Any] = dict(
     positive_listening_coef=0.1,  # CommA2C
     comm_mean_gain=1.0,  # policy (POLICY_OPTIONS)
 )
+# The names of the zoo's algos (zoo/algos.py) name the same methods here; results written before 2026-12-24 call the
+# paper's method fdmarl_paper (LEGACY_METHOD_NAMES).
+GROUNDED: dict[str, Any] = {
+    **PAPER,
+    "comm_dim": 16,
+    "learn_comm_std": False,
+    "comm_log_std_init": -3.0,
+    "comm_coef": 0.0,
+    "message_autoencoder_coef": 1.0,
+    "message_sees_inbox": False,
+}
 METHODS: dict[str, dict[str, Any]] = {
-    "fdmarl_paper": dict(PAPER),
+    "fdmarl": dict(PAPER),
     "fdmarl_aids": {**PAPER, **LEARNING_AIDS},
     "fdmarl_noinf": {**PAPER, "influence_coef": 0.0},
     "fdmarl_wide": {**PAPER, "net_arch": [128, 128]},  # capacity ablation: twice the default width
@@ -52,19 +63,23 @@ METHODS: dict[str, dict[str, Any]] = {
         "positive_listening_coef": 0.1,
         "message_sees_inbox": False,
     },
-    # with -params comm_dim:16 the traffic_junction_v1-easy and grid_meet_v1 zoo entries: messages grounded in the
-    # sender's own view, sent almost noise-free; the message autoencoder alone trains the message head (comm_coef 0:
-    # the influence reward reaches no message)
-    "fdmarl_grounded": {
-        **PAPER,
-        "learn_comm_std": False,
-        "comm_log_std_init": -3.0,
-        "comm_coef": 0.0,
-        "message_autoencoder_coef": 1.0,
-        "message_sees_inbox": False,
+    # the zoo's fdmarl_grounded: messages grounded in the sender's own view, sent almost noise-free; the message
+    # autoencoder alone trains the message head (comm_coef 0: no influence reward, nothing estimated)
+    "fdmarl_grounded": dict(GROUNDED),
+    # the zoo's fdmarl_grounded_influence: the grounded channel plus a message policy gradient on the action influence
+    # alone (sb3_fdmarl.action_influence; r_env_weight 0: with the env reward in the comm reward, the policy gradient's
+    # noise drowns the autoencoder, benchmarks/gradient_split.py)
+    "fdmarl_grounded_influence": {
+        **GROUNDED,
+        "comm_coef": 0.1,
+        "r_env_weight": 0.0,
+        "influence_target": "action",
+        "influence_coef": 1.0,
     },
     "ia2c": dict(comm_dim=0, influence_coef=0.0),
 }
+LEGACY_METHOD_NAMES = {"fdmarl_paper": "fdmarl"}
+"""Method names of result files written before the zoo's algos and these methods had one name each."""
 POLICY_OPTIONS = (
     "comm_mean_gain",
     "comm_log_std_init",

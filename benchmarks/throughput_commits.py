@@ -4,6 +4,8 @@ Usage::
 
     python benchmarks/throughput_commits.py --base 6b8ef47 [--head WORKTREE] [--difficulties easy hard]
         [--grid-meet-v1 8 16 32] [--methods fdmarl ia2c] [--repeats 5] [--timesteps 10240] [--out PATH]
+    python benchmarks/throughput_commits.py --base 591611f --difficulties --tj-v1-easy-entries \
+        --methods fdmarl_grounded fdmarl ia2c       # the traffic_junction_v1-easy zoo entries' settings
 
 What it measures: for every case (env x method, ``benchmarks/throughput.py``'s settings: 16 env copies,
 stacked engine, n_steps 8, 64-64 networks, comm 8 and influence 0.1 for ``fdmarl``; the envs are Traffic Junction v0
@@ -14,6 +16,11 @@ fresh process per measurement with one torch thread. ``--base`` is checked out i
 ``--head`` (default: this checkout, uncommitted edits included) is used as it is. The two alternate in every repeat
 (base first on even repeats, head first on odd ones), so each ratio compares measurements taken minutes apart at
 most; the reported ratio is the median of the per-repeat ratios head / base (CPU time, fair on a shared machine).
+
+``--tj-v1-easy-entries`` adds the case ``v1-easy``: Traffic Junction v1 easy with the settings of its zoo entries
+(``ENTRY_SETTINGS``: n_steps 10, learning rate 7e-4, 64-64 networks; ``fdmarl_grounded`` the grounded channel with 16
+message dims, ``fdmarl`` the paper's method with 8, ``ia2c`` no channel), which both checkouts build from the same
+keyword arguments whatever their zoo calls them.
 """
 
 from __future__ import annotations
@@ -36,6 +43,18 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUTPUT_DIR = ROOT / "benchmarks" / "results"
 WARMUP_TIMESTEPS = 2048
 GRID_MEET_V1 = "grid_meet_v1-"
+TJ_V1_EASY = "v1-easy"
+ENTRY_AGENT_KWARGS = dict(n_steps=10, learning_rate=7e-4)
+ENTRY_SETTINGS: dict[str, dict[str, Any]] = {
+    "fdmarl_grounded": dict(
+        comm_dim=16,
+        influence_coef=0.1,
+        agent_kwargs=dict(ENTRY_AGENT_KWARGS, comm_coef=0.0, message_autoencoder_coef=1.0),
+        policy_kwargs=dict(net_arch=[64, 64], learn_comm_std=False, comm_log_std_init=-3.0, message_sees_inbox=False),
+    ),
+    "fdmarl": dict(comm_dim=8, influence_coef=0.1, agent_kwargs=ENTRY_AGENT_KWARGS, policy_kwargs=dict(net_arch=[64, 64])),
+    "ia2c": dict(comm_dim=0, influence_coef=0.0, agent_kwargs=ENTRY_AGENT_KWARGS, policy_kwargs=dict(net_arch=[64, 64])),
+}
 
 
 def measure(env_name: str, method: str, timesteps: int) -> dict[str, Any]:
@@ -50,25 +69,22 @@ def measure(env_name: str, method: str, timesteps: int) -> dict[str, Any]:
 
     import sb3_fdmarl
     from sb3_fdmarl import FDMARL
-    from sb3_fdmarl.envs import grid_meet_v1, traffic_junction_v0
+    from sb3_fdmarl.envs import grid_meet_v1, traffic_junction_v0, traffic_junction_v1
 
     def env_fn() -> Any:
+        if env_name == TJ_V1_EASY:
+            return traffic_junction_v1.parallel_env(difficulty="easy")
         if env_name.startswith(GRID_MEET_V1):
             size = int(env_name[len(GRID_MEET_V1) :].split("x")[0])
             return grid_meet_v1.parallel_env(size=size, distance_reward="potential")
         return traffic_junction_v0.parallel_env(difficulty=env_name)
 
     th.set_num_threads(1)
-    team = FDMARL(
-        "MlpCommPolicy",
-        env_fn,
-        n_envs=16,
-        seed=0,
-        engine="stacked",
-        policy_kwargs=dict(POLICY_KWARGS),
-        agent_kwargs=dict(TJ_AGENT_KWARGS),
-        **METHODS[method],
-    )
+    if env_name == TJ_V1_EASY:
+        settings = dict(ENTRY_SETTINGS[method])
+    else:
+        settings = dict(policy_kwargs=dict(POLICY_KWARGS), agent_kwargs=dict(TJ_AGENT_KWARGS), **METHODS[method])
+    team = FDMARL("MlpCommPolicy", env_fn, n_envs=16, seed=0, engine="stacked", **settings)
     team.learn(WARMUP_TIMESTEPS)
     start = time.process_time()
     team.learn(timesteps, reset_num_timesteps=False)
@@ -97,7 +113,10 @@ def main() -> None:
     parser.add_argument("--head", type=Path, default=ROOT, help="checkout to measure (default: this one, as it is)")
     parser.add_argument("--difficulties", nargs="*", default=["easy"], choices=["easy", "medium", "hard"])
     parser.add_argument("--grid-meet-v1", nargs="*", type=int, default=[], choices=[8, 16, 32], help="grid sizes")
-    parser.add_argument("--methods", nargs="+", default=["fdmarl", "ia2c"], choices=list(METHODS))
+    parser.add_argument(
+        "--tj-v1-easy-entries", action="store_true", help="also the traffic_junction_v1-easy entries' settings"
+    )
+    parser.add_argument("--methods", nargs="+", default=["fdmarl", "ia2c"], choices=sorted({*METHODS, *ENTRY_SETTINGS}))
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=10240)
     parser.add_argument("--out", type=Path, default=None)
@@ -115,9 +134,15 @@ def main() -> None:
     head = args.head.resolve()
     head_commit, head_dirty = git("rev-parse", "HEAD", cwd=head), bool(git("status", "--porcelain", "sb3_fdmarl", cwd=head))
     env_names = [*args.difficulties, *(f"{GRID_MEET_V1}{size}x{size}" for size in args.grid_meet_v1)]
+    env_names += [TJ_V1_EASY] if args.tj_v1_easy_entries else []
     if not env_names:
-        raise SystemExit("nothing to measure: give --difficulties or --grid-meet-v1")
-    cases = [(env_name, method) for env_name in env_names for method in args.methods]
+        raise SystemExit("nothing to measure: give --difficulties, --grid-meet-v1 or --tj-v1-easy-entries")
+    cases = [
+        (env_name, method)
+        for env_name in env_names
+        for method in args.methods
+        if method in (ENTRY_SETTINGS if env_name == TJ_V1_EASY else METHODS)
+    ]
     rates: dict[str, dict[str, list[float]]] = {f"{d}/{m}": dict(base=[], head=[]) for d, m in cases}
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
@@ -154,6 +179,7 @@ def main() -> None:
             agent_kwargs=TJ_AGENT_KWARGS,
             policy_kwargs=POLICY_KWARGS,
             methods=METHODS,
+            entry_settings=ENTRY_SETTINGS,
             n_envs=16,
             engine="stacked",
             grid_meet_v1_env_kwargs=dict(distance_reward="potential"),

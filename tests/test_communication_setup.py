@@ -75,6 +75,21 @@ def test_grounded_method_builds_a_quiet_autoencoded_channel_without_message_grad
     assert agent.positive_signalling_coef == agent.positive_listening_coef == 0.0
 
 
+def test_methods_named_as_zoo_algos_are_those_algos_methods(setup):
+    from zoo.algos import ALGOS, method_of
+
+    task = setup.TASKS["traffic_junction_v1-easy"]
+    named = [name for name in setup.METHODS if name in ALGOS]
+    assert set(named) == set(ALGOS)
+    for name in named:
+        team = setup.build_team(task, name, 0, setup.env_fns(task)[0], n_envs=1, overrides={})
+        agent = next(iter(team.agents.values()))
+        settings = dict(comm_coef=agent.comm_coef, message_autoencoder_coef=agent.message_autoencoder_coef)
+        settings["influence_target"] = agent.influence_target
+        assert method_of(team.comm_dim, team.influence_coef, settings) == name
+    assert setup.LEGACY_METHOD_NAMES == {"fdmarl_paper": "fdmarl"}
+
+
 def test_speaker_listener_references_order_by_what_the_listener_knows():
     with benchmark_module("communication_references") as references:
         returns = {
