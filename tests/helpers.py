@@ -61,11 +61,17 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @contextmanager
-def benchmark_module(name: str) -> Iterator[ModuleType]:
-    """``benchmarks/<name>.py`` as a module, with ``benchmarks/`` importable (its sibling modules) while it is used."""
-    sys.path.insert(0, str(BENCHMARKS))
+def benchmark_module(name: str, folder: str = "benchmarks") -> Iterator[ModuleType]:
+    """
+    ``<folder>/<name>.py`` as a module, with its folder importable (its sibling modules) while it is used.
+
+    :param name: the script's name without ``.py``
+    :param folder: its folder, relative to the repository root
+    """
+    scripts = BENCHMARKS.parent / folder
+    sys.path.insert(0, str(scripts))
     try:
-        spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+        spec = importlib.util.spec_from_file_location(name, scripts / f"{name}.py")
         assert spec is not None and spec.loader is not None
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module  # dataclasses look their module up there
@@ -73,4 +79,4 @@ def benchmark_module(name: str) -> Iterator[ModuleType]:
         yield module
     finally:
         sys.modules.pop(name, None)
-        sys.path.remove(str(BENCHMARKS))
+        sys.path.remove(str(scripts))
