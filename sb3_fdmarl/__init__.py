@@ -9,10 +9,11 @@ from sb3_fdmarl.moc import ModelOfOtherCommunication
 from sb3_fdmarl.policies import CommActorCriticPolicy, MlpCommPolicy
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team import FDMARL
+from sb3_fdmarl.version import __version__
 
-__version__ = "0.1.0"
 
 __all__ = [
+    "__version__",
     "CommA2C",
     "CommActorCriticPolicy",
     "CommRolloutBuffer",

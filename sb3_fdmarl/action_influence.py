@@ -28,24 +28,17 @@ holds for partners whose message at ``t+2`` reads inputs of ``t+2`` only (``MlpC
 scores; and with ``message_dropout`` the context holds what ``k`` heard, not what ``j`` heard.
 """
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import torch as th
 import torch.nn.functional as F
-from gymnasium import spaces
 from stable_baselines3.common.type_aliases import PyTorchObs
-from stable_baselines3.common.utils import obs_as_tensor
 from torch import nn
 
-from sb3_fdmarl.agent_inputs import INBOX_KEY
-from sb3_fdmarl.buffers import StepsWithFinal
-from sb3_fdmarl.comm_batches import MocBatch, flatten_steps, next_features
-from sb3_fdmarl.influence import KLEstimator, influence_from_predictions, unsquash_messages
+from sb3_fdmarl.comm_batches import MocBatch
+from sb3_fdmarl.influence import KLEstimator, influence_from_predictions
 from sb3_fdmarl.moc import ModelOfOtherCommunication, masked_gaussian_nll, moc_gaussian
-
-if TYPE_CHECKING:
-    from sb3_fdmarl.comm_a2c import CommA2C
 
 INFLUENCE_TARGETS = ("message", "action")
 """``"message"``: the paper's eq. (2), the partners' next messages; ``"action"``: this module's action influence."""
@@ -169,93 +162,6 @@ def action_influence(
         generator,
     )
     return influence.index_add(0, steps, pair_influence * receiver_mask[steps, partners])
-
-
-def _shifted(array: np.ndarray, shift: int) -> np.ndarray:
-    """``array[t + shift]`` for every ``t`` of ``array[:-1]``-length steps, zeros past the end."""
-    n_steps = array.shape[0] - 1
-    out = np.zeros((n_steps, *array.shape[1:]), dtype=array.dtype)
-    out[: max(n_steps + 1 - shift, 0)] = array[shift:]
-    return out
-
-
-def _context_tensors(agent: "CommA2C", steps: StepsWithFinal) -> tuple[th.Tensor, np.ndarray]:
-    """
-    Every step's contexts ``(n_steps * n_envs, n_other_agents, context_dim)`` and where they are known and the
-    agent's life goes on to ``t+2`` (``(n_steps, n_envs)``).
-    """
-    buffer = agent.rollout_buffer
-    n_others, d = agent.policy.n_other_agents, agent.comm_dim
-    sent = np.tanh(buffer.messages)  # (n, E, d)
-    own_next = np.zeros_like(sent)
-    own_next[:-1] = sent[1:]
-    inbox = steps.observations[INBOX_KEY].reshape(*steps.observations[INBOX_KEY].shape[:2], -1)[..., -n_others * d :]
-    received = _shifted(inbox, 2).reshape(*sent.shape[:2], n_others, d)  # inbox at t+2
-    active_next = np.zeros_like(buffer.active)
-    active_next[:-1] = buffer.active[1:]
-    starts = steps.episode_starts
-    known = buffer.active * active_next * (1.0 - starts[1:]) * (1.0 - _shifted(starts, 2))
-    contexts = partner_contexts(
-        next_features(agent, steps),
-        agent._buffer_tensor(own_next.astype(np.float32)),
-        agent._buffer_tensor(received.astype(np.float32)),
-    )
-    return contexts, known
-
-
-def build_action_influence_batch(agent: "CommA2C", steps: StepsWithFinal) -> ActionInfluenceBatch:
-    """
-    The rollout's inputs of :func:`action_influence` from the agent's own buffer.
-
-    :param agent: the agent (it has an action MOC)
-    :param steps: its buffer's ``with_final()``
-    """
-    buffer = agent.rollout_buffer
-    contexts, known = _context_tensors(agent, steps)
-    # the partners that answer at t+2 (their message is in the inbox at t+3); where t+3 is past the rollout, those
-    # present at its last known step
-    present = steps.inbox_present  # (n + 1, E, n_others)
-    n_known = max(buffer.buffer_size - 2, 0)
-    receivers = np.empty_like(present[:-1])
-    receivers[:n_known] = present[3 : 3 + n_known]
-    receivers[n_known:] = present[-1]
-    actions = agent._buffer_tensor(buffer.actions)
-    if isinstance(agent.action_space, spaces.Discrete):
-        actions = actions.long().flatten()
-    return ActionInfluenceBatch(
-        current_obs=obs_as_tensor({key: flatten_steps(value[:-1]) for key, value in steps.observations.items()}, agent.device),
-        actions=actions,
-        contexts=contexts,
-        sent_messages=th.tanh(agent._buffer_tensor(buffer.messages)),
-        receivers=agent._buffer_tensor(receivers),
-        valid=known,
-    )
-
-
-def build_action_moc_batch(agent: "CommA2C", steps: StepsWithFinal) -> MocBatch | None:
-    """
-    The action MOC's training data: contexts and own message at ``t``, the messages received at ``t+3``
-    (pre-squash) and their mask; ``None`` when no transition is usable.
-
-    :param agent: the agent
-    :param steps: its buffer's ``with_final()``
-    """
-    buffer = agent.rollout_buffer
-    if buffer.buffer_size < 3:
-        return None
-    n_others, d = agent.policy.n_other_agents, agent.comm_dim
-    contexts, known = _context_tensors(agent, steps)
-    inbox = steps.observations[INBOX_KEY].reshape(*steps.observations[INBOX_KEY].shape[:2], -1)[..., -n_others * d :]
-    targets = _shifted(inbox, 3).reshape(*known.shape, n_others, d)
-    mask = _shifted(steps.inbox_present, 3) * (known * (1.0 - _shifted(steps.episode_starts, 3)))[..., None]
-    if mask.sum() == 0:
-        return None
-    return MocBatch(
-        features=contexts,  # (B, n_other_agents, context_dim): the steps without a target have zero mask
-        own_messages=th.tanh(agent._buffer_tensor(buffer.messages)),
-        targets=unsquash_messages(agent._buffer_tensor(targets.astype(np.float32))),  # (B, n_other_agents, d)
-        target_mask=agent._buffer_tensor(mask.astype(np.float32)),
-    )
 
 
 def seeded_generator(seed: int | None, device: th.device | str) -> th.Generator:

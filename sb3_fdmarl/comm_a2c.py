@@ -8,35 +8,27 @@ from gymnasium import spaces
 from stable_baselines3 import A2C
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import FloatSchedule, obs_as_tensor
+from stable_baselines3.common.utils import FloatSchedule
 
-from sb3_fdmarl.action_influence import (
-    action_influence,
-    action_moc_nll,
-    build_action_influence_batch,
-    build_action_moc_batch,
-    seeded_generator,
-)
+from sb3_fdmarl.action_influence import action_influence, action_moc_nll, seeded_generator
 from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
 from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
-from sb3_fdmarl.comm_batches import (
-    InfluenceBatch,
-    MocBatch,
-    MocStats,
+from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan, steps_tensor
+from sb3_fdmarl.comm_options import check_comm_options
+from sb3_fdmarl.influence import KLEstimator, influence_reward
+from sb3_fdmarl.learning_aids import LearningAidOptions, learning_aid_loss, marginal_gaussian_nll, masked_mean
+from sb3_fdmarl.lstm_policy import LstmCommPolicy
+from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.rollout_batches import (
+    build_action_influence_batch,
+    build_action_moc_batch,
     build_influence_batch,
     build_moc_batch,
-    explained_variance_or_nan,
-    flatten_steps,
     moc_pair_mask,
     next_features,
     trains_moc,
 )
-from sb3_fdmarl.comm_options import check_comm_options
-from sb3_fdmarl.influence import KLEstimator, influence_reward
-from sb3_fdmarl.learning_aids import learning_aid_loss, marginal_gaussian_nll, masked_mean
-from sb3_fdmarl.lstm_policy import LstmCommPolicy
-from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.safe_loading import SafeLoadingMixin
 
 
@@ -257,12 +249,15 @@ class CommA2C(SafeLoadingMixin, A2C):
         interval = self.influence_log_interval
         return self.trains_on_influence() or (interval > 0 and self._n_updates % interval == 0)
 
-    def _buffer_tensor(self, array: np.ndarray) -> th.Tensor:
-        return th.as_tensor(flatten_steps(array), device=self.device)
-
-    def _moc_features(self, observations: dict[str, np.ndarray]) -> th.Tensor:
-        obs_tensor = obs_as_tensor({key: flatten_steps(value) for key, value in observations.items()}, self.device)
-        return self.policy.moc_features(obs_tensor)
+    @property
+    def learning_aid_options(self) -> LearningAidOptions:
+        """The settings of this agent's positive signalling and listening, and whether this update logs diagnostics."""
+        return LearningAidOptions(
+            self.positive_signalling_coef,
+            self.positive_listening_coef,
+            self.listening_counterfactual,
+            self.channel_diagnostics_due,
+        )
 
     def influence_batch(self) -> InfluenceBatch | None:
         """
@@ -272,7 +267,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         if self.policy.moc is None:
             return None
         steps = self.rollout_buffer.with_final()
-        return build_influence_batch(self, steps, next_features(self, steps))
+        return build_influence_batch(self.policy, self.rollout_buffer, steps, next_features(self.policy, steps))
 
     def rollout_batches(self) -> tuple[InfluenceBatch | None, MocBatch | None]:
         """
@@ -284,8 +279,12 @@ class CommA2C(SafeLoadingMixin, A2C):
         if self.policy.moc is None:
             return None, None
         steps = self.rollout_buffer.with_final()
-        features = next_features(self, steps)
-        return build_influence_batch(self, steps, features), build_moc_batch(self, steps, features)
+        features = next_features(self.policy, steps)
+        buffer = self.rollout_buffer
+        return (
+            build_influence_batch(self.policy, buffer, steps, features),
+            build_moc_batch(self.policy, buffer, steps, features, self.moc_gradient_steps),
+        )
 
     def sample_counterfactuals(self, current_obs: Any, actions: th.Tensor, source: str | None = None) -> th.Tensor:
         """
@@ -325,8 +324,9 @@ class CommA2C(SafeLoadingMixin, A2C):
         if self.policy.moc is None:
             return np.zeros_like(self.rollout_buffer.rewards)
         if self.influence_target == "action":  # evaluated on the pairs that count only
-            batch: Any = build_action_influence_batch(self, self.rollout_buffer.with_final())
-            batch = batch._replace(receivers=batch.receivers * self._buffer_tensor(batch.valid.astype(np.float32))[:, None])
+            batch: Any = build_action_influence_batch(self.policy, self.rollout_buffer, self.rollout_buffer.with_final())
+            valid = steps_tensor(self.device, batch.valid.astype(np.float32))
+            batch = batch._replace(receivers=batch.receivers * valid[:, None])
         else:
             batch = self.influence_batch()
         counterfactuals = self.sample_counterfactuals(batch.current_obs, batch.actions)
@@ -368,16 +368,18 @@ class CommA2C(SafeLoadingMixin, A2C):
         The MOC's training data of this rollout: own features at ``t+1``, own message at ``t``, the messages
         received at ``t+2`` (pre-squash) and their mask; ``None`` when no transition is usable.
         """
-        if not trains_moc(self):
+        if not trains_moc(self.policy, self.rollout_buffer, self.moc_gradient_steps):
             return None
         steps = self.rollout_buffer.with_final()
         if self.influence_target == "action":
-            return build_action_moc_batch(self, steps)
-        if moc_pair_mask(self, steps).sum() == 0:
+            return build_action_moc_batch(self.policy, self.rollout_buffer, steps)
+        if moc_pair_mask(self.rollout_buffer, steps).sum() == 0:
             return None
-        return build_moc_batch(self, steps, next_features(self, steps))
+        return build_moc_batch(
+            self.policy, self.rollout_buffer, steps, next_features(self.policy, steps), self.moc_gradient_steps
+        )
 
-    def _train_moc(self) -> MocStats | None:
+    def train_moc(self) -> MocStats | None:
         """
         Gaussian NLL of the messages received at ``t+2`` given own features at ``t+1`` and own message at ``t``.
 
@@ -443,7 +445,7 @@ class CommA2C(SafeLoadingMixin, A2C):
                 comm_value_loss=comm_value_loss.item(),
                 comm_entropy_loss=comm_entropy_loss.item(),
             )
-            loss = loss + learning_aid_loss(self, data, actions, terms)
+            loss = loss + learning_aid_loss(self.policy, self.learning_aid_options, data, actions, terms)
             if self.message_autoencoder_coef > 0:
                 assert messages is not None
                 reconstruction = masked_mean(
@@ -457,7 +459,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         """One A2C gradient step on both heads (masked), after one MOC update."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        moc = self._train_moc()
+        moc = self.train_moc()
         for data in self.rollout_buffer.get(batch_size=None):
             loss, terms = self.compute_loss(data)
             if data.active.sum() > 0:

@@ -2,17 +2,49 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, Protocol, cast
 
 import numpy as np
 from pettingzoo import ParallelEnv
 
 from sb3_fdmarl.argument_checks import check_env_fn
 
-if TYPE_CHECKING:
-    from sb3_fdmarl.evaluation import BatchTeam, EnvFn, Inbox, Team
+EnvFn = Callable[[], ParallelEnv]
+Inbox = dict[str, np.ndarray]
+
+
+class Team(Protocol):
+    """What evaluation needs from a team (``FDMARL`` is one): its agent ids, message size and ``predict``."""
+
+    @property
+    def possible_agents(self) -> Sequence[str]: ...
+
+    @property
+    def comm_dim(self) -> int: ...
+
+    def predict(
+        self,
+        observations: dict[str, np.ndarray],
+        inbox: dict[str, np.ndarray] | None = None,
+        deterministic: bool = False,
+        episode_start: bool = False,
+        action_masks: dict[str, np.ndarray] | None = None,
+    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]: ...
+
+
+class BatchTeam(Team, Protocol):
+    """A :class:`Team` that also decides for several envs in one call (``FDMARL.predict_batch``), for ``n_envs > 1``."""
+
+    def predict_batch(
+        self,
+        observations: Sequence[dict[str, np.ndarray]],
+        inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
+        deterministic: bool = False,
+        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+        episode_starts: Sequence[bool] | None = None,
+    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]: ...
 
 
 @dataclass
@@ -50,7 +82,7 @@ def play_episodes(
     starts the next episode. One copy asks ``team.predict`` (as a sequential loop would), several ask
     ``team.predict_batch`` once per step.
 
-    :param team: the team (a :class:`~sb3_fdmarl.evaluation.BatchTeam` when ``n_envs > 1``)
+    :param team: the team (a :class:`BatchTeam` when ``n_envs > 1``)
     :param env_fn: builds one env copy, a new object at each call
     :param seeds: the episodes' reset seeds
     :param deterministic: use the modes of the action and message distributions

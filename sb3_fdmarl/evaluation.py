@@ -15,51 +15,29 @@ used, intervene on it rather than measure correlations):
 and the **content value** (live - shuffle) of a metric.
 """
 
-from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from pettingzoo import ParallelEnv
 
 from sb3_fdmarl.argument_checks import check_seed, is_integer
-from sb3_fdmarl.episode_player import play_episodes
+from sb3_fdmarl.episode_player import BatchTeam, EnvFn, Inbox, Team, play_episodes
 
-EnvFn = Callable[[], ParallelEnv]
+__all__ = [
+    "DEFAULT_METRIC_KEYS",
+    "MESSAGE_MODES",
+    "BatchTeam",
+    "EnvFn",
+    "Inbox",
+    "MessageBank",
+    "Team",
+    "channel_values",
+    "check_n_envs",
+    "evaluate_team",
+]
+
 DEFAULT_METRIC_KEYS = ("success", "is_success", "trajectory_difference", "collective_return")
 MESSAGE_MODES = ("live", "zero", "shuffle")
-Inbox = dict[str, np.ndarray]
-
-
-class Team(Protocol):
-    """What evaluation needs from a team (``FDMARL`` is one): its agent ids, message size and ``predict``."""
-
-    @property
-    def possible_agents(self) -> Sequence[str]: ...
-
-    @property
-    def comm_dim(self) -> int: ...
-
-    def predict(
-        self,
-        observations: dict[str, np.ndarray],
-        inbox: dict[str, np.ndarray] | None = None,
-        deterministic: bool = False,
-        episode_start: bool = False,
-        action_masks: dict[str, np.ndarray] | None = None,
-    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]: ...
-
-
-class BatchTeam(Team, Protocol):
-    """A :class:`Team` that also decides for several envs in one call (``FDMARL.predict_batch``), for ``n_envs > 1``."""
-
-    def predict_batch(
-        self,
-        observations: Sequence[dict[str, np.ndarray]],
-        inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
-        deterministic: bool = False,
-        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
-        episode_starts: Sequence[bool] | None = None,
-    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]: ...
 
 
 def _summary(values: Sequence[float]) -> dict[str, float]:

@@ -23,13 +23,18 @@ from sb3_fdmarl.action_influence import (
     action_context_dim,
     action_influence,
     action_moc_nll,
-    build_action_influence_batch,
-    build_action_moc_batch,
 )
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.comm_batches import build_influence_batch, moc_batch_of_pairs, next_features
+from sb3_fdmarl.comm_batches import steps_tensor
 from sb3_fdmarl.influence import influence_reward
 from sb3_fdmarl.moc import ModelOfOtherCommunication
+from sb3_fdmarl.rollout_batches import (
+    build_action_influence_batch,
+    build_action_moc_batch,
+    build_influence_batch,
+    moc_batch_of_pairs,
+    next_features,
+)
 from sb3_fdmarl.team import FDMARL
 
 
@@ -46,10 +51,10 @@ def _probe_model(agent: CommA2C, target: str) -> ModelOfOtherCommunication:
 def _train_step(agent: CommA2C, target: str, moc: ModelOfOtherCommunication, optimizer: th.optim.Optimizer) -> None:
     steps = agent.rollout_buffer.with_final()
     if target == "action":
-        batch = build_action_moc_batch(agent, steps)
+        batch = build_action_moc_batch(agent.policy, agent.rollout_buffer, steps)
         loss = None if batch is None else action_moc_nll(moc, batch)
     else:
-        batch = moc_batch_of_pairs(agent, steps, next_features(agent, steps))
+        batch = moc_batch_of_pairs(agent.policy, agent.rollout_buffer, steps, next_features(agent.policy, steps))
         loss = None if batch is None else moc.nll(batch.features, batch.own_messages, batch.targets, batch.target_mask)
     if loss is not None:
         optimizer.zero_grad()
@@ -62,13 +67,13 @@ def _influence(agent: CommA2C, target: str, moc: ModelOfOtherCommunication, sour
     steps = agent.rollout_buffer.with_final()
     with th.no_grad():
         if target == "action":
-            action_batch = build_action_influence_batch(agent, steps)
+            action_batch = build_action_influence_batch(agent.policy, agent.rollout_buffer, steps)
             valid = action_batch.valid
-            receivers = action_batch.receivers * agent._buffer_tensor(valid.astype(np.float32))[:, None]
+            receivers = action_batch.receivers * steps_tensor(agent.device, valid.astype(np.float32))[:, None]
             counterfactuals = agent.sample_counterfactuals(action_batch.current_obs, action_batch.actions, source)
             values = action_influence(moc, action_batch.contexts, action_batch.sent_messages, counterfactuals, receivers)
         else:
-            batch = build_influence_batch(agent, steps, next_features(agent, steps))
+            batch = build_influence_batch(agent.policy, agent.rollout_buffer, steps, next_features(agent.policy, steps))
             valid = batch.valid
             receivers = batch.receivers
             counterfactuals = agent.sample_counterfactuals(batch.current_obs, batch.actions, source)
@@ -111,11 +116,12 @@ def probe_influence(
     callbacks: dict[str, BaseCallback] = {agent_id: CallbackList([]) for agent_id in team.possible_agents}
     for agent_id, callback in callbacks.items():
         callback.init_callback(team.agents[agent_id])
-    if not team._state_ready:  # a loaded team: its agents' rollout state and envs are set up, nothing is trained
-        team.learn(0)
+    team.learn(0, reset_num_timesteps=False)  # a loaded team: its agents' rollout state and envs set up, nothing trained
+    team_callback = CallbackList([])
+    team_callback.init_callback(team)  # type: ignore[arg-type]
     totals = {key: [0.0, 0.0] for key in keys}
     for rollout in range(n_train_rollouts + n_measure_rollouts):
-        team.collect_rollouts(callbacks, team._init_callback(None))
+        team.collect_rollouts(callbacks, team_callback)
         for (agent_id, target), moc in models.items():
             agent = agents[agent_id]
             if rollout < n_train_rollouts:

@@ -27,16 +27,37 @@ The aids built on them (options of ``CommA2C``):
   squared error trains the decoder, the message mean and the message noise level.
 """
 
-from typing import TYPE_CHECKING
+from typing import Any, NamedTuple, Protocol
 
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.type_aliases import PyTorchObs
 
+from sb3_fdmarl.buffers import CommRolloutBufferSamples
 from sb3_fdmarl.moc import diag_gaussian_log_prob
 
-if TYPE_CHECKING:
-    from sb3_fdmarl.buffers import CommRolloutBufferSamples
-    from sb3_fdmarl.comm_a2c import CommA2C
+
+class LearningAidOptions(NamedTuple):
+    """An agent's settings of the aids of :func:`learning_aid_loss` (``CommA2C.learning_aid_options``)."""
+
+    positive_signalling_coef: float
+    positive_listening_coef: float
+    listening_counterfactual: str
+    channel_diagnostics_due: bool  # whether this update logs the channel diagnostics
+
+
+class ChannelPolicy(Protocol):
+    """What :func:`learning_aid_loss` needs of an agent's policy (``CommActorCriticPolicy`` has it)."""
+
+    n_other_agents: int
+    action_space: spaces.Space
+
+    def message_distribution(self, obs: PyTorchObs, actions: th.Tensor) -> Distribution: ...
+
+    def listening(
+        self, obs: PyTorchObs, counterfactual: str = ..., mask: th.Tensor | None = ...
+    ) -> tuple[th.Tensor, th.Tensor]: ...
 
 
 def masked_mean(values: th.Tensor, mask: th.Tensor, dim: int = -1) -> th.Tensor:
@@ -139,43 +160,49 @@ def resent_message(messages: th.Tensor, mean: th.Tensor, std: th.Tensor) -> th.T
 
 
 def learning_aid_loss(
-    agent: "CommA2C", data: "CommRolloutBufferSamples", actions: th.Tensor, terms: dict[str, float]
+    policy: ChannelPolicy,
+    options: LearningAidOptions,
+    data: CommRolloutBufferSamples,
+    actions: th.Tensor,
+    terms: dict[str, float],
 ) -> th.Tensor:
     """
     An agent's positive-signalling and positive-listening loss on its own batch (their weighted sum; exactly 0 when
     both are off); records the channel diagnostics (``comm_snr``, ``listening``) in ``terms`` when they are due.
 
-    :param agent: the agent whose options and policy are used
+    :param policy: the agent's policy
+    :param options: the agent's aid settings
     :param data: a batch of the agent's own rollout buffer
     :param actions: the batch's actions as the policy takes them
     :param terms: the update's logged loss terms, extended in place
     :return: the loss to add to the agent's A2C loss
     """
     mask = data.active
-    loss = th.zeros((), device=agent.device)
-    if agent.positive_signalling_coef > 0 or agent.channel_diagnostics_due:
-        with th.set_grad_enabled(agent.positive_signalling_coef > 0):
-            message_distribution = agent.policy.message_distribution(data.observations, actions).distribution
+    loss = th.zeros((), device=mask.device)
+    signalling = options.positive_signalling_coef
+    if signalling > 0 or options.channel_diagnostics_due:
+        with th.set_grad_enabled(signalling > 0):
+            message_distribution: Any = policy.message_distribution(data.observations, actions).distribution
             snr = message_snr(message_distribution.mean, message_distribution.stddev, mask)
         terms["comm_snr"] = snr.mean().item()
-    if agent.positive_signalling_coef > 0:
-        loss = loss - agent.positive_signalling_coef * channel_information(snr)
-    if agent.policy.n_other_agents > 0 and isinstance(agent.action_space, spaces.Discrete):
-        for counterfactual in listening_counterfactuals_due(agent):
-            trained = agent.positive_listening_coef > 0 and counterfactual == agent.listening_counterfactual
+    if signalling > 0:
+        loss = loss - signalling * channel_information(snr)
+    if policy.n_other_agents > 0 and isinstance(policy.action_space, spaces.Discrete):
+        for counterfactual in listening_counterfactuals_due(options):
+            trained = options.positive_listening_coef > 0 and counterfactual == options.listening_counterfactual
             with th.set_grad_enabled(trained):
-                distance, heard = agent.policy.listening(data.observations, counterfactual, mask)
+                distance, heard = policy.listening(data.observations, counterfactual, mask)
                 listening_mean = masked_mean(distance, mask * heard)
             terms[LISTENING_TERMS[counterfactual]] = listening_mean.item()
             if trained:
-                loss = loss - agent.positive_listening_coef * listening_mean
+                loss = loss - options.positive_listening_coef * listening_mean
     return loss
 
 
-def listening_counterfactuals_due(agent: "CommA2C") -> list[str]:
+def listening_counterfactuals_due(options: LearningAidOptions) -> list[str]:
     """The counterfactual inboxes this update measures listening against: the trained one, and the zeroed one
     of the channel diagnostics when they are due."""
-    due = ["zero"] if agent.channel_diagnostics_due else []
-    if agent.positive_listening_coef > 0 and agent.listening_counterfactual not in due:
-        due.append(agent.listening_counterfactual)
+    due = ["zero"] if options.channel_diagnostics_due else []
+    if options.positive_listening_coef > 0 and options.listening_counterfactual not in due:
+        due.append(options.listening_counterfactual)
     return due

@@ -205,11 +205,16 @@ def read_zip_data(path: str | IO[bytes]) -> dict[str, Any]:
     """The ``data`` JSON of an SB3 zip, parsed as plain JSON (nothing unpickled)."""
     try:
         with zipfile.ZipFile(path) as archive:
-            if "data" not in archive.namelist():
-                raise UnsafeFileError(f"{path} has no 'data' entry: not an SB3 agent file")
+            names = archive.namelist()
+            if "data" not in names:
+                # a truncated SB3 zip can still open as one of the torch archives it holds (they are zips too)
+                raise UnsafeFileError(
+                    f"{path} is truncated or damaged, or not an SB3 agent file: it has no 'data' entry (entries: "
+                    f"{names[:3]}{' ...' if len(names) > 3 else ''}); save the agent again or restore the file"
+                )
             return json.loads(archive.read("data").decode())
     except zipfile.BadZipFile as error:
-        raise UnsafeFileError(f"{path} is not a zip file") from error
+        raise UnsafeFileError(f"{path} is not a zip file, or is truncated or damaged ({error})") from error
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise UnsafeFileError(f"{path}: its 'data' entry is not valid JSON ({error})") from error
 

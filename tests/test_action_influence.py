@@ -12,14 +12,13 @@ from sb3_fdmarl import FDMARL
 from sb3_fdmarl.action_influence import (
     action_influence,
     action_moc_nll,
-    build_action_influence_batch,
-    build_action_moc_batch,
     pair_predictions,
     partner_contexts,
 )
 from sb3_fdmarl.comm_batches import MocBatch
 from sb3_fdmarl.envs import make
 from sb3_fdmarl.moc import ModelOfOtherCommunication
+from sb3_fdmarl.rollout_batches import build_action_influence_batch, build_action_moc_batch
 
 
 @pytest.mark.parametrize("net_arch", [[8, 8], [5], []])
@@ -150,7 +149,7 @@ def test_rollout_batches_line_up_the_steps():
     collect_rollout(team)
     agent = next(iter(team.agents.values()))
     steps = agent.rollout_buffer.with_final()
-    batch = build_action_influence_batch(agent, steps)
+    batch = build_action_influence_batch(agent.policy, agent.rollout_buffer, steps)
     n_steps, n_envs, d = team.n_steps, team.n_envs, agent.comm_dim
     assert batch.contexts.shape[:2] == (n_steps * n_envs, agent.policy.n_other_agents)
     assert (batch.valid[-1] == 0).all()  # the last step's partners answer in the next rollout
@@ -158,7 +157,7 @@ def test_rollout_batches_line_up_the_steps():
     features_dim = agent.policy.features_dim
     own_next = contexts[:-1, :, 0, features_dim : features_dim + d]  # the message the agent sent at t+1
     np.testing.assert_allclose(own_next.numpy(), np.tanh(agent.rollout_buffer.messages[1:]), atol=1e-6)
-    moc_batch = build_action_moc_batch(agent, steps)
+    moc_batch = build_action_moc_batch(agent.policy, agent.rollout_buffer, steps)
     assert moc_batch is not None
     mask = moc_batch.target_mask.reshape(n_steps, n_envs, -1)
     assert (mask[-2:] == 0).all() and mask[:-2].sum() > 0  # the targets are the messages received at t+3
@@ -171,7 +170,7 @@ def test_built_only_from_the_agents_own_buffer_and_parameters():
     collect_rollout(team)
     agent_id, *others = team.possible_agents
     agent = team.agents[agent_id]
-    before = build_action_influence_batch(agent, agent.rollout_buffer.with_final())
+    before = build_action_influence_batch(agent.policy, agent.rollout_buffer, agent.rollout_buffer.with_final())
     for other in others:  # another agent's observations, actions and parameters change; its messages are not touched
         buffer = team.agents[other].rollout_buffer
         buffer.actions[:] = 1 - buffer.actions
@@ -180,7 +179,7 @@ def test_built_only_from_the_agents_own_buffer_and_parameters():
         with th.no_grad():
             for parameter in team.agents[other].policy.parameters():
                 parameter.add_(1.0)
-    after = build_action_influence_batch(agent, agent.rollout_buffer.with_final())
+    after = build_action_influence_batch(agent.policy, agent.rollout_buffer, agent.rollout_buffer.with_final())
     for first, second in zip(before, after, strict=True):
         if isinstance(first, dict):
             assert all(th.equal(first[key], second[key]) for key in first)
@@ -218,7 +217,7 @@ def test_marginal_counterfactuals_are_messages_the_agent_sent():
     collect_rollout(team)
     agent = next(iter(team.agents.values()))
     buffer = agent.rollout_buffer
-    batch = build_action_influence_batch(agent, buffer.with_final())
+    batch = build_action_influence_batch(agent.policy, agent.rollout_buffer, buffer.with_final())
     counterfactuals = agent.sample_counterfactuals(batch.current_obs, batch.actions)
     assert counterfactuals.shape == (agent.n_counterfactuals, team.n_steps * team.n_envs, agent.comm_dim)
     sent = th.tanh(th.as_tensor(buffer.messages[buffer.active > 0]))

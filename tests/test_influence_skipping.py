@@ -40,7 +40,7 @@ def calls(monkeypatch):
     monkeypatch.setattr(CommA2C, "compute_influence_rewards", counting("influence", CommA2C.compute_influence_rewards))
     monkeypatch.setattr(stacked_group, "group_influence", counting("influence", stacked_group.group_influence))
     monkeypatch.setattr(ModelOfOtherCommunication, "forward", counting("moc", ModelOfOtherCommunication.forward))
-    monkeypatch.setattr(stacked_group.StackedGroup, "_moc", counting("moc", stacked_group.StackedGroup._moc))
+    monkeypatch.setattr(stacked_group.StackedGroup, "moc", counting("moc", stacked_group.StackedGroup.moc))
     return counts
 
 

@@ -212,6 +212,19 @@ def test_manifest_that_is_not_json_is_refused(tmp_path):
         FDMARL.load(folder, _env_fn)
 
 
+def test_a_missing_folder_a_file_and_a_truncated_zip_are_named(tmp_path):
+    with pytest.raises(ValueError, match="no saved team at .*nowhere: the folder does not exist"):
+        FDMARL.load(tmp_path / "nowhere", _env_fn)
+    _, folder = _saved_team(tmp_path)
+    with pytest.raises(ValueError, match="long.zip is a file, not a saved team"):
+        FDMARL.load(folder / "long.zip", _env_fn)
+    content = (folder / "long.zip").read_bytes()
+    for length in (len(content) // 2, len(content) - 10):  # a half file opens as one of the torch archives inside
+        (folder / "long.zip").write_bytes(content[:length])
+        with pytest.raises(UnsafeFileError, match="cannot load agent 'long' onto this env: .*long.zip .*truncated or damaged"):
+            FDMARL.load(folder, _env_fn)
+
+
 def _fail_on_second_agent(monkeypatch):
     original, calls = CommA2C.save, []
 

@@ -267,7 +267,8 @@ def test_rollout_batches_equal_the_influence_and_moc_batches_built_apart():
         # the MOC's inputs are the features of the inputs at t+1 for the steps t that have a t+2
         observations = agent.rollout_buffer.with_final().observations
         with th.no_grad():
-            expected = agent._moc_features({key: value[1:-1] for key, value in observations.items()})
+            inputs = {key: value[1:-1].reshape(-1, *value.shape[2:]) for key, value in observations.items()}
+            expected = agent.policy.moc_features(obs_as_tensor(inputs, agent.device))
         assert th.equal(moc_batch.features, expected)
 
 

@@ -241,6 +241,20 @@ def test_bad_learn_and_predict_arguments_are_named():
         team.predict({"alpha": observation}, inbox={"gamma": np.zeros(2)})
 
 
+def test_an_inbox_outside_the_message_range_is_named():
+    team = FDMARL("MlpCommPolicy", grid_env, comm_dim=2, **TINY)
+    observation = grid_env().reset(seed=0)[0]["alpha"]
+    with pytest.raises(
+        ValueError, match=r"predict\(\): the inbox message from 'beta' has values outside \[-1, 1\] at indices \[1\]"
+    ):
+        team.predict({"alpha": observation}, inbox={"beta": np.array([0.5, 3.0])})
+    inboxes = [{"beta": np.zeros(2)}, {"beta": np.array([-2.0, 0.0])}]
+    with pytest.raises(ValueError, match=r"predict_batch\(\): the inbox message from 'beta' in env copy 1 has values outside"):
+        team.predict_batch([{"alpha": observation}] * 2, inboxes)
+    actions, _ = team.predict({"alpha": observation}, inbox={"beta": np.array([-1.0, 1.0])})  # the bounds are allowed
+    assert set(actions) == {"alpha"}
+
+
 def test_agents_renamed_mid_episode_are_rejected():
     team = FDMARL("MlpCommPolicy", lambda: CountingEnv(max_steps=5, rename_at=3), comm_dim=2, **TINY)
     with pytest.raises(ValueError, match=r"\['intruder'\].*not in possible_agents"):

@@ -14,7 +14,8 @@ import torch as th
 from stable_baselines3.common.utils import obs_as_tensor
 
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.team.stacked_group import StackedGroup, stack_key
+from sb3_fdmarl.team.stacked_group import StackedGroup
+from sb3_fdmarl.team.stacked_networks import stack_key
 
 AgentInputs = dict[str, np.ndarray]
 ENGINES = ("stacked", "loop")

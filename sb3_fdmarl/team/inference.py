@@ -1,18 +1,32 @@
 """Acting with a trained team, in one env or several side by side: each agent's own policy on its own observation and inbox."""
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from gymnasium import spaces
+from pettingzoo import ParallelEnv
 
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
-from sb3_fdmarl.envs.batched import env_action
+from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.envs.batched import check_agent_ids, env_action
 from sb3_fdmarl.input_window import InputWindow
 from sb3_fdmarl.router import MessageRouter
 
-if TYPE_CHECKING:
-    from sb3_fdmarl.team.trainer import FDMARL
+
+class ActingTeam(Protocol):
+    """What :class:`TeamPredictor` needs of a team (``FDMARL`` has it)."""
+
+    agents: dict[str, CommA2C]
+    possible_agents: list[str]
+    comm_dim: int
+    window: int
+    envs: list[ParallelEnv]
+    masked_actions: dict[str, int]
+
+    def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]: ...
+
+    def agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray: ...
 
 
 def _checked_array(value: Any, space: spaces.Space, what: str, call: str = "predict()") -> np.ndarray:
@@ -28,6 +42,18 @@ def _checked_array(value: Any, space: spaces.Space, what: str, call: str = "pred
     if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
         raise ValueError(f"{call}: the {what} holds NaN or inf at indices {np.flatnonzero(~np.isfinite(array)).tolist()}")
     return array
+
+
+def _checked_message(message: np.ndarray, sender: str, call: str = "predict()", copy: str = "") -> np.ndarray:
+    """``message`` unchanged, or a one-line ``ValueError`` when a value lies outside [-1, 1], where every sent
+    message lies (the senders' squashed outputs)."""
+    outside = np.flatnonzero(np.abs(message) > 1.0)
+    if outside.size:
+        raise ValueError(
+            f"{call}: the inbox message from {sender!r}{copy} has values outside [-1, 1] at indices {outside.tolist()} "
+            f"(largest {float(np.abs(message).max()):.3g}): pass the messages the team sent, which lie in [-1, 1]"
+        )
+    return message
 
 
 def _checked_rows(values: list[Any], space: spaces.Space, what: str, copies: list[int]) -> np.ndarray:
@@ -66,7 +92,7 @@ class TeamPredictor:
     :param team: the team whose agents act
     """
 
-    def __init__(self, team: "FDMARL"):
+    def __init__(self, team: ActingTeam):
         self.team = team
         self.windows: dict[str, InputWindow] = {}
         self.copy_windows: dict[str, InputWindow] = {}  # predict_batch's, one row per env copy
@@ -88,7 +114,7 @@ class TeamPredictor:
         router = MessageRouter(team.possible_agents, team.comm_dim, 1)
         message_space = spaces.Box(-1.0, 1.0, (team.comm_dim,), dtype=np.float32)
         for sender, received in (inbox or {}).items():
-            sent = _checked_array(received, message_space, f"inbox message from {sender!r}")
+            sent = _checked_message(_checked_array(received, message_space, f"inbox message from {sender!r}"), sender)
             router.post(sender, sent.reshape(1, -1), np.array([True]))
         if episode_start:
             self.windows = {}
@@ -207,7 +233,10 @@ class TeamPredictor:
         for slot, sender in enumerate(senders):
             copies = [index for index, inbox in enumerate(inboxes) if sender in (inbox or {})]
             received = [inboxes[index][sender] for index in copies]  # type: ignore[index]
-            posted[slot, copies] = _checked_rows(received, message_space, f"inbox message from {sender!r}", copies)
+            rows = _checked_rows(received, message_space, f"inbox message from {sender!r}", copies)
+            for index, row in zip(copies, rows, strict=True):
+                _checked_message(row, sender, "predict_batch()", f" in env copy {index}")
+            posted[slot, copies] = rows
             sent[slot, copies] = True
         router.post_all(senders, posted, sent)
 
@@ -216,7 +245,7 @@ class TeamPredictor:
     ) -> dict[str, np.ndarray]:
         """One agent's policy input for a batch of env observations, its inbox rows and its action masks."""
         team = self.team
-        inputs: dict[str, np.ndarray] = {OBS_KEY: team._agent_observations(agent_id, observations)}
+        inputs: dict[str, np.ndarray] = {OBS_KEY: team.agent_observations(agent_id, observations)}
         if team.comm_dim > 0:
             inputs[INBOX_KEY] = inbox
         if masks is not None:
@@ -243,8 +272,8 @@ class TeamPredictor:
             if not isinstance(value, Mapping) and (value is not None or name == "observations"):
                 raise ValueError(f"{call} {name}{copy} must be a dict {{agent_id: array}}, got {type(value).__name__}")
         masks = self._checked_masks(observations, action_masks or {}, f"{call}{copy}:")
-        team._check_agent_ids(observations, f"{call} observations{copy}", from_env=False)
-        team._check_agent_ids(inbox or {}, f"{call} inbox{copy}", from_env=False)
+        check_agent_ids(observations, team.possible_agents, f"{call} observations{copy}", from_env=False)
+        check_agent_ids(inbox or {}, team.possible_agents, f"{call} inbox{copy}", from_env=False)
         if inbox and team.comm_dim == 0:
             raise ValueError(f"{call} inbox{copy} given for agents {sorted(inbox)}, but the team has no channel (comm_dim=0)")
         return masks

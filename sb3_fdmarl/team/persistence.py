@@ -3,23 +3,36 @@
 import json
 import os
 import shutil
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import torch as th
+from gymnasium import spaces
 
-import sb3_fdmarl
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.comm_a2c import CommA2C
-
-if TYPE_CHECKING:
-    from sb3_fdmarl.team.trainer import FDMARL
+from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.version import __version__
 
 MANIFEST_FILE = "manifest.json"
 MANIFEST_FORMAT = "sb3_fdmarl.team/1"
 TEMPORARY_SUFFIX, REPLACED_SUFFIX = ".saving", ".replaced"
 
 
-def save_team(team: "FDMARL", path: str | os.PathLike) -> None:
+class SavedTeam(Protocol):
+    """What a team's folder is written from (``FDMARL`` has it)."""
+
+    agents: dict[str, CommA2C]
+    policy: str | type[CommActorCriticPolicy]
+    possible_agents: list[str]
+    comm_dim: int
+    window: int
+    n_envs: int
+    num_timesteps: int
+    seed: int | None
+
+
+def save_team(team: SavedTeam, path: str | os.PathLike) -> None:
     """
     Write every agent's own zip (its parameters only) and the manifest into the folder ``path``.
 
@@ -42,7 +55,7 @@ def save_team(team: "FDMARL", path: str | os.PathLike) -> None:
         os.replace(temporary, path)
 
 
-def _write_team(team: "FDMARL", path: str) -> None:
+def _write_team(team: SavedTeam, path: str) -> None:
     agent_files = {}
     for agent_id, agent in team.agents.items():
         agent_files[agent_id] = f"{agent_id}.zip"
@@ -50,7 +63,7 @@ def _write_team(team: "FDMARL", path: str) -> None:
     policy = team.policy
     manifest = {
         "format": MANIFEST_FORMAT,
-        "sb3_fdmarl_version": sb3_fdmarl.__version__,
+        "sb3_fdmarl_version": __version__,
         "policy": policy if isinstance(policy, str) else f"{policy.__module__}.{policy.__qualname__}",
         "possible_agents": team.possible_agents,
         "agent_files": agent_files,
@@ -73,6 +86,10 @@ def read_manifest(path: str | os.PathLike) -> dict[str, Any]:
 
     :raises ValueError: naming the first bad field and what is allowed
     """
+    if not os.path.exists(path):
+        raise ValueError(f"no saved team at {path!s}: the folder does not exist")
+    if not os.path.isdir(path):
+        raise ValueError(f"{path!s} is a file, not a saved team: FDMARL.save writes a folder (a manifest, a zip per agent)")
     manifest_path = os.path.join(path, MANIFEST_FILE)
     if not os.path.isfile(manifest_path):
         raise ValueError(f"{path!s} is not an FD-MARL team folder: {MANIFEST_FILE} is missing")
@@ -125,7 +142,9 @@ def _has_type(key: str, value: Any, expected: type | tuple[type, ...]) -> bool:
 
 
 def load_agents(
-    team: "FDMARL",
+    possible_agents: list[str],
+    agent_spaces: Callable[[str], tuple[spaces.Space, spaces.Space]],
+    n_envs: int,
     path: str | os.PathLike,
     manifest: dict[str, Any],
     device: th.device | str,
@@ -133,18 +152,27 @@ def load_agents(
     verbose: int,
     trusted: bool = False,
 ) -> dict[str, CommA2C]:
-    """Load every agent's zip onto the spaces ``team``'s env gives that agent (``trusted``: see ``CommA2C.load``)."""
-    if team.possible_agents != manifest["possible_agents"]:
+    """
+    Load every agent's zip onto the spaces the env gives that agent.
+
+    :param possible_agents: the env's agent ids (they must be the saved team's)
+    :param agent_spaces: an agent's input and action spaces on this env
+    :param n_envs: env copies the loaded agents step
+    :param path: the team folder
+    :param manifest: its :func:`read_manifest`
+    :param trusted: see ``CommA2C.load``
+    """
+    if possible_agents != manifest["possible_agents"]:
         raise ValueError(
-            f"the env's agents {team.possible_agents} do not match the saved team's agents {manifest['possible_agents']}"
+            f"the env's agents {possible_agents} do not match the saved team's agents {manifest['possible_agents']}"
         )
     agents = {}
-    for agent_id in team.possible_agents:
-        observation_space, action_space = team.agent_spaces(agent_id)
+    for agent_id in possible_agents:
+        observation_space, action_space = agent_spaces(agent_id)
         try:
             agents[agent_id] = CommA2C.load(
                 os.path.join(path, manifest["agent_files"][agent_id]),
-                env=AgentSpaceVecEnv(observation_space, action_space, team.n_envs),
+                env=AgentSpaceVecEnv(observation_space, action_space, n_envs),
                 device=device,
                 tensorboard_log=tensorboard_log,
                 verbose=verbose,

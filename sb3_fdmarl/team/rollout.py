@@ -5,7 +5,6 @@ engine (:mod:`sb3_fdmarl.team.engines`) computes the agents' decisions, values a
 """
 
 from collections import deque
-from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -14,7 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_fdmarl.agent_inputs import ACTION_MASK_KEY, INBOX_KEY, OBS_KEY
 from sb3_fdmarl.buffers import compute_returns_of_buffers
 from sb3_fdmarl.comm_a2c import CommA2C
-from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep, check_agent_ids
+from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep
 from sb3_fdmarl.input_window import InputWindow
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team.engines import AgentDecision, AgentInputs, LoopEngine, StackedEngine
@@ -48,19 +47,16 @@ class TeamRollout:
     def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
         raise NotImplementedError
 
-    def _agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
+    def agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
     # ----------------------------------------------------------- episode state
-    def _check_agent_ids(self, agent_ids: Any, where: str, from_env: bool = True) -> None:
-        check_agent_ids(agent_ids, self.possible_agents, where, from_env)
-
     def _reset_state(self) -> None:
         shape = (len(self.possible_agents), self.n_envs)
         reset = self.vec_env.reset(seed=self.seed)
         self.router.clear(slice(None))
         self._obs = {
-            agent_id: self._agent_observations(agent_id, reset.observations[agent_id]) for agent_id in self.possible_agents
+            agent_id: self.agent_observations(agent_id, reset.observations[agent_id]) for agent_id in self.possible_agents
         }
         self._active = reset.present.copy()
         self._set_masks(reset.action_masks)
@@ -181,7 +177,7 @@ class TeamRollout:
             no_new_life = np.zeros(self.n_envs)
             terminal = {
                 agent_id: self._agent_inputs_peek(
-                    slot, agent_id, self._agent_observations(agent_id, step.terminal_observations[agent_id]), no_new_life
+                    slot, agent_id, self.agent_observations(agent_id, step.terminal_observations[agent_id]), no_new_life
                 )
                 for slot, agent_id in enumerate(self.possible_agents)
             }
@@ -233,7 +229,7 @@ class TeamRollout:
         ended = was_active & (step.terminated | step.truncated | ~step.step_present | step.new_life)
         self._episodes.record_step(rewards, was_active, ended, step.success)
         self._obs = {
-            agent_id: self._agent_observations(agent_id, step.observations[agent_id]) for agent_id in self.possible_agents
+            agent_id: self.agent_observations(agent_id, step.observations[agent_id]) for agent_id in self.possible_agents
         }
         self._episode_starts = (ended | ~was_active).astype(np.float32)
         self._active = step.present.copy()

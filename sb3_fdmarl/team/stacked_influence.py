@@ -1,6 +1,6 @@
 """The counterfactual influence of every agent of a stacked group, in batched calls over the steps that count."""
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -10,9 +10,7 @@ from sb3_fdmarl.influence import influence_from_predictions
 from sb3_fdmarl.moc import moc_gaussian
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
-
-if TYPE_CHECKING:
-    from sb3_fdmarl.team.stacked_group import StackedGroup
+from sb3_fdmarl.team.stacked_networks import StackedNetworks
 
 INFLUENCE_FIELDS = ("actions", "next_features", "sent_messages", "receivers")
 COUNTERFACTUAL_ROWS_PER_CHUNK = 16384
@@ -21,7 +19,7 @@ KL in chunks of about this many rows, so that the intermediates of one chunk sta
 one chunk)."""
 
 
-def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | None]) -> list[np.ndarray]:
+def group_influence(group: StackedNetworks, agent_batches: list[InfluenceBatch | None]) -> list[np.ndarray]:
     """
     Every agent's influence rewards ``(n_steps, n_envs)`` for the rollout in its buffer, as
     :meth:`CommA2C.compute_influence_rewards` computes them, in batched calls.
@@ -46,9 +44,9 @@ def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | 
     influence = th.zeros(valid.shape)
     for bucket in row_buckets(valid & answered):
         steps = {name: gather_rows(tensor, bucket) for name, tensor in inputs.items()}
-        weights = bucket_weights(group._rollout_weights, bucket)
-        assert group._rollout_log_std is not None, "start_rollout() stacks the weights the influence uses"
-        log_std = group._rollout_log_std[bucket.members]
+        weights = bucket_weights(group.rollout_weights, bucket)
+        assert group.rollout_log_std is not None, "start_rollout() stacks the weights the influence uses"
+        log_std = group.rollout_log_std[bucket.members]
         n_members, width = bucket.rows.shape
         chunk = max(1, COUNTERFACTUAL_ROWS_PER_CHUNK // (n_members * group.agents[0].n_counterfactuals))
         if steps["x"].device.type != "cpu":
@@ -71,7 +69,7 @@ def group_influence(group: "StackedGroup", agent_batches: list[InfluenceBatch | 
 
 
 def _influence_of_steps(
-    group: "StackedGroup",
+    group: StackedNetworks,
     steps: dict[str, th.Tensor],
     flagged: th.Tensor,
     weights: dict[str, StackedWeights],
@@ -91,7 +89,7 @@ def _influence_of_steps(
     n_counterfactuals, d = first.n_counterfactuals, group.comm_dim
     with th.no_grad():
         x = steps["x"] if group.message_sees_inbox else group.without_inbox(steps["x"])
-        mean = group._message_mean(group.nets["pi"](x, weights["pi"]), steps["actions"], weights)
+        mean = group.message_mean(group.nets["pi"](x, weights["pi"]), steps["actions"], weights)
         n_agents, width, _ = mean.shape
         noise = th.randn(n_agents, n_counterfactuals, width, d, generator=first.influence_generator)
         counterfactuals = th.tanh(mean.unsqueeze(1) + log_std.exp().unsqueeze(1) * noise)  # (n, M, W, d)
@@ -138,7 +136,7 @@ def _pair_rows(mixture: th.Tensor, pair_agent: th.Tensor, pair_step: th.Tensor, 
 
 
 def _moc_counterfactuals(
-    group: "StackedGroup", features: th.Tensor, counterfactuals: th.Tensor, weights: StackedWeights
+    group: StackedNetworks, features: th.Tensor, counterfactuals: th.Tensor, weights: StackedWeights
 ) -> th.Tensor:
     """
     The MOC's raw output given each counterfactual message: ``(N, W, F)`` features and ``(N, M, W, d)``

@@ -1,7 +1,6 @@
 """Every agent's A2C and message losses of a stacked group, in batched calls over the active steps."""
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch as th
@@ -20,9 +19,7 @@ from sb3_fdmarl.learning_aids import (
 from sb3_fdmarl.moc import diag_gaussian_log_prob
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_layers import StackedWeights
-
-if TYPE_CHECKING:
-    from sb3_fdmarl.team.stacked_group import StackedGroup
+from sb3_fdmarl.team.stacked_networks import StackedNetworks
 
 GAUSSIAN_ENTROPY_CONSTANT = 0.5 + 0.5 * math.log(2 * math.pi)
 LOSS_FIELDS = ("actions", "active", "advantages", "returns", "messages", "comm_advantages", "comm_returns")
@@ -34,7 +31,7 @@ def _stack_array(arrays: list[np.ndarray]) -> th.Tensor:
     return th.as_tensor(stacked.reshape(stacked.shape[0], stacked.shape[1] * stacked.shape[2], *stacked.shape[3:]))
 
 
-def group_policy_losses(group: "StackedGroup") -> tuple[th.Tensor, dict[str, th.Tensor], th.Tensor]:
+def group_policy_losses(group: StackedNetworks) -> tuple[th.Tensor, dict[str, th.Tensor], th.Tensor]:
     """
     Every agent's masked A2C loss on both heads over its own buffer, as :meth:`CommA2C.compute_loss`; only
     active steps enter the batched calls.
@@ -52,8 +49,8 @@ def group_policy_losses(group: "StackedGroup") -> tuple[th.Tensor, dict[str, th.
     if masks is not None:
         data["action_masks"] = masks
     counts = data["active"].sum(1)
-    weights = group._stack(list(group.nets))
-    log_std = group._comm_log_std() if group.comm_dim > 0 else th.zeros(group.n_agents, 1, 1)
+    weights = group.stack(list(group.nets))
+    log_std = group.comm_log_std() if group.comm_dim > 0 else th.zeros(group.n_agents, 1, 1)
     losses = th.zeros(group.n_agents)
     terms: dict[str, th.Tensor] = {}
     for bucket in row_buckets(data["active"].numpy() > 0):
@@ -67,13 +64,13 @@ def group_policy_losses(group: "StackedGroup") -> tuple[th.Tensor, dict[str, th.
 
 
 def _a2c_losses(
-    group: "StackedGroup", data: dict[str, th.Tensor], weights: dict[str, StackedWeights], log_std: th.Tensor
+    group: StackedNetworks, data: dict[str, th.Tensor], weights: dict[str, StackedWeights], log_std: th.Tensor
 ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
     """The masked losses ``(n,)`` and their terms of agents whose rows are ``data`` (each ``(n, width, ...)``)."""
     first = group.agents[0]
     mask, advantages, actions = data["active"], data["advantages"], data["actions"]
-    latent_pi, latent_vf = group._latents(data["x"], weights)
-    log_p = group._action_log_probs(latent_pi, weights, data.get("action_masks"))
+    latent_pi, latent_vf = group.latents(data["x"], weights)
+    log_p = group.action_log_probs(latent_pi, weights, data.get("action_masks"))
     log_prob = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
     entropy = -(log_p.exp() * log_p).sum(-1)
     values = group.nets["value"](latent_vf, weights["value"]).squeeze(-1)
@@ -93,7 +90,7 @@ def _a2c_losses(
         if not group.message_sees_inbox:
             zero_inbox_latent = group.nets["pi"](group.without_inbox(data["x"]), weights["pi"])
         message_latent = latent_pi if zero_inbox_latent is None else zero_inbox_latent
-        message_mean = group._message_mean(message_latent, actions, weights)
+        message_mean = group.message_mean(message_latent, actions, weights)
         comm_log_prob = diag_gaussian_log_prob(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
         comm_entropy = (GAUSSIAN_ENTROPY_CONSTANT + log_std).sum(-1).expand_as(comm_log_prob)
         comm_values = group.nets["comm_value"](latent_vf, weights["comm_value"]).squeeze(-1)
@@ -109,15 +106,15 @@ def _a2c_losses(
             loss = loss - first.positive_signalling_coef * channel_information(snr)
         if first.message_autoencoder_coef > 0:
             sent = resent_message(data["messages"], message_mean, log_std.exp().expand_as(message_mean))
-            target = data["x"][..., group._own_observation_columns]
+            target = data["x"][..., group.own_observation_columns]
             if group.decoder_reconstructs_action:
                 target = th.cat([target, th.nn.functional.one_hot(actions, group.n_actions).float()], dim=-1)
             error = ((group.nets["decoder"](sent, weights["decoder"]) - target) ** 2).mean(-1)
             terms["message_reconstruction"] = masked_mean(error, mask)
             loss = loss + first.message_autoencoder_coef * terms["message_reconstruction"]
         if group.n_other_agents > 0:
-            heard = (data["x"][..., group._inbox_columns] != 0).any(-1).float()
-            for counterfactual in listening_counterfactuals_due(first):
+            heard = (data["x"][..., group.inbox_columns] != 0).any(-1).float()
+            for counterfactual in listening_counterfactuals_due(first.learning_aid_options):
                 with th.no_grad():
                     if counterfactual == "zero":
                         if zero_inbox_latent is None:
@@ -125,7 +122,7 @@ def _a2c_losses(
                         baseline_latent = zero_inbox_latent.detach()
                     else:
                         baseline_latent = group.nets["pi"](_with_shuffled_inbox(group, data["x"], mask), weights["pi"])
-                    baseline_log_p = group._action_log_probs(baseline_latent, weights, data.get("action_masks"))
+                    baseline_log_p = group.action_log_probs(baseline_latent, weights, data.get("action_masks"))
                 term = masked_mean(listening(log_p.exp(), baseline_log_p.exp()), mask * heard)
                 terms[LISTENING_TERMS[counterfactual]] = term
                 if first.positive_listening_coef > 0 and counterfactual == first.listening_counterfactual:
@@ -133,8 +130,8 @@ def _a2c_losses(
     return loss, terms
 
 
-def _with_shuffled_inbox(group: "StackedGroup", x: th.Tensor, mask: th.Tensor) -> th.Tensor:
+def _with_shuffled_inbox(group: StackedNetworks, x: th.Tensor, mask: th.Tensor) -> th.Tensor:
     """``x`` from :meth:`StackedGroup.features` with every agent's inbox shuffled over its own counted steps."""
     shuffled = x.clone()
-    shuffled[..., group._inbox_columns] = shuffled_inbox(x[..., group._inbox_columns], group.comm_dim, mask)
+    shuffled[..., group.inbox_columns] = shuffled_inbox(x[..., group.inbox_columns], group.comm_dim, mask)
     return shuffled

@@ -24,9 +24,9 @@ from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.router import MessageRouter
-from sb3_fdmarl.team import persistence
 from sb3_fdmarl.team.engines import make_engine
 from sb3_fdmarl.team.inference import TeamPredictor
+from sb3_fdmarl.team.persistence import load_agents, read_manifest, save_team
 from sb3_fdmarl.team.rollout import TeamRollout
 from sb3_fdmarl.team.spaces import EnvFn, agent_input_space, channels_last_image, resolve_policy_class
 
@@ -180,7 +180,7 @@ class FDMARL(TeamRollout):
         )
         return input_space, env.action_space(agent_id)
 
-    def _agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
+    def agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
         """A batch of env observations in the agent's layout (channels-first for images)."""
         return VecTransposeImage.transpose_image(observations) if self._transpose_image[agent_id] else observations
 
@@ -357,7 +357,7 @@ class FDMARL(TeamRollout):
     # -------------------------------------------------------------- save/load
     def save(self, path: str | os.PathLike) -> None:
         """Save the team as a folder: one ordinary SB3 zip per agent plus ``manifest.json``."""
-        persistence.save_team(self, path)
+        save_team(self, path)
 
     @classmethod
     def load(
@@ -391,7 +391,7 @@ class FDMARL(TeamRollout):
         :raises ValueError: when the manifest is malformed, the env's agents or spaces do not match the saved ones,
             or (``trusted=False``) an agent file holds an entry only unpickling could restore
         """
-        manifest = persistence.read_manifest(path)
+        manifest = read_manifest(path)
         team = cls(
             manifest["policy"],
             env_fn,
@@ -406,7 +406,9 @@ class FDMARL(TeamRollout):
             n_threads=n_threads,
             _init_setup_model=False,
         )
-        team.agents = persistence.load_agents(team, path, manifest, device, tensorboard_log, verbose, trusted)
+        team.agents = load_agents(
+            team.possible_agents, team.agent_spaces, team.n_envs, path, manifest, device, tensorboard_log, verbose, trusted
+        )
         team._setup_agents()
         team.influence_coef = team.agents[team.possible_agents[0]].influence_coef  # each agent keeps its own settings
         team.num_timesteps = manifest["num_timesteps"]
