@@ -234,6 +234,7 @@ def test_optimize_continues_the_study(tmp_path: Path):
     assert best["comm_dim"] == study.best_params["comm_dim"]
     assert best["influence_coef"] == pytest.approx(study.best_params["influence_coef"])
     assert best["n_envs"] == 2 and best["policy_kwargs"] == {"net_arch": [16]}
+    assert best["n_timesteps"] == load_hyperparams("fdmarl", ENV_ID)["n_timesteps"]  # the entry's budget, not -n 128
 
 
 def test_optimize_journal_storage(tmp_path: Path):

@@ -19,7 +19,8 @@ import torch as th
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.evaluation import channel_values
 from zoo import train
-from zoo.enjoy import evaluation_env, read_yaml
+from zoo.enjoy import evaluation_env, run_config
+from zoo.utils import ArgumentParser
 
 ENV_ID = "grid_meet_v1-8x8"
 DEMO_SLACK = 1
@@ -38,13 +39,17 @@ def latest_run_folder(log_folder: str, algo: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(
+        prog="python -m zoo.demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("-n", "--n-timesteps", type=int, default=250_000, help="env steps per team")
     parser.add_argument("-f", "--log-folder", default="logs")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=200)
     parser.add_argument("--slack", type=int, default=DEMO_SLACK, help="steps allowed beyond the shortest meeting time")
     args = parser.parse_args(argv)
+    if args.seed < 0:
+        parser.error(f"--seed must be an integer >= 0, got {args.seed}")
     if args.slack < 0:
         parser.error(f"--slack must be >= 0, got {args.slack}")
     th.set_num_threads(1)
@@ -58,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         if exit_code != 0:
             return exit_code
         run_folder = latest_run_folder(args.log_folder, algo)
-        env_fn, _, _ = evaluation_env(ENV_ID, read_yaml(os.path.join(run_folder, ENV_ID, "config.yml")), {})
+        env_fn, _, _ = evaluation_env(ENV_ID, run_config(run_folder, algo, ENV_ID), {})
         team = FDMARL.load(os.path.join(run_folder, "team"), env_fn)
         results[algo] = (run_folder, channel_values(team, env_fn, n_episodes=args.eval_episodes, seed=1_000_000))
 

@@ -12,7 +12,6 @@ import sys
 
 import numpy as np
 import torch as th
-import yaml
 from PIL import Image
 
 from sb3_fdmarl import FDMARL, evaluate_team
@@ -20,8 +19,12 @@ from sb3_fdmarl.team import EnvFn
 from zoo.callbacks import latest_checkpoint
 from zoo.envs import AtCurriculumEnd, curriculum_env_fn, make_env_fn
 from zoo.exp_manager import BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, EVAL_SEED_OFFSET, TEAM_FOLDER
-from zoo.hyperparams import ALGOS, curriculum_arguments
-from zoo.utils import ArgumentParser, StoreDict, ZooError, device_error, get_latest_run_id
+from zoo.hyperparams import ALGOS, curriculum_arguments, validate
+from zoo.run_folder import MAX_RUN_SEED
+from zoo.utils import RESTORE_HINT, ArgumentParser, StoreDict, ZooError, device_error, get_latest_run_id, read_run_file
+
+EVALUATION_KEYS = ("n_timesteps", "env_kwargs", "arrival_curriculum")
+"""The keys of a run's ``config.yml`` that its evaluation reads."""
 
 
 def parse_args(argv: list[str] | None = None):
@@ -72,13 +75,37 @@ def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int) -> str
     return run_folder
 
 
-def read_yaml(path: str) -> dict:
-    """A saved ``config.yml`` / ``args.yml``."""
+def run_config(run_folder: str, algo: str, env_id: str) -> dict:
+    """
+    The hyperparameters a run trained with (its ``<env>/config.yml``), checked where its evaluation reads them.
+
+    :param run_folder: ``logs/<algo>/<env>_<N>``
+    :param algo: the run's algo
+    :param env_id: the run's env id
+    :raises ZooError: naming the file, when it is not valid YAML, not a mapping or holds a bad evaluation setting
+    """
+    path = os.path.join(run_folder, env_id, "config.yml")
+    hyperparams = read_run_file(path)
     try:
-        with open(path) as file:
-            return yaml.safe_load(file)
-    except OSError as error:
-        raise ZooError(f"cannot read {path}: {error.strerror}") from None
+        validate({key: hyperparams[key] for key in EVALUATION_KEYS if key in hyperparams}, algo, path)
+    except ZooError as error:
+        raise ZooError(f"{error}: {RESTORE_HINT}") from None
+    return hyperparams
+
+
+def run_seed(run_folder: str, env_id: str) -> int:
+    """
+    The seed a run trained with (``seed`` of its ``<env>/args.yml``).
+
+    :param run_folder: ``logs/<algo>/<env>_<N>``
+    :param env_id: the run's env id
+    :raises ZooError: naming the file, when it is not valid YAML, not a mapping or has no valid seed
+    """
+    path = os.path.join(run_folder, env_id, "args.yml")
+    seed = read_run_file(path, required=["seed"])["seed"]
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_RUN_SEED:
+        raise ZooError(f"{path}: seed must be an integer in [0, {MAX_RUN_SEED}], got {seed!r}: {RESTORE_HINT}")
+    return seed
 
 
 def team_folder(run_folder: str, args) -> str:
@@ -149,15 +176,14 @@ def main(argv: list[str] | None = None) -> int:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     try:
         run_folder = find_run_folder(args.log_folder, args.algo, args.env, args.exp_id)
-        hyperparams = read_yaml(os.path.join(run_folder, args.env, "config.yml"))
-        train_seed = read_yaml(os.path.join(run_folder, args.env, "args.yml"))["seed"]
+        hyperparams = run_config(run_folder, args.algo, args.env)
+        seed = run_seed(run_folder, args.env) + EVAL_SEED_OFFSET if args.seed is None else args.seed
         env_fn, env_kwargs, at_curriculum_end = evaluation_env(args.env, hyperparams, args.env_kwargs)
         folder = team_folder(run_folder, args)
         try:
             team = FDMARL.load(folder, env_fn, n_envs=1, device=args.device)
         except ValueError as error:
             raise ZooError(f"cannot load {folder}: {error}") from None
-        seed = train_seed + EVAL_SEED_OFFSET if args.seed is None else args.seed
         results = evaluate_team(
             team, env_fn, n_episodes=args.n_episodes, deterministic=not args.stochastic, seed=seed, n_envs=args.n_envs
         )

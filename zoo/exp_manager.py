@@ -15,22 +15,17 @@ Hyperparameter optimisation writes ``logs/<algo>/report_<study>.csv`` and ``logs
 """
 
 import argparse
-import json
 import os
-import random
 import socket
 import time
-import warnings
 from typing import Any
 
 import numpy as np
 import optuna
-import sqlalchemy
 import yaml
 from optuna.pruners import BasePruner, MedianPruner, NopPruner, SuccessiveHalvingPruner
 from optuna.samplers import BaseSampler, RandomSampler, TPESampler
-from optuna.storages import BaseStorage, JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
-from optuna.storages.journal import JournalFileBackend
+from optuna.storages import BaseStorage
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
 
@@ -38,89 +33,15 @@ from sb3_fdmarl import FDMARL
 from sb3_fdmarl.team import EnvFn
 from zoo.callbacks import TeamCheckpointCallback, TeamEvalCallback, TrialEvalCallback, latest_checkpoint
 from zoo.envs import curriculum_env_fn, make_env_fn
-from zoo.hyperparams import TeamArguments, load_hyperparams, team_arguments, validate
+from zoo.hyperparams import TeamArguments, hyperparams_file, load_hyperparams, team_arguments, validate
 from zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
 from zoo.loggers import run_logger
-from zoo.utils import ZooError, get_latest_run_id
+from zoo.run_folder import MAX_RUN_SEED, read_run_folder
+from zoo.storage import DEFAULT_HEARTBEAT_S, make_storage
+from zoo.utils import ZooError, device_error, get_latest_run_id, resolved_device
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation layouts differ from the training envs' first layouts
-MAX_RUN_SEED = 2**31 - 1
-"""The largest ``--seed``: the run derives agents', envs', evaluations' and samplers' seeds from it by small offsets."""
-JOURNAL_SUFFIXES = (".log", ".journal")
-LATER_ARGUMENTS = {"n_eval_envs": 1}  # defaults of arguments added after a resumable run may have been written
-DEFAULT_HEARTBEAT_S, MAX_TRIAL_RETRIES, STORAGE_ATTEMPTS = 60, 1, 5
 TEAM_FOLDER, BEST_TEAM_FOLDER, CHECKPOINT_FOLDER, AGENTS_FOLDER = "team", "best_team", "checkpoints", "agents"
-
-
-def make_storage(storage: str, heartbeat_interval: int = DEFAULT_HEARTBEAT_S) -> BaseStorage:
-    """
-    An Optuna storage from ``--storage``: a journal file (``*.log`` / ``*.journal``, ``JournalFileBackend``) or
-    an RDB URL (``sqlite:///path.db``, ``postgresql://user:password@host/db``, ``postgresql+psycopg2://...``).
-
-    An RDB storage gets Optuna's heartbeat (``heartbeat_interval`` seconds, 0: off): a trial whose worker died
-    (killed, machine lost) is marked FAIL once its heartbeat is ``2 * heartbeat_interval`` old, when another worker
-    starts a trial, and ``RetryFailedTrialCallback`` queues it again with the same parameters, so no trial is lost.
-
-    :raises ZooError: a URL Optuna cannot open (unknown dialect, missing driver, server unreachable), password hidden
-    """
-    if storage.endswith(JOURNAL_SUFFIXES):
-        try:
-            os.makedirs(os.path.dirname(os.path.abspath(storage)), exist_ok=True)
-            _check_journal(storage)
-            return JournalStorage(JournalFileBackend(storage))
-        except (OSError, ValueError) as error:  # JSONDecodeError is a ValueError
-            raise ZooError(f"--storage {storage!r} cannot be opened as an Optuna journal file: {error}") from None
-    for attempt in range(STORAGE_ATTEMPTS):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                heartbeat = (
-                    dict(
-                        heartbeat_interval=heartbeat_interval,
-                        grace_period=2 * heartbeat_interval,
-                        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_TRIAL_RETRIES),
-                    )
-                    if heartbeat_interval > 0
-                    else {}
-                )
-                return RDBStorage(storage, engine_kwargs={"pool_pre_ping": True}, **heartbeat)  # type: ignore[arg-type]
-        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
-            # Workers that start together on an empty database race to create Optuna's tables; the loser retries.
-            if attempt == STORAGE_ATTEMPTS - 1:
-                raise
-            time.sleep(0.5 + random.random())
-        except (ImportError, ValueError, sqlalchemy.exc.SQLAlchemyError) as error:
-            raise ZooError(_storage_error(storage, error)) from None
-    raise AssertionError("unreachable")
-
-
-def _check_journal(path: str) -> None:
-    """
-    A ``ValueError`` unless every complete line of the journal file at ``path`` (if any) is JSON. Optuna reads a bad
-    line as a torn write while it is the last one, and fails once a trial is appended after it.
-    """
-    if not os.path.isfile(path):
-        return
-    with open(path, "rb") as file:
-        for number, line in enumerate(file, start=1):
-            if line.endswith(b"\n"):
-                try:
-                    json.loads(line)
-                except ValueError as error:
-                    raise ValueError(f"line {number} is not a journal entry ({error})") from None
-
-
-def _storage_error(storage: str, error: Exception) -> str:
-    try:
-        shown = sqlalchemy.engine.make_url(storage).render_as_string(hide_password=True)
-    except sqlalchemy.exc.ArgumentError:
-        shown = storage.split("@")[-1]
-    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    return (
-        f"--storage {shown!r}: cannot open the study storage ({type(error).__name__}: {reason}); expected a journal "
-        "file (*.log, *.journal) or a reachable RDB URL such as postgresql+psycopg2://user:password@host/db "
-        "(pip install psycopg2-binary)"
-    )
 
 
 def _dump_yaml(path: str, content: Any, header: str = "") -> None:
@@ -151,8 +72,14 @@ class ExperimentManager:
         self.algo: str = args.algo
         self.env_id: str = args.env
         self.log_path = os.path.join(args.log_folder, self.algo)
+        if save_path is None and (problem := device_error(args.device)) is not None:
+            raise ZooError(problem)
+        args.device = resolved_device(args.device)  # recorded in args.yml: "auto" becomes the device in use
         if hyperparams is None:
             hyperparams = load_hyperparams(self.algo, self.env_id, args.conf_file, args.hyperparams)
+            self.entry_n_timesteps: int | float | None = hyperparams.get("n_timesteps")
+            if "n_timesteps" in (args.hyperparams or {}):
+                self.entry_n_timesteps = load_hyperparams(self.algo, self.env_id, args.conf_file).get("n_timesteps")
             if args.n_timesteps > 0:
                 hyperparams["n_timesteps"] = args.n_timesteps
             env_kwargs = {**hyperparams.get("env_kwargs", {}), **(args.env_kwargs or {})}
@@ -160,6 +87,7 @@ class ExperimentManager:
                 hyperparams["env_kwargs"] = env_kwargs
         else:
             validate(hyperparams, self.algo, "config.yml")
+            self.entry_n_timesteps = hyperparams.get("n_timesteps")
         self.hyperparams = hyperparams
         # a run folder's config.yml trains what it trained when it was written (before 2026-12-24, logs/fdmarl/ of the
         # v1, mpe2 and default ids hold grounded-channel runs): only new runs are held to their algo's method
@@ -175,19 +103,15 @@ class ExperimentManager:
 
     @classmethod
     def from_run_folder(cls, run_folder: str, command: str) -> "ExperimentManager":
-        """The manager of an earlier run, from its ``<env>/args.yml`` and ``<env>/config.yml``."""
-        if not os.path.isdir(run_folder):
-            raise ZooError(f"--resume: {run_folder} is not a folder")
-        names = sorted(os.listdir(run_folder))
-        params = [name for name in names if os.path.isfile(os.path.join(run_folder, name, "args.yml"))]
-        if len(params) != 1:
-            raise ZooError(f"--resume: {run_folder} is not a zoo run folder (expected one <env>/args.yml)")
-        params_path = os.path.join(run_folder, params[0])
-        with open(os.path.join(params_path, "args.yml")) as file:
-            args = argparse.Namespace(**{**LATER_ARGUMENTS, **yaml.safe_load(file)})
-        with open(os.path.join(params_path, "config.yml")) as file:
-            hyperparams = yaml.safe_load(file)
-        return cls(args, command, hyperparams=hyperparams, save_path=os.path.normpath(run_folder))
+        """
+        The manager of an earlier run, from its ``<env>/args.yml`` and ``<env>/config.yml``.
+
+        :param run_folder: ``logs/<algo>/<env>_<N>``
+        :param command: the command line, appended to ``command.txt``
+        :raises ZooError: see :func:`~zoo.run_folder.read_run_folder`
+        """
+        saved, hyperparams = read_run_folder(run_folder)
+        return cls(argparse.Namespace(**saved), command, hyperparams=hyperparams, save_path=os.path.normpath(run_folder))
 
     # ------------------------------------------------------------------ paths
     @property
@@ -417,10 +341,18 @@ class ExperimentManager:
             return
         best = study.best_trial
         entry = {**self.hyperparams, **best.user_attrs["hyperparams"]}
+        entry.pop("n_timesteps", None)
+        source = os.path.relpath(self.args.conf_file or hyperparams_file(self.algo))
+        if self.entry_n_timesteps is None:
+            budget = f"the entry of {source} has no n_timesteps: set one, or pass -n when training"
+        else:
+            entry["n_timesteps"] = int(self.entry_n_timesteps)
+            budget = f"n_timesteps below is the entry's full budget, {int(self.entry_n_timesteps)} (from {source})"
         best_path = os.path.join(self.log_path, f"best_{self.study_name}.yml")
         header = (
             f"# best trial {best.number} of study {self.study_name!r} "
             f"(value {best.value:.4g}, {len(completed)} completed trials)\n"
+            f"# found with trials of {int(self.hyperparams['n_timesteps'])} env steps each; {budget}\n"
             f"# written {time.strftime('%Y-%m-%d %H:%M:%S')}; paste into hyperparams/{self.algo}.yml\n"
         )
         _dump_yaml(best_path, {self.env_id: entry}, header)

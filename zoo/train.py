@@ -22,7 +22,9 @@ import sys
 import torch as th
 
 from zoo.algos import ALGO_CATALOGUE, ALGOS
-from zoo.exp_manager import DEFAULT_HEARTBEAT_S, MAX_RUN_SEED, ExperimentManager
+from zoo.exp_manager import ExperimentManager
+from zoo.run_folder import MAX_RUN_SEED
+from zoo.storage import DEFAULT_HEARTBEAT_S
 from zoo.utils import ArgumentParser, StoreDict, ZooError, device_error
 
 
@@ -76,7 +78,7 @@ def parse_args(argv: list[str] | None = None):
     for name in ("eval_episodes", "n_eval_envs", "n_trials", "n_jobs", "n_evaluations"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
-    if args.seed > MAX_RUN_SEED:
+    if not -1 <= args.seed <= MAX_RUN_SEED:
         parser.error(f"--seed must be -1 (draw one) or an integer in [0, {MAX_RUN_SEED}], got {args.seed}")
     if (message := device_error(args.device)) is not None:
         parser.error(message)

@@ -4,11 +4,14 @@ import argparse
 import glob
 import os
 import re
+from collections.abc import Iterable
 from typing import Any
 
 import torch as th
 import yaml
-from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.utils import LinearSchedule, get_device
+
+RESTORE_HINT = "restore it or start a new run"
 
 
 class ZooError(Exception):
@@ -55,15 +58,76 @@ class StoreDict(argparse.Action):
         setattr(namespace, self.dest, parsed)
 
 
+def _unavailable(device: str, backend: str, probe: str) -> str:
+    return f"--device {device}: {backend} is not available here ({probe} is False); use --device cpu or auto"
+
+
 def device_error(device: str) -> str | None:
-    """Why ``device`` is not a torch device name (SB3's ``"auto"`` included), or ``None`` when it is one."""
+    """
+    Why ``device`` cannot run the agents here, or ``None`` when it can (SB3's ``"auto"`` included): not a torch device
+    name, or a CUDA / MPS device on a machine without one (SB3 would silently train on the CPU instead).
+
+    :param device: the value of ``--device``
+    """
     if device == "auto":
         return None
     try:
-        th.device(device)
+        parsed = th.device(device)
     except (RuntimeError, ValueError):
         return f"--device {device!r} is not a torch device; e.g. auto, cpu, cuda, cuda:1"
+    if parsed.type == "cuda" and not th.cuda.is_available():
+        return _unavailable(device, "CUDA", "torch.cuda.is_available()")
+    if parsed.type == "mps" and not th.backends.mps.is_available():
+        return _unavailable(device, "MPS", "torch.backends.mps.is_available()")
+    if parsed.type == "cuda" and parsed.index is not None and parsed.index >= (count := th.cuda.device_count()):
+        return f"--device {device}: this machine has {count} CUDA device(s), cuda:0 to cuda:{count - 1}"
     return None
+
+
+def resolved_device(device: str) -> str:
+    """
+    The device the agents run on for ``--device device`` (``"auto"``: ``"cuda"`` where CUDA is available, else ``"cpu"``).
+
+    :param device: a device name that :func:`device_error` accepts
+    """
+    return str(get_device(device))
+
+
+def _yaml_problem(error: yaml.YAMLError) -> str:
+    mark, problem = getattr(error, "problem_mark", None), getattr(error, "problem", None)
+    if mark is not None and problem:
+        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    return str(error).strip().splitlines()[0]
+
+
+def read_run_file(path: str, required: Iterable[str] = ()) -> dict[str, Any]:
+    """
+    A run folder's saved ``config.yml`` or ``args.yml``.
+
+    :param path: the file
+    :param required: keys it must hold
+    :return: its mapping
+    :raises ZooError: when the file cannot be read, is not YAML, does not hold a mapping of names or lacks a required key
+        (the message names the file and what is wrong)
+    """
+    try:
+        with open(path, encoding="utf-8") as file:
+            content = yaml.safe_load(file)
+    except OSError as error:
+        raise ZooError(f"cannot read {path}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise ZooError(f"{path} is not UTF-8 text: {RESTORE_HINT}") from None
+    except yaml.YAMLError as error:
+        raise ZooError(f"{path} is not valid YAML ({_yaml_problem(error)}): {RESTORE_HINT}") from None
+    if content is None:
+        raise ZooError(f"{path} is empty: {RESTORE_HINT}")
+    if not isinstance(content, dict) or not all(isinstance(key, str) for key in content):
+        got = f"a {type(content).__name__}" if not isinstance(content, dict) else "non-string keys"
+        raise ZooError(f"{path} must hold a mapping of names to values, got {got}: {RESTORE_HINT}")
+    missing = [key for key in required if key not in content]
+    if missing:
+        raise ZooError(f"{path} has no {', '.join(missing)}: {RESTORE_HINT}")
+    return content
 
 
 class ArgumentParser(argparse.ArgumentParser):
