@@ -23,6 +23,7 @@ PAGES = {  # page: words its title and heading hold
     "index.html": "sb3_fdmarl",
     "method.html": "The method",
     "results.html": "Results",
+    "notebooks/results_tables.html": "Results tables",  # a notebook executed at build time
 }
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 
