@@ -29,7 +29,11 @@ for notebook in sorted((REPOSITORY / "notebooks").glob("*.ipynb")):
 os.environ["ZOO_RESULTS_DIR"] = str(REPOSITORY / "benchmarks" / "results")
 os.environ["MPLBACKEND"] = "Agg"
 nb_execution_mode = "force"
-nb_execution_excludepatterns = ["notebooks/learning_curves.ipynb", "notebooks/optuna_study.ipynb", "notebooks/influence_analysis.ipynb"]
+nb_execution_excludepatterns = [
+    "notebooks/learning_curves.ipynb",
+    "notebooks/optuna_study.ipynb",
+    "notebooks/influence_analysis.ipynb",
+]
 nb_execution_raise_on_error = True
 nb_execution_timeout = 300
 myst_heading_anchors = 3

@@ -11,7 +11,6 @@ from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team import FDMARL
 from sb3_fdmarl.version import __version__
 
-
 __all__ = [
     "__version__",
     "CommA2C",

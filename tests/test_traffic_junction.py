@@ -194,7 +194,7 @@ def test_observation_layout():
         assert np.all(cells[:, :-1].sum(axis=1) == 1), "one location word per window cell"
         assert cells[4, -1] == 1.0, "the car itself in the centre"
         route = env.routes[info["route_id"]]
-        assert cells[4, :-1].argmax() == env._window_words[route[0][0] * env.size + route[0][1]][4]
+        assert cells[4, :-1].argmax() == env.window_words[route[0][0] * env.size + route[0][1]][4]
     _, _, _, _, _ = env.step(dict.fromkeys(env.agents, BRAKE))
     obs, *_ = env.step({"car_0": GAS, "car_1": BRAKE})
     assert obs["car_0"][0] == GAS and obs["car_1"][0] == BRAKE
@@ -304,8 +304,8 @@ def test_route_picks_draw_as_integers_does(difficulty):
     env = traffic_junction_v0.parallel_env(difficulty=difficulty).unwrapped
     env.reset(seed=5)
     reference = np.random.default_rng(11)
-    env._rng = np.random.default_rng(11)
+    env.np_random = np.random.default_rng(11)
     for _ in range(50):
-        np.testing.assert_array_equal(env._pick_routes(), reference.integers(env._entry_n_routes))
-        assert env._rng.random() == reference.random()
-    assert env._single_route_entries == (difficulty == "easy")
+        np.testing.assert_array_equal(env._pick_routes(), reference.integers(env.entry_n_routes))
+        assert env.np_random.random() == reference.random()
+    assert env.single_route_entries == (difficulty == "easy")

@@ -249,6 +249,17 @@ class ParallelEnvCopies(BatchedParallelEnv):
         return mask.reshape(-1, *([1] * (like.ndim - 1)))
 
 
+def batches_natively(env_class: type) -> bool:
+    """
+    Whether ``env_class`` itself sets ``batches_natively = True``: its native ``batched(copies)`` form steps exactly
+    this class. The flag is read from the class's own namespace, not inherited, since a subclass may change the rules.
+
+    :param env_class: the class of the env copies
+    :return: whether the native batched form may step copies of ``env_class``
+    """
+    return bool(vars(env_class).get("batches_natively", False))
+
+
 def batched_env(copies: Sequence[ParallelEnv], native: bool = True) -> BatchedParallelEnv:
     """
     The batched stepping of ``copies``: the env class's own ``batched(copies)`` where it offers one (and

@@ -1,249 +1,31 @@
-"""
-Federated grid-world "meet" (FD-MARL paper Sec. V-D, after FedRL, Zhuo et al. 2019), version 0.
+"""grid_meet version 0 under its versioned name: re-exports :mod:`sb3_fdmarl.envs.grid_meet.v0` and its rules."""
 
-Two agents, ``alpha`` and ``beta``, start on random free cells of a ``size x size`` grid whose cells are
-walls with probability ``wall_prob`` (resampled each reset; both agents are in one connected region and
-start more than one cell apart). Actions: 0 stay, 1 north, 2 east, 3 south, 4 west. Each agent observes its
-3x3 wall window (out of bounds counts as wall) and its own normalised (row, col): nothing about the partner.
+from sb3_fdmarl.envs.grid_meet.rules import (
+    AGENTS,
+    ALLOWED_SIZES,
+    BUMP_REWARD,
+    MAX_LAYOUT_TRIES,
+    MEET_REWARD,
+    MOVES,
+    REWARDED_AGENTS,
+    STEP_REWARD,
+    bfs_distances,
+    shortest_meeting_time,
+)
+from sb3_fdmarl.envs.grid_meet.v0 import GridMeetEnv, env, parallel_env
 
-Rewards per agent and step: -1; another -10 for bumping into a wall or the border (no move); +50 to both
-when the Manhattan distance becomes <= 1, which ends the episode; with ``distance_reward=True`` also
-``size / max(manhattan_distance, 1)``. With ``rewarded_agents="alpha"`` beta's env reward is always 0.
-Episodes are truncated after ``4 * size`` steps.
-
-Infos of the last step (for both agents): ``success`` (1.0 / 0.0), ``optimal_steps`` (the shortest meeting
-time on this layout, by BFS) and, on success, ``trajectory_difference`` = steps taken - ``optimal_steps``.
-"""
-
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
-
-import numpy as np
-from gymnasium import spaces
-from pettingzoo import ParallelEnv
-from pettingzoo.utils import parallel_to_aec
-
-from sb3_fdmarl.envs import grid_bitboard
-
-if TYPE_CHECKING:
-    from sb3_fdmarl.envs.batched import BatchedParallelEnv
-
-AGENTS = ("alpha", "beta")
-MOVES = np.array([[0, 0], [-1, 0], [0, 1], [1, 0], [0, -1]], dtype=np.int64)
-ALLOWED_SIZES = (8, 16, 32)
-REWARDED_AGENTS = ("both", "alpha")
-STEP_REWARD, BUMP_REWARD, MEET_REWARD = -1.0, -10.0, 50.0
-MAX_LAYOUT_TRIES = 1000
-
-
-def bfs_distances(free: np.ndarray, start: tuple[int, int]) -> np.ndarray:
-    """Shortest path length from ``start`` to every free cell (-1 where unreachable)."""
-    rows, cols = free.shape
-    is_free = free.ravel().tolist()  # plain Python lists: this runs at every reset
-    distances = [-1] * (rows * cols)
-    first = int(start[0]) * cols + int(start[1])
-    distances[first] = 0
-    frontier, distance = [first], 0
-    while frontier:
-        distance += 1
-        next_frontier = []
-        for cell in frontier:
-            row, col = divmod(cell, cols)
-            for neighbour, inside in (
-                (cell - cols, row > 0),
-                (cell + 1, col < cols - 1),
-                (cell + cols, row < rows - 1),
-                (cell - 1, col > 0),
-            ):
-                if inside and is_free[neighbour] and distances[neighbour] < 0:
-                    distances[neighbour] = distance
-                    next_frontier.append(neighbour)
-        frontier = next_frontier
-    return np.array(distances, dtype=np.int64).reshape(rows, cols)
-
-
-def shortest_meeting_time(free: np.ndarray, alpha: tuple[int, int], beta: tuple[int, int]) -> int:
-    """
-    Fewest simultaneous steps after which the agents are at Manhattan distance <= 1 (staying is allowed):
-    the minimum over cell pairs ``(x, y)`` with ``|x - y|_1 <= 1`` of ``max(d_alpha(x), d_beta(y))``.
-    """
-    rows, cols = free.shape
-    steps = grid_bitboard.meeting_time(
-        grid_bitboard.to_bits(free), grid_bitboard.cell_bit(alpha, cols), grid_bitboard.cell_bit(beta, cols), rows, cols
-    )
-    if steps == float("inf"):
-        raise ValueError(f"the agents on {alpha} and {beta} are not in one connected region of free cells")
-    return int(steps)
-
-
-class GridMeetEnv(ParallelEnv):
-    """PettingZoo parallel env of the federated grid-world meeting task; see the module docstring."""
-
-    metadata: dict[str, Any] = {
-        "name": "grid_meet_v0",
-        "render_modes": ["rgb_array", "ansi"],
-        "is_parallelizable": True,
-        "render_fps": 5,
-    }
-
-    def __init__(
-        self,
-        size: int = 8,
-        distance_reward: bool = False,
-        rewarded_agents: str = "both",
-        wall_prob: float = 0.1,
-        render_mode: str | None = None,
-    ):
-        if size not in ALLOWED_SIZES:
-            raise ValueError(f"size must be one of {ALLOWED_SIZES}, got {size!r}")
-        if rewarded_agents not in REWARDED_AGENTS:
-            raise ValueError(f"rewarded_agents must be one of {REWARDED_AGENTS}, got {rewarded_agents!r}")
-        if not 0.0 <= wall_prob < 0.5:
-            raise ValueError(f"wall_prob must be in [0, 0.5), got {wall_prob!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.size = size
-        self.distance_reward = distance_reward
-        self.rewarded_agents = rewarded_agents
-        self.wall_prob = wall_prob
-        self.render_mode = render_mode
-        self.max_steps = 4 * size
-        self.possible_agents = list(AGENTS)
-        self.agents: list[str] = []
-        self._observation_space = spaces.Box(0.0, 1.0, (11,), dtype=np.float32)
-        self._action_space: spaces.Discrete = spaces.Discrete(len(MOVES))
-        self._rng = np.random.default_rng()
-        self.free = np.ones((size, size), dtype=bool)
-        self.positions = np.zeros((2, 2), dtype=np.int64)
-        self.optimal_steps = 0
-        self.steps = 0
-
-    @classmethod
-    def batched(cls, copies: Sequence["GridMeetEnv"]) -> "BatchedParallelEnv":
-        """
-        All ``copies`` stepped in one NumPy call (:class:`.grid_meet_batched.BatchedGridMeet`) for v0 and v1; a
-        subclass may step differently, so its copies go through the per-copy loop.
-        """
-        from sb3_fdmarl.envs.batched import ParallelEnvCopies
-        from sb3_fdmarl.envs.grid_meet_batched import NATIVE_TYPES, BatchedGridMeet
-
-        return BatchedGridMeet(copies) if cls in NATIVE_TYPES else ParallelEnvCopies(copies)
-
-    def shaping_scale(self) -> float:
-        """Scale of a potential-based distance shaping (v0 has none: 0)."""
-        return 0.0
-
-    def observation_space(self, agent: str) -> spaces.Space:
-        return self._observation_space
-
-    def action_space(self, agent: str) -> spaces.Space:
-        return self._action_space
-
-    def _sample_layout(self) -> None:
-        for _ in range(MAX_LAYOUT_TRIES):
-            free = self._rng.random((self.size, self.size)) >= self.wall_prob
-            cells = np.argwhere(free)
-            alpha = tuple(cells[self._rng.integers(len(cells))])
-            region = grid_bitboard.reachable(
-                grid_bitboard.to_bits(free), grid_bitboard.cell_bit(alpha, self.size), self.size, self.size
-            )
-            reachable = np.argwhere(grid_bitboard.to_cells(region, self.size, self.size))
-            far = reachable[np.abs(reachable - np.array(alpha)).sum(axis=1) > 1]
-            if len(far) == 0:
-                continue
-            beta = tuple(far[self._rng.integers(len(far))])
-            self.free = free
-            self.positions = np.array([alpha, beta], dtype=np.int64)
-            self.optimal_steps = shortest_meeting_time(free, alpha, beta)
-            return
-        raise RuntimeError(f"could not sample a connected layout in {MAX_LAYOUT_TRIES} tries (wall_prob={self.wall_prob})")
-
-    def _observation(self, index: int) -> np.ndarray:
-        row, col = self.positions[index]
-        padded = np.zeros((self.size + 2, self.size + 2), dtype=bool)
-        padded[1:-1, 1:-1] = self.free
-        walls = ~padded[row : row + 3, col : col + 3]
-        return np.concatenate([walls.ravel(), self.positions[index] / (self.size - 1)]).astype(np.float32)
-
-    def _observations(self) -> dict[str, np.ndarray]:
-        return {agent: self._observation(index) for index, agent in enumerate(AGENTS)}
-
-    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict[str, Any], dict[str, dict]]:
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self._sample_layout()
-        self.agents = list(AGENTS)
-        self.steps = 0
-        return self._observations(), {agent: {} for agent in self.agents}
-
-    def _manhattan(self) -> int:
-        return int(np.abs(self.positions[0] - self.positions[1]).sum())
-
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
-            raise RuntimeError("step() called on a finished episode: call reset() first")
-        rewards = dict.fromkeys(AGENTS, STEP_REWARD)
-        for index, agent in enumerate(AGENTS):
-            action = int(actions[agent])
-            if not 0 <= action < len(MOVES):
-                raise ValueError(f"action of {agent!r} must be in 0..{len(MOVES) - 1}, got {action}")
-            target = self.positions[index] + MOVES[action]
-            inside = (target >= 0).all() and (target < self.size).all()
-            if inside and self.free[tuple(target)]:
-                self.positions[index] = target
-            elif action != 0:
-                rewards[agent] += BUMP_REWARD
-        self.steps += 1
-        distance = self._manhattan()
-        met = distance <= 1
-        for agent in AGENTS:
-            if met:
-                rewards[agent] += MEET_REWARD
-            if self.distance_reward:
-                rewards[agent] += self.size / max(distance, 1)
-        if self.rewarded_agents == "alpha":
-            rewards["beta"] = 0.0
-        truncated = not met and self.steps >= self.max_steps
-        terminations = dict.fromkeys(AGENTS, met)
-        truncations = dict.fromkeys(AGENTS, truncated)
-        infos: dict[str, dict] = {agent: {} for agent in AGENTS}
-        if met or truncated:
-            episode_info: dict[str, float] = {"success": float(met), "optimal_steps": float(self.optimal_steps)}
-            if met:
-                episode_info["trajectory_difference"] = float(self.steps - self.optimal_steps)
-            infos = {agent: dict(episode_info) for agent in AGENTS}
-            self.agents = []
-        return self._observations(), rewards, terminations, truncations, infos
-
-    def render(self) -> np.ndarray | str | None:
-        if self.render_mode is None:
-            return None
-        if self.render_mode == "ansi":
-            grid = np.where(self.free, ".", "#").astype("<U1")
-            grid[tuple(self.positions[0])] = "A"
-            grid[tuple(self.positions[1])] = "B"
-            return "\n".join("".join(row) for row in grid)
-        cell = 8
-        image = np.where(self.free[..., None], 255, 40).astype(np.uint8) * np.ones(3, dtype=np.uint8)
-        image[tuple(self.positions[0])] = (220, 50, 50)
-        image[tuple(self.positions[1])] = (50, 90, 220)
-        return np.kron(image, np.ones((cell, cell, 1), dtype=np.uint8))
-
-    def close(self) -> None:
-        pass
-
-
-def parallel_env(
-    size: int = 8,
-    distance_reward: bool = False,
-    rewarded_agents: str = "both",
-    wall_prob: float = 0.1,
-    render_mode: str | None = None,
-) -> GridMeetEnv:
-    """Grid-world meeting task as a PettingZoo ``ParallelEnv``; see the module docstring."""
-    return GridMeetEnv(size, distance_reward, rewarded_agents, wall_prob, render_mode)
-
-
-def env(**kwargs: Any):
-    """AEC version of :func:`parallel_env`."""
-    return parallel_to_aec(parallel_env(**kwargs))
+__all__ = [
+    "AGENTS",
+    "ALLOWED_SIZES",
+    "BUMP_REWARD",
+    "MAX_LAYOUT_TRIES",
+    "MEET_REWARD",
+    "MOVES",
+    "REWARDED_AGENTS",
+    "STEP_REWARD",
+    "GridMeetEnv",
+    "bfs_distances",
+    "env",
+    "parallel_env",
+    "shortest_meeting_time",
+]
