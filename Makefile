@@ -46,7 +46,7 @@ demo: $(BASE)
 	$(PY) -m zoo.demo
 
 benchmark: $(BASE)
-	$(PY) benchmarks/grid_meet.py
+	$(PY) -m benchmarks.runners.grid_meet
 
 clean:
 	rm -rf $(VENV) .pytest_cache logs docs/_build

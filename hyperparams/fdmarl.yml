@@ -29,7 +29,7 @@ grid_meet-8x8:
   gamma: 0.99
   ent_coef: 0.01
   comm_dim: 8
-  influence_coef: 1.0  # the value benchmarks/grid_meet.py uses
+  influence_coef: 1.0  # the value benchmarks.runners.grid_meet uses
   policy_kwargs:
     net_arch: [64, 64]
   env_kwargs:
@@ -65,7 +65,7 @@ grid_meet-32x32:
   env_kwargs:
     distance_reward: true
 
-# Measured (benchmarks/communication.py, 1M env steps, success %, seeds 0 / 1 / 2): influence_coef 0.1: 78.0 / 89.0 / 86.0,
+# Measured (benchmarks.runners.communication, 1M env steps, success %, seeds 0 / 1 / 2): influence_coef 0.1: 78.0 / 89.0 / 86.0,
 # 1.0: 86.0 / 91.0 / 92.5.
 grid_meet_v1-8x8:
   n_timesteps: !!float 3e5
@@ -82,7 +82,7 @@ grid_meet_v1-8x8:
   env_kwargs:
     distance_reward: potential
 
-# Measured (benchmarks/communication.py -params influence_coef:X, 1M env steps, success %): 0: 42.0 (seed 0),
+# Measured (benchmarks.runners.communication -params influence_coef:X, 1M env steps, success %): 0: 42.0 (seed 0),
 # 0.1: 53.0 / 53.0 / 39.0, 1.0: 57.5 / 57.5 / 57.0, 3.0: 61.5 / 52.5, 10: 25.5 (seed 0).
 grid_meet_v1-16x16:
   n_timesteps: !!float 1e6
@@ -130,7 +130,7 @@ traffic_junction-easy:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [64, 64]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
@@ -146,7 +146,7 @@ traffic_junction-medium:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
@@ -162,11 +162,11 @@ traffic_junction-hard:
   influence_coef: 0.1
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 
-# Measured (benchmarks/communication.py's settings, evaluated at p_arrive 0.2, success %, content value in
+# Measured (benchmarks.runners.communication's settings, evaluated at p_arrive 0.2, success %, content value in
 # points): 2M 52.0 / 57.0 (0.5 / 0); 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0); influence_coef 1.0 at 5M: 57.0.
 traffic_junction_v1-easy:
   n_timesteps: !!float 2e6

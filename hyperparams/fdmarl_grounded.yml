@@ -92,9 +92,9 @@ grid_meet-32x32:
 
 # grid_meet_v1: episodes end at the shortest meeting time + slack (default 2), potential-based distance shaping;
 # same starting values as grid_meet (UNTUNED).
-# influence_coef measured here (benchmarks/communication.py, 1M env steps, success %, seeds 0 / 1 / 2):
+# influence_coef measured here (benchmarks.runners.communication, 1M env steps, success %, seeds 0 / 1 / 2):
 # 0.1: 78.0 / 89.0 / 86.0, 1.0: 86.0 / 91.0 / 92.5.
-# This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded -params comm_dim:16, as
+# This entry since 2026-12-18 (benchmarks.runners.communication --methods fdmarl_grounded -params comm_dim:16, as
 #   grid_meet_v1-16x16; 1M env steps): 92.5 / 93.0 / 95.5 % (content 55.5 / 57.0 / 58.5 points), independent A2C 72.0 / 82.0 / 78.5.
 #   At 500k: 90.5 / 92.5 / 91.5 % (independent A2C 69.5 / 78.0 / 79.0); learning curves (--curve-every 250000, seeds
 #   0 / 1): 87 / 91 % at 250k (just above this entry's 200k budget), 90 / 90 at 500k, 87-98 % from 750k to 3M.
@@ -125,11 +125,11 @@ grid_meet_v1-8x8:
   env_kwargs:
     distance_reward: potential
 
-# influence_coef measured here (benchmarks/communication.py -params influence_coef:X, 1M env steps, success %):
+# influence_coef measured here (benchmarks.runners.communication -params influence_coef:X, 1M env steps, success %):
 # 0: 42.0 (seed 0), 0.1: 53.0 / 53.0 / 39.0, 1.0: 57.5 / 57.5 / 57.0, 3.0: 61.5 / 52.5, 10: 25.5 (seed 0).
 # A fixed message noise (learn_comm_std: false, std 1 = exp(comm_log_std_init 0)) at influence 1.0: 68.0 / 59.5 / 63.0
 # (content 60.0 / 48.0 / 57.0 points) against 57.5 / 57.5 / 57.0 with the std trained (it grew to 1.8-2.4 for one agent).
-# This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded -params comm_dim:16): the
+# This entry since 2026-12-18 (benchmarks.runners.communication --methods fdmarl_grounded -params comm_dim:16): the
 #   grounded channel of traffic_junction_v1-easy with 16 message dims, 1M env steps: 88.0 / 81.5 / 82.5 / 84.5 / 80.0 %
 #   on seeds 0-4 (content 83.0 / 72.5 / 76.0 / 78.5 / 74.0 points), independent A2C 31.5 / 32.5 / 37.5 (seeds 0-2);
 #   with 8 dims 58.5 % (seed 0): the code has to
@@ -154,7 +154,7 @@ grid_meet_v1-16x16:
   env_kwargs:
     distance_reward: potential
 
-# grid_meet_v1-32x32 since 2026-12-20: the grounded channel of grid_meet_v1-16x16 (benchmarks/communication.py --tasks
+# grid_meet_v1-32x32 since 2026-12-20: the grounded channel of grid_meet_v1-16x16 (benchmarks.runners.communication --tasks
 #   grid_meet_v1-32x32 --methods fdmarl_grounded -params comm_dim:16, 2M env steps, seed 0, 200 episodes): 63.5 %
 #   success (content value 63.0 points) against 16.0 % with the paper configuration this entry had (content 15.5);
 #   informed reference 88.0, go-to-centre 12.0. The paper's method: --algo fdmarl.
@@ -242,7 +242,7 @@ traffic_junction-hard:
 
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
-# Measured with benchmarks/communication.py's settings (n_steps 10, constant learning rate unless said; evaluated at
+# Measured with benchmarks.runners.communication's settings (n_steps 10, constant learning rate unless said; evaluated at
 # p_arrive 0.2), 2M env steps, success % per seed (content value, points):
 #   paper configuration (v1 hard keeps it): 52.0 / 57.0 / - (0.5 / 0); at 5M 66.5 / 62.5 / 56.5 (0 / 1 / 0)
 #   fixed std 1 + positive signalling 0.1 + positive listening 0.1: 55.5 / 66.0 / 57.5 (8.0 / 22.0 / 6.0)
@@ -255,7 +255,7 @@ traffic_junction-hard:
 #   the same with net [128, 128] and lin_7e-4: 69.0 / 76.0 / 65.0 / 70.5 / 74.0 / 64.5 / 52.5, mean 67.4 (a three-seed
 #   screen on seeds 1 / 3 / 4 gave 73.5 and shipped it for a while); independent A2C the same way 64.1
 # influence_coef 1.0 (grid_meet's value) gave 57.0 % at 5M with the channel unused, so 0.1 stays.
-# This entry since 2026-12-18 (benchmarks/communication.py --methods fdmarl_grounded): the no-relay message head trained
+# This entry since 2026-12-18 (benchmarks.runners.communication --methods fdmarl_grounded): the no-relay message head trained
 #   by the message autoencoder alone (comm_coef 0, message_autoencoder_coef 1) with the message std fixed at exp(-3):
 #   93.5 / 95.0 / 95.0 / 92.5 / 91.5 % on seeds 0-4 (content 33.5 / 45.5 / 42.0 / 44.0 / 33.5), independent A2C
 #   (lin_7e-4) 66.5 / 57.0 / 65.5 / 68.0 / 78.0; the README has every seed.
@@ -279,12 +279,12 @@ traffic_junction_v1-easy:
     learn_comm_std: false
     comm_log_std_init: -3.0
     message_sees_inbox: false
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
 # traffic_junction_v1-medium since 2026-12-20: the grounded channel of traffic_junction_v1-easy (its settings, 16 message
-#   dims), measured with benchmarks/communication.py --tasks traffic_junction_v1-medium --methods fdmarl_grounded
+#   dims), measured with benchmarks.runners.communication --tasks traffic_junction_v1-medium --methods fdmarl_grounded
 #   -params comm_dim:16 (2M env steps, evaluated at p_arrive 0.05, success % seeds 0 / 1): 74.0 / 84.0 (content 3.5 /
 #   6.0 points) against the paper configuration's 71.0 / 78.0 (content 0 / 0) and independent A2C's 71.5 / 78.0 with
 #   the same settings. The paper's method: --algo fdmarl.
@@ -304,7 +304,7 @@ traffic_junction_v1-medium:
     learn_comm_std: false
     comm_log_std_init: -3.0
     message_sees_inbox: false
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
@@ -328,7 +328,7 @@ traffic_junction_v1-hard:
     learn_comm_std: false
     comm_log_std_init: -3.0
     message_sees_inbox: false
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 
@@ -352,7 +352,7 @@ cleanup:
     message_sees_inbox: false
 
 # mpe2 (25-step episodes).
-# This entry since 2026-12-18 (benchmarks/communication.py --tasks simple_speaker_listener_v4 --methods
+# This entry since 2026-12-18 (benchmarks.runners.communication --tasks simple_speaker_listener_v4 --methods
 #   fdmarl_grounded -params comm_dim:16, 1M env steps, team return over 200 episodes): the grounded channel of the
 #   traffic_junction_v1-easy and grid_meet_v1 entries, -30.68 / -22.75 on seeds 0 / 1 (content value +10.9 / +13.2),
 #   -19.30 on seed 2 (+14.0), mean -24.24; the paper configuration -33.36 / -34.29 (seeds 0 / 1, content -0.2 / -0.3),
@@ -404,7 +404,7 @@ simple_reference_v3:
 # The same task with five moves per agent instead of 50 (move, say) pairs (sb3_fdmarl.envs.mpe_moves; the env's say
 #   channel out of the actions) and mpe2's global reward alone (local_ratio 0: half of what an agent is paid is its
 #   own distance to its goal instead of a quarter; the team return is the same sum). This entry since 2026-12-18
-#   (benchmarks/communication.py --tasks simple_reference_v3-moves --methods fdmarl_grounded -params comm_dim:16
+#   (benchmarks.runners.communication --tasks simple_reference_v3-moves --methods fdmarl_grounded -params comm_dim:16
 #   --env-kwargs local_ratio:0.0, team return over 200 episodes): the grounded channel, 2M env steps -24.55 / -24.28 /
 #   -27.77 (seeds 0-2, content value +12.5 / +12.9 / +8.2), 6M -17.25 (seed 0, content +19.1), the
 #   goal-told oracle's level (-17.12 on those episodes); independent A2C with mpe2's say channel (simple_reference_v3,

@@ -110,7 +110,7 @@ traffic_junction-easy:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [64, 64]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
@@ -124,7 +124,7 @@ traffic_junction-medium:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
@@ -138,13 +138,13 @@ traffic_junction-hard:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 
 # Traffic Junction v1 (IC3Net's arrival rule: a new car enters its entry cell even when occupied); same settings
 # as the v0 entries above (UNTUNED).
-# easy: benchmarks/communication.py's settings (n_steps 10) with learning_rate lin_7e-4, this learner's best of the
+# easy: benchmarks.runners.communication's settings (n_steps 10) with learning_rate lin_7e-4, this learner's best of the
 # three settings measured on seeds 0-6 at 2M (success %, evaluated at p_arrive 0.2): net [64, 64] constant 62.6,
 # [64, 64] lin_7e-4 66.2 (this entry), [128, 128] lin_7e-4 64.1.
 traffic_junction_v1-easy:
@@ -157,7 +157,7 @@ traffic_junction_v1-easy:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [64, 64]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.1, 0.2]
     fraction: [0.125, 0.625]
 
@@ -171,7 +171,7 @@ traffic_junction_v1-medium:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.02, 0.05]
     fraction: [0.125, 0.625]
 
@@ -185,7 +185,7 @@ traffic_junction_v1-hard:
   ent_coef: 0.01
   policy_kwargs:
     net_arch: [128, 128]
-  arrival_curriculum:  # as benchmarks/traffic_junction.py; the zoo evaluates at the final rate
+  arrival_curriculum:  # as benchmarks.runners.traffic_junction; the zoo evaluates at the final rate
     p_arrive: [0.03, 0.05]
     fraction: [0.125, 0.625]
 

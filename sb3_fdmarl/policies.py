@@ -62,7 +62,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         inbox in (the paper's architecture), an influence reward paid for moving the partners' next messages is
         also earned by an echo: measured on TJ easy (three teams trained with positive signalling and listening), a
         ridge regression explains 0.47-0.92 of each car's message from its inbox and at most 0.63 (13 of 15 cars:
-        under 0.1) from its own observation (``benchmarks/channel_probe.py``, ``msg<-inbox`` and ``msg<-obs``)
+        under 0.1) from its own observation (``benchmarks/runners/channel_probe.py``, ``msg<-inbox`` and ``msg<-obs``)
     :param moc_net_arch: hidden layers of the MOC
     :param moc_learning_rate: Adam learning rate of the MOC
     :param message_decoder_net_arch: hidden layers of a decoder from the agent's own sent message back to its own

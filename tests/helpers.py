@@ -1,5 +1,6 @@
 """Helpers shared by the tests."""
 
+import importlib
 import importlib.util
 import sys
 from collections.abc import Iterator
@@ -57,18 +58,23 @@ def assert_no_gradient_on_other_agents(group, losses: th.Tensor) -> None:
         assert any(g is not None and th.count_nonzero(g) > 0 for g in gradients)
 
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+REPOSITORY = Path(__file__).resolve().parents[1]
 
 
 @contextmanager
-def benchmark_module(name: str, folder: str = "benchmarks") -> Iterator[ModuleType]:
+def benchmark_module(name: str, folder: str | None = None) -> Iterator[ModuleType]:
     """
-    ``<folder>/<name>.py`` as a module, with its folder importable (its sibling modules) while it is used.
+    A module of the ``benchmarks`` package by its name in it (``"runners.communication"``), or, with ``folder``, the
+    script ``<folder>/<name>.py`` of a folder that is not a package, with that folder importable while it is used.
 
-    :param name: the script's name without ``.py``
-    :param folder: its folder, relative to the repository root
+    :param name: the module's name under ``benchmarks`` (``"reports.results_report"``), or with ``folder`` the script's
+        name without ``.py``
+    :param folder: a folder of scripts, relative to the repository root (``"docs/tools"``)
     """
-    scripts = BENCHMARKS.parent / folder
+    if folder is None:
+        yield importlib.import_module(f"benchmarks.{name}")
+        return
+    scripts = REPOSITORY / folder
     sys.path.insert(0, str(scripts))
     try:
         spec = importlib.util.spec_from_file_location(name, scripts / f"{name}.py")

@@ -1,4 +1,4 @@
-"""``benchmarks/channel_probe.py`` on a saved team: both message modes, every sender, the modes not swapped."""
+"""``benchmarks/runners/channel_probe.py`` on a saved team: both message modes, every sender, the modes not swapped."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from sb3_fdmarl.envs.registry import make
 
 @pytest.fixture(scope="module")
 def channel_probe():
-    with benchmark_module("channel_probe") as module:
+    with benchmark_module("runners.channel_probe") as module:
         yield module
 
 

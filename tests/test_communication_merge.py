@@ -1,4 +1,4 @@
-"""``benchmarks/communication_merge.py``: one report over result files, refusing runs that are not one method."""
+"""``benchmarks/reports/communication_merge.py``: one report over result files, refusing runs that are not one method."""
 
 import json
 
@@ -8,7 +8,7 @@ from helpers import benchmark_module
 
 @pytest.fixture(scope="module")
 def merge():
-    with benchmark_module("communication_merge") as module:
+    with benchmark_module("reports.communication_merge") as module:
         yield module
 
 

@@ -1,4 +1,4 @@
-"""How ``benchmarks/communication.py`` builds a method's team from its settings and ``-params`` overrides."""
+"""How ``benchmarks/runners/communication.py`` builds a method's team from its settings and ``-params`` overrides."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from helpers import benchmark_module
 
 @pytest.fixture(scope="module")
 def setup():
-    with benchmark_module("communication_setup") as module:
+    with benchmark_module("common.communication_setup") as module:
         yield module
 
 
@@ -91,7 +91,7 @@ def test_methods_named_as_zoo_algos_are_those_algos_methods(setup):
 
 
 def test_speaker_listener_references_order_by_what_the_listener_knows():
-    with benchmark_module("communication_references") as references:
+    with benchmark_module("references.communication_references") as references:
         returns = {
             name: references.evaluate_reference(
                 dict(kind="reference", task="simple_speaker_listener_v4", method=name, seed=0, eval_episodes=20)

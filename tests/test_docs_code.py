@@ -108,6 +108,6 @@ def test_every_zoo_command_runs_from_another_folder(tmp_path):
 
 
 def test_the_result_pages_are_what_the_files_give():
-    with benchmark_module("results_report") as report:
+    with benchmark_module("reports.results_report") as report:
         for path, text in report.pages().items():
-            assert path.read_text() == text, f"{path.name} is stale: run python benchmarks/results_report.py"
+            assert path.read_text() == text, f"{path.name} is stale: run python -m benchmarks.reports.results_report"

@@ -1,4 +1,4 @@
-"""The measures of ``benchmarks/grid_meet_diagnosis.py`` on cases whose answer is known."""
+"""The measures of ``benchmarks/runners/grid_meet_diagnosis.py`` on cases whose answer is known."""
 
 import numpy as np
 import pytest
@@ -11,7 +11,7 @@ STAY, NORTH, EAST, SOUTH, WEST = range(5)  # the order of grid_meet_v0.MOVES
 
 @pytest.fixture(scope="module")
 def diagnosis():
-    with benchmark_module("grid_meet_diagnosis") as module:
+    with benchmark_module("runners.grid_meet_diagnosis") as module:
         yield module
 
 

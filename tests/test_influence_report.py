@@ -4,6 +4,6 @@ from helpers import benchmark_module
 
 
 def test_the_sign_flip_test_is_exact():
-    with benchmark_module("influence_report") as report:
+    with benchmark_module("reports.influence_report") as report:
         assert report.one_sided_p([1.0, 2.0, 3.0]) == 1 / 8  # only the observed signs reach the observed mean
         assert report.one_sided_p([1.0, -1.0]) == 3 / 4

@@ -1,4 +1,4 @@
-"""The benchmarks' learning curves (``benchmarks/learning_curve.py``)."""
+"""The benchmarks' learning curves (``benchmarks/common/learning_curve.py``)."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from sb3_fdmarl.envs import make
 
 @pytest.fixture(scope="module")
 def learning_curve():
-    with benchmark_module("learning_curve") as module:
+    with benchmark_module("common.learning_curve") as module:
         yield module
 
 

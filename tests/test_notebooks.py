@@ -37,7 +37,7 @@ def inputs(tmp_path_factory) -> dict[str, str]:
     )  # fmt: skip
     results = root / "results"
     results.mkdir()
-    # Files in the format benchmarks/grid_meet.py and benchmarks/traffic_junction.py write (only the keys the tables read).
+    # Files in the format benchmarks/runners/grid_meet.py and benchmarks/runners/traffic_junction.py write (the keys read).
     grid_row = {
         "variant": "fdmarl", "distance_reward": False, "n_seeds": 3, "success_rate": {"mean": 0.9, "std": 0.02},
         "trajectory_difference": {"mean": 1.25, "std": 0.5}, "mean_episode_reward": {"mean": 40.0, "std": 2.5},

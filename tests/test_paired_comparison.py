@@ -1,4 +1,4 @@
-"""``benchmarks/paired_comparison.py``: learner runs paired by task and seed across result files."""
+"""``benchmarks/reports/paired_comparison.py``: learner runs paired by task and seed across result files."""
 
 import json
 import math
@@ -9,7 +9,7 @@ from helpers import benchmark_module
 
 @pytest.fixture(scope="module")
 def paired():
-    with benchmark_module("paired_comparison") as module:
+    with benchmark_module("reports.paired_comparison") as module:
         yield module
 
 

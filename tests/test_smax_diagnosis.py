@@ -1,4 +1,4 @@
-"""The measures of ``benchmarks/smax_diagnosis.py`` on cases whose answer is known."""
+"""The measures of ``benchmarks/runners/smax_diagnosis.py`` on cases whose answer is known."""
 
 import numpy as np
 import pytest
@@ -9,7 +9,7 @@ FIRST_ATTACK = 5  # 3m: 4 moves, stop, then one attack per enemy
 
 @pytest.fixture(scope="module")
 def diagnosis():
-    with benchmark_module("smax_diagnosis") as module:
+    with benchmark_module("runners.smax_diagnosis") as module:
         yield module
 
 

@@ -1,4 +1,4 @@
-"""``benchmarks/smax_merge.py``: one report of the current ``smax-*`` entries over ``smax.py`` result files."""
+"""``benchmarks/reports/smax_merge.py``: one report of the current ``smax-*`` entries over ``smax.py`` result files."""
 
 import json
 
@@ -8,7 +8,7 @@ from helpers import benchmark_module
 
 @pytest.fixture(scope="module")
 def merge():
-    with benchmark_module("smax_merge") as module:
+    with benchmark_module("reports.smax_merge") as module:
         yield module
 
 

@@ -1,4 +1,4 @@
-"""The scripted focus-fire reference of ``benchmarks/smax_references.py`` on observations whose answer is known."""
+"""The scripted focus-fire reference of ``benchmarks/references/smax_references.py`` on observations whose answer is known."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ NORTH, EAST, SOUTH, WEST, STOP = range(5)
 
 @pytest.fixture(scope="module")
 def references():
-    with benchmark_module("smax_references") as module:
+    with benchmark_module("references.smax_references") as module:
         yield module
 
 

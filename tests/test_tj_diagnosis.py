@@ -1,4 +1,4 @@
-"""``benchmarks/tj_diagnosis.py``: Traffic Junction collisions sorted by cause."""
+"""``benchmarks/runners/tj_diagnosis.py``: Traffic Junction collisions sorted by cause."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from sb3_fdmarl.envs.traffic_junction_v1 import parallel_env
 
 @pytest.fixture(scope="module")
 def diagnosis():
-    with benchmark_module("tj_diagnosis") as module:
+    with benchmark_module("runners.tj_diagnosis") as module:
         yield module
 
 
@@ -25,9 +25,9 @@ def place(env, cars):
 
 def junction_positions(env):
     """Each route's position on the one cell both routes of easy share."""
-    cell = np.intersect1d(env._route_cells[0, : env._route_len[0]], env._route_cells[1, : env._route_len[1]])
+    cell = np.intersect1d(env.route_cells[0, : env.route_len[0]], env.route_cells[1, : env.route_len[1]])
     assert cell.size == 1
-    return [int(np.flatnonzero(env._route_cells[route] == cell[0])[0]) for route in (0, 1)]
+    return [int(np.flatnonzero(env.route_cells[route] == cell[0])[0]) for route in (0, 1)]
 
 
 def test_causes_and_persisting_collisions(diagnosis):

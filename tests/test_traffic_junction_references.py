@@ -1,4 +1,4 @@
-"""The scripted Traffic Junction references of ``benchmarks/traffic_junction.py``."""
+"""The scripted Traffic Junction references of ``benchmarks/references/traffic_junction_references.py``."""
 
 import numpy as np
 import pytest
@@ -9,7 +9,7 @@ from sb3_fdmarl.envs import make
 
 @pytest.fixture(scope="module")
 def references():
-    with benchmark_module("traffic_junction") as module:
+    with benchmark_module("references.traffic_junction_references") as module:
         yield module.REFERENCES
 
 

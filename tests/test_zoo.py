@@ -454,10 +454,7 @@ def test_traffic_junction_trains_on_its_arrival_curriculum_and_evaluates_at_the_
 
 
 def test_traffic_junction_entries_follow_the_benchmark_curriculum():
-    spec = importlib.util.spec_from_file_location("tj_benchmark", REPO_ROOT / "benchmarks" / "traffic_junction.py")
-    assert spec is not None and spec.loader is not None
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
+    benchmark = importlib.import_module("benchmarks.runners.traffic_junction")
     for algo in ALGOS:
         for env_id, layout in [
             (f"traffic_junction{v}-{level}", layout) for v in ("", "_v1") for level, layout in LAYOUTS.items()

@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{ALGOS[algo]:<40} {100 * values['live']:>8.1f} {100 * values['channel_value']:>14.1f} "
             f"{100 * values['content_value']:>14.1f}  {run_folder}"
         )
-    print("\nLonger runs, more seeds and scripted references: python benchmarks/communication.py")
+    print("\nLonger runs, more seeds and scripted references: python -m benchmarks.runners.communication")
     return 0
 
 

@@ -1,5 +1,5 @@
 """
-What ``benchmarks/communication.py`` runs: the methods (flat settings dicts), the tasks (envs, training settings,
+What ``benchmarks.runners.communication`` runs: the methods (flat settings dicts), the tasks (envs, training settings,
 issue 8's targets) and how a method's settings become an ``FDMARL`` team for a task.
 """
 
@@ -7,10 +7,8 @@ from __future__ import annotations
 
 import functools
 import inspect
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,14 +16,11 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseParallelWrapper
 
+from benchmarks.common import RESULTS_DIR
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import make
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import traffic_junction as tj_benchmark  # noqa: E402  (benchmarks/ is not a package)
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
-from zoo.hyperparams import to_value  # noqa: E402
+from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
+from zoo.hyperparams import to_value
 
 # ---------------------------------------------------------------------------------------------------- methods
 PAPER: dict[str, Any] = dict(comm_dim=8, influence_coef=0.1)
@@ -68,7 +63,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "fdmarl_grounded": dict(GROUNDED),
     # the zoo's fdmarl_grounded_influence: the grounded channel plus a message policy gradient on the action influence
     # alone (sb3_fdmarl.action_influence; r_env_weight 0: with the env reward in the comm reward, the policy gradient's
-    # noise drowns the autoencoder, benchmarks/gradient_split.py)
+    # noise drowns the autoencoder, benchmarks.runners.gradient_split)
     "fdmarl_grounded_influence": {
         **GROUNDED,
         "comm_coef": 0.1,
@@ -106,12 +101,14 @@ DEFAULT_POLICY = "MlpCommPolicy"
 GRID_AGENT_KWARGS = dict(n_steps=8, learning_rate=7e-4, gamma=0.99, ent_coef=0.01)  # hyperparams/fdmarl.yml
 TJ_AGENT_KWARGS = dict(n_steps=10, learning_rate=7e-4, ent_coef=0.01, gamma=0.99, gae_lambda=1.0, vf_coef=0.5)  # as TJ bench
 MPE_AGENT_KWARGS = dict(n_steps=5, learning_rate=7e-4, gamma=0.95, ent_coef=0.01)  # hyperparams/fdmarl.yml
-TJ_EVAL_RATE = tj_benchmark.LAYOUTS["easy"].p_arrive[1]
-TJ_MEDIUM_EVAL_RATE = tj_benchmark.LAYOUTS["medium"].p_arrive[1]
+CURRICULUM_FRACTION = (0.125, 0.625)
+"""Share of training over which every Traffic Junction benchmark (and zoo entry) raises the arrival rate."""
+TJ_EVAL_RATE = LAYOUTS["easy"].p_arrive[1]
+TJ_MEDIUM_EVAL_RATE = LAYOUTS["medium"].p_arrive[1]
 EVAL_SEED_OFFSET = 100_000
 QUICK = dict(timesteps=2_048, eval_episodes=4, seeds=[0, 1, 2])
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "communication.json"
-QUICK_OUTPUT = Path(__file__).parent / "results" / "communication_quick.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "communication.json"
+QUICK_OUTPUT = RESULTS_DIR / "communication_quick.json"
 
 
 @dataclass(frozen=True)
@@ -141,7 +138,7 @@ TJ_TASK: dict[str, Any] = dict(  # both Traffic Junction tasks: vision 0, traine
     agent_kwargs=TJ_AGENT_KWARGS,
     metric="success",
     env_kwargs=dict(vision=0),
-    curriculum_fraction=tj_benchmark.CURRICULUM_FRACTION,
+    curriculum_fraction=CURRICULUM_FRACTION,
 )
 TASKS: dict[str, Task] = {
     "grid_meet_v1-8x8": Task(

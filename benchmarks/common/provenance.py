@@ -15,12 +15,13 @@ import stable_baselines3
 import torch as th
 
 import sb3_fdmarl
+from benchmarks.common import REPOSITORY
 
 
 def git(*command: str) -> str:
     """Output of ``git <command>`` in this repository, or ``"unknown"`` when git cannot answer."""
     try:
-        out = subprocess.run(["git", *command], capture_output=True, text=True, check=True, cwd=Path(__file__).parent)
+        out = subprocess.run(["git", *command], capture_output=True, text=True, check=True, cwd=REPOSITORY)
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return out.stdout.strip()
@@ -46,10 +47,24 @@ def machine_info(**extra: Any) -> dict[str, Any]:
     }
 
 
-def report_header(benchmark: str, script: str, args: argparse.Namespace, **machine_extra: Any) -> dict[str, Any]:
+def command_line() -> str:
+    """
+    The command that runs this process, as typed at the repository root: ``python -m benchmarks.<group>.<name> ARGS``
+    for a benchmark module (the main module's name), else the script's path and its arguments.
+    """
+    spec = getattr(sys.modules["__main__"], "__spec__", None)
+    program = f"python -m {spec.name}" if spec is not None else f"python {sys.argv[0]}"
+    return " ".join([program, *sys.argv[1:]])
+
+
+def report_header(benchmark: str, args: argparse.Namespace, **machine_extra: Any) -> dict[str, Any]:
     """
     The first entries of a benchmark's JSON report: its name, the date, the commit and the tracked files that differ
     from it, the machine (plus ``machine_extra``), the command line and the parsed ``args`` (paths as strings).
+
+    :param benchmark: the benchmark's name (the report's ``benchmark`` entry)
+    :param args: the script's parsed arguments
+    :param machine_extra: more entries for the report's ``machine`` (e.g. ``torch_threads=1``)
     """
     return {
         "benchmark": benchmark,
@@ -57,7 +72,7 @@ def report_header(benchmark: str, script: str, args: argparse.Namespace, **machi
         "commit": git_commit(),
         "modified_tracked_files": git("status", "--porcelain", "--untracked-files=no").splitlines(),
         "machine": machine_info(**machine_extra),
-        "command": " ".join([script, *sys.argv[1:]]),
+        "command": command_line(),
         "settings": {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()},
     }
 

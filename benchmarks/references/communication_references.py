@@ -1,26 +1,21 @@
 """
-The scripted references of ``benchmarks/communication.py``: per task, teams that play the evaluation episodes by a
+The scripted references of ``benchmarks.runners.communication``: per task, teams that play the evaluation episodes by a
 fixed rule (what a perfect channel allows, what no channel allows, uniform random).
 """
 
 from __future__ import annotations
 
 import functools
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from benchmarks.common.communication_setup import env_fns, eval_seed, job_task
+from benchmarks.references import grid_meet_references, traffic_junction_references
 from sb3_fdmarl.envs.mpe_moves import N_MOVES
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import grid_meet_references  # noqa: E402  (benchmarks/ is not a package)
-import traffic_junction as tj_benchmark  # noqa: E402
-from communication_setup import env_fns, eval_seed, job_task  # noqa: E402
 
 Observations = dict[str, np.ndarray]
 
@@ -36,7 +31,7 @@ class Scripted:
 
 
 class GridMeetReference(Scripted):
-    """One of ``benchmarks/grid_meet_references.py``'s policies."""
+    """One of ``benchmarks.references.grid_meet_references``'s policies."""
 
     def __init__(self, name: str):
         self.reference = grid_meet_references.REFERENCES[name]()
@@ -49,10 +44,10 @@ class GridMeetReference(Scripted):
 
 
 class TrafficJunctionReference(Scripted):
-    """One of ``benchmarks/traffic_junction.py``'s policies (they ignore observations)."""
+    """One of ``benchmarks.references.traffic_junction_references``'s policies (they ignore observations)."""
 
     def __init__(self, name: str):
-        self.policy = tj_benchmark.REFERENCES[name]
+        self.policy = traffic_junction_references.REFERENCES[name]
 
     def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
         return self.policy(env, rng)

@@ -1,7 +1,7 @@
 """
 Scripted references on grid_meet_v1: success rate against the deadline slack (no learning, about a minute).
 
-    python benchmarks/grid_meet_references.py [--episodes 1000] [--sizes 8 16] [--slacks 0 1 2 3 4]
+    python -m benchmarks.references.grid_meet_references [--episodes 1000] [--sizes 8 16] [--slacks 0 1 2 3 4]
         [--out benchmarks/results/grid_meet_references.json]
 
 Every policy plays the same layouts (episode ``i`` is reset with seed ``i``; the layout does not depend on the
@@ -42,14 +42,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from provenance import git_commit
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.provenance import git_commit
 from sb3_fdmarl.envs.grid_meet_v0 import AGENTS, MOVES, bfs_distances
 from sb3_fdmarl.envs.grid_meet_v1 import GridMeetV1Env, parallel_env
 
 STAY, NORTH, EAST, SOUTH, WEST = range(5)
 NEAR = 1  # the informed beta waits once next to alpha's last known cell (else both may chase each other's old cells)
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "grid_meet_references.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "grid_meet_references.json"
 Observations = dict[str, np.ndarray]
 
 

@@ -1,5 +1,5 @@
 """
-Scripted references for ``benchmarks/smax.py``: what a learner's win rate on an SMAX map should be compared with.
+Scripted references for ``benchmarks.runners.smax``: what a learner's win rate on an SMAX map should be compared with.
 
 - ``random``: uniform over the available actions;
 - ``focus_fire``: every ally attacks the enemy in range with the least health, else moves toward the closest

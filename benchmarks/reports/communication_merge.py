@@ -1,13 +1,13 @@
 """
-One report over runs of ``benchmarks/communication.py`` written to several files (seeds or methods run apart).
+One report over runs of ``benchmarks.runners.communication`` written to several files (seeds or methods run apart).
 
-    python benchmarks/communication_merge.py benchmarks/results/communication_8x8_*_300k*.json --references \
+    python -m benchmarks.reports.communication_merge benchmarks/results/communication_8x8_*_300k*.json --references \
         [--out benchmarks/results/communication_8x8_300k_merged.json]
 
 Reads every learner run of the files, checks that the runs of one (task, method) share their budget and
 ``-params`` (runs that differ are different methods: merge them apart), plays the task's scripted references on the
 evaluation episodes of every seed present (``--references``; the references of the files are used otherwise), then
-prints ``communication.py``'s tables with issue 8's targets and writes the merged report.
+prints ``benchmarks.runners.communication``'s tables with issue 8's targets and writes the merged report.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-import provenance
-from communication_references import REFERENCES, evaluate_reference
-from communication_report import check_targets, print_tables, summarize
-from communication_setup import LEGACY_METHOD_NAMES
+from benchmarks.common import provenance
+from benchmarks.common.communication_setup import LEGACY_METHOD_NAMES
+from benchmarks.references.communication_references import REFERENCES, evaluate_reference
+from benchmarks.reports.communication_report import check_targets, print_tables, summarize
 
 
 def load_runs(paths: list[Path]) -> list[dict[str, Any]]:
@@ -71,7 +71,7 @@ def check_consistent(runs: list[dict[str, Any]]) -> dict[str, int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument("files", type=Path, nargs="+", help="result files of benchmarks/communication.py")
+    parser.add_argument("files", type=Path, nargs="+", help="result files of benchmarks.runners.communication")
     parser.add_argument("--references", action="store_true", help="play the scripted references of every seed")
     parser.add_argument("--out", type=Path, default=None, help="where to write the merged report (default: nowhere)")
     args = parser.parse_args()

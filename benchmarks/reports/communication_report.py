@@ -1,19 +1,16 @@
 """
-The report of ``benchmarks/communication.py``: per-task summaries over seeds, issue 8's targets, the printed tables
+The report of ``benchmarks.runners.communication``: per-task summaries over seeds, issue 8's targets, the printed tables
 and the estimated wall time of the full run.
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from communication_references import REFERENCES  # noqa: E402  (benchmarks/ is not a package)
-from communication_setup import METHODS, PAPER, TASKS  # noqa: E402
+from benchmarks.common.communication_setup import METHODS, PAPER, TASKS
+from benchmarks.references.communication_references import REFERENCES
 
 SUMMARY_KEYS = (
     "success",

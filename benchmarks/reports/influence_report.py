@@ -1,8 +1,8 @@
 """
 The results page of the influence reward (issue 47), written from its result files only.
 
-    python benchmarks/influence_report.py            # writes docs/results_influence.md
-    python benchmarks/influence_report.py --check    # exits 1 when the committed page differs from the files
+    python -m benchmarks.reports.influence_report    # writes docs/results_influence.md
+    python -m benchmarks.reports.influence_report --check    # exits 1 when the committed page differs from the files
 
 Paired comparisons: every task of ``PAIRED`` pairs ``fdmarl_grounded_influence`` (B) with ``fdmarl_grounded`` (A) seed
 by seed on the same evaluation episodes; the one-sided p-value of "B above A" is an exact sign-flip permutation test of
@@ -18,12 +18,11 @@ import itertools
 import json
 import statistics
 import sys
-from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
-PAGE = ROOT / "docs" / "results_influence.md"
+from benchmarks.common import REPOSITORY, RESULTS_DIR
+
+PAGE = REPOSITORY / "docs" / "results_influence.md"
 A, B = "fdmarl_grounded", "fdmarl_grounded_influence"
 PAIRED = {  # task: (result file, metric)
     "grid_meet_v1-16x16": ("influence_grid_meet_v1-16x16_1M.json", "success"),
@@ -49,7 +48,7 @@ GRADIENTS = "gradient_split_grounded_influence.json"
 
 
 def learners(name: str) -> list[dict[str, Any]]:
-    path = RESULTS / name
+    path = RESULTS_DIR / name
     if not path.exists():
         return []
     return [run for run in json.loads(path.read_text())["runs"] if run["kind"] == "learner"]
@@ -154,7 +153,7 @@ def screen_lines() -> list[str]:
 
 
 def gradient_lines() -> list[str]:
-    path = RESULTS / GRADIENTS
+    path = RESULTS_DIR / GRADIENTS
     if not path.exists():
         return []
     cases = json.loads(path.read_text())["median_gradient_norms"]
@@ -171,7 +170,7 @@ def gradient_lines() -> list[str]:
 
 
 def throughput_lines() -> list[str]:
-    path = RESULTS / THROUGHPUT
+    path = RESULTS_DIR / THROUGHPUT
     if not path.exists():
         return []
     report = json.loads(path.read_text())
@@ -198,8 +197,8 @@ def page() -> str:
     lines = [
         "# Results: the influence reward",
         "",
-        "Written by `benchmarks/influence_report.py` from `benchmarks/results/` (do not edit by hand). What the",
-        "methods are: `influence.md`.",
+        "Written by `python -m benchmarks.reports.influence_report` from `benchmarks/results/` (do not edit by hand).",
+        "What the methods are: `influence.md`.",
         "",
     ]
     for task, (name, metric) in PAIRED.items():
@@ -215,11 +214,11 @@ def main() -> None:
     text = page()
     if args.check:
         if not PAGE.exists() or PAGE.read_text() != text:
-            print(f"{PAGE.relative_to(ROOT)} differs from its result files: run python benchmarks/influence_report.py")
+            print(f"{PAGE.relative_to(REPOSITORY)} differs from its result files: run python -m {__spec__.name}")
             sys.exit(1)
         return
     PAGE.write_text(text)
-    print(f"wrote {PAGE.relative_to(ROOT)}")
+    print(f"wrote {PAGE.relative_to(REPOSITORY)}")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """
-Two learners compared seed by seed from result files of ``benchmarks/communication.py``.
+Two learners compared seed by seed from result files of ``benchmarks.runners.communication``.
 
-    python benchmarks/paired_comparison.py \\
+    python -m benchmarks.reports.paired_comparison \\
         --a benchmarks/results/communication_tj_fixedstd_signal0.1_listen0.1_deaf_widelin_seed*_2M.json \\
         --b benchmarks/results/communication_tj_ia2c_widelin_seed*_2M.json
 

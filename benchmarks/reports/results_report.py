@@ -1,8 +1,8 @@
 """
 The project's result pages, written from the result files only: one script for every generated table.
 
-    python benchmarks/results_report.py            # writes the pages below
-    python benchmarks/results_report.py --check    # exits 1 when a committed page differs from the files
+    python -m benchmarks.reports.results_report    # writes the pages below
+    python -m benchmarks.reports.results_report --check    # exits 1 when a committed page differs from the files
 
 It writes
 
@@ -26,13 +26,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import influence_report
+from benchmarks.common import REPOSITORY, RESULTS_DIR
+from benchmarks.reports import influence_report
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
-RESULTS_PAGE = ROOT / "docs" / "results.md"
-README = ROOT / "README.md"
-INDEX = RESULTS / "INDEX.md"
+RESULTS_PAGE = REPOSITORY / "docs" / "results.md"
+README = REPOSITORY / "README.md"
+INDEX = RESULTS_DIR / "INDEX.md"
 CONTENT = "content_value"  # in the row's metric: success (a share) or return
 START, END = "<!-- headline:start -->", "<!-- headline:end -->"
 LEGACY_METHOD_NAMES = {"fdmarl_paper": "fdmarl"}
@@ -135,7 +134,7 @@ HEADLINE = [
 
 
 def read(name: str) -> dict[str, Any]:
-    return json.loads((RESULTS / name).read_text())
+    return json.loads((RESULTS_DIR / name).read_text())
 
 
 def runs_of(row: Row, method: str) -> list[tuple[str, dict[str, Any]]]:
@@ -214,7 +213,7 @@ def results_page() -> str:
     lines = [
         "# Results",
         "",
-        "Written by `python benchmarks/results_report.py` from the files in `benchmarks/results/` (a test regenerates "
+        "Written by `python -m benchmarks.reports.results_report` from the files in `benchmarks/results/` (a test regenerates "
         "this page and fails when it differs). Every file's command and commit: `benchmarks/results/INDEX.md`. Budgets "
         "are env steps summed over the env copies; the machine had 2 CPU cores and no GPU.",
         "",
@@ -244,13 +243,13 @@ def index_text() -> str:
     lines = [
         "# Result files",
         "",
-        "Written by `python benchmarks/results_report.py`: every JSON file of this folder with the benchmark that "
+        "Written by `python -m benchmarks.reports.results_report`: every JSON file of this folder with the benchmark that "
         "wrote it, its date, commit and command (`-`: not recorded by that benchmark).",
         "",
         "| file | benchmark | date | commit | command |",
         "|---|---|---|---|---|",
     ]
-    for path in sorted(RESULTS.rglob("*.json")):
+    for path in sorted(RESULTS_DIR.rglob("*.json")):
         try:
             report = json.loads(path.read_text())
         except json.JSONDecodeError:
@@ -259,7 +258,7 @@ def index_text() -> str:
         command = str(report.get("command", "-")).replace("|", "\\|")
         commit = str(report.get("commit", "-"))[:7]
         lines.append(
-            f"| `{path.relative_to(RESULTS)}` | {report.get('benchmark', '-')} | {str(report.get('date', '-'))[:10]} "
+            f"| `{path.relative_to(RESULTS_DIR)}` | {report.get('benchmark', '-')} | {str(report.get('date', '-'))[:10]} "
             f"| `{commit}` | `{command}` |"
         )
     return "\n".join(lines) + "\n"
@@ -282,11 +281,11 @@ def main() -> None:
     stale = [path for path, text in pages().items() if not path.exists() or path.read_text() != text]
     if args.check:
         for path in stale:
-            print(f"{path.relative_to(ROOT)} differs from what the result files give: run {Path(__file__).name}")
+            print(f"{path.relative_to(REPOSITORY)} differs from what the result files give: run python -m {__spec__.name}")
         sys.exit(1 if stale else 0)
     for path, text in pages().items():
         path.write_text(text)
-        print(f"wrote {path.relative_to(ROOT)}")
+        print(f"wrote {path.relative_to(REPOSITORY)}")
 
 
 if __name__ == "__main__":

@@ -1,23 +1,23 @@
 """
-Collect ``benchmarks/smax.py`` result files into one report of the zoo's current ``smax-*`` entries (issue 9).
+Collect ``benchmarks.runners.smax`` result files into one report of the zoo's current ``smax-*`` entries (issue 9).
 
-    python benchmarks/smax_merge.py benchmarks/results/smax_s3*/*.json --since 7f954a6
-    python benchmarks/smax_merge.py RUNS... --out benchmarks/results/smax.json
+    python -m benchmarks.reports.smax_merge benchmarks/results/smax_s3*/*.json --since 7f954a6
+    python -m benchmarks.reports.smax_merge RUNS... --out benchmarks/results/smax.json
 
-``smax.py`` trains one (map, method, seed) per call here, two at a time, so a full table is many files. This script
-keeps a run only where it measured what the table claims: its hyperparameters (all but ``n_timesteps``; the budget is
-reported per run) equal the current entry of ``hyperparams/<method>.yml`` for ``smax-<map>``, its code had no
-modified tracked files, and, with ``--since COMMIT``, its commit descends from ``COMMIT`` (code changes that alter the
-env or the learner without changing a hyperparameter). Every other run is listed under ``excluded`` with the reason.
-The summary groups the kept runs by map, method and budget: win rates over each run's own evaluation episodes, their
-mean and standard deviation, and FD-MARL's content value (live minus shuffled messages). Files that are not
-``smax.py`` reports (``smax_diagnosis.py`` files in the same folder) are skipped and named.
+``benchmarks.runners.smax`` trains one (map, method, seed) per call here, two at a time, so a full table is many
+files. This script keeps a run only where it measured what the table claims: its hyperparameters (all but
+``n_timesteps``; the budget is reported per run) equal the current entry of ``hyperparams/<method>.yml`` for
+``smax-<map>``, its code had no modified tracked files, and, with ``--since COMMIT``, its commit descends from
+``COMMIT`` (code changes that alter the env or the learner without changing a hyperparameter). Every other run is
+listed under ``excluded`` with the reason. The summary groups the kept runs by map, method and budget: win rates over
+each run's own evaluation episodes, their mean and standard deviation, and FD-MARL's content value (live minus
+shuffled messages). Files that are not ``benchmarks.runners.smax`` reports (``smax_diagnosis`` files in the same
+folder) are skipped and named.
 """
 
 import argparse
 import json
 import subprocess
-import sys
 import time
 from functools import cache
 from pathlib import Path
@@ -25,18 +25,15 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import provenance  # noqa: E402
+from benchmarks.common import REPOSITORY, RESULTS_DIR, provenance
+from zoo.hyperparams import load_hyperparams
 
-from zoo.hyperparams import load_hyperparams  # noqa: E402
-
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "smax.json"
 BUDGET_KEY = "n_timesteps"
 
 
 def current_entry(method: str, scenario: str) -> dict[str, str]:
-    """The zoo's entry for ``smax-<scenario>`` as ``smax.py`` records it (values as strings), without the budget."""
+    """The zoo's entry for ``smax-<scenario>`` as ``benchmarks.runners.smax`` records it (values as strings), no budget."""
     entry = load_hyperparams(method, f"smax-{scenario}")
     return {key: str(value) for key, value in entry.items() if key != BUDGET_KEY}
 
@@ -44,8 +41,7 @@ def current_entry(method: str, scenario: str) -> dict[str, str]:
 @cache
 def descends_from(commit: str, ancestor: str) -> bool:
     """Whether ``commit`` is ``ancestor`` or one of its descendants in this repository."""
-    root = Path(__file__).resolve().parents[1]
-    result = subprocess.run(["git", "merge-base", "--is-ancestor", ancestor, commit], cwd=root, capture_output=True)
+    result = subprocess.run(["git", "merge-base", "--is-ancestor", ancestor, commit], cwd=REPOSITORY, capture_output=True)
     if result.returncode not in (0, 1):
         raise SystemExit(f"--since {ancestor!r} or run commit {commit!r} is not a commit of this repository")
     return result.returncode == 0
@@ -91,12 +87,12 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def merge_reports(paths: list[Path], since: str | None) -> dict[str, Any]:
-    """The collected report of the ``smax.py`` files at ``paths`` (see the module docstring)."""
+    """The collected report of the ``benchmarks.runners.smax`` files at ``paths`` (see the module docstring)."""
     report: dict[str, Any] = {
         "benchmark": "smax",
         "collected": time.strftime("%Y-%m-%d"),
         "commit": provenance.git_commit(),
-        "command": " ".join(["benchmarks/smax_merge.py", *sys.argv[1:]]),
+        "command": provenance.command_line(),
         "since": since,
         "random_win_rate": {},
         "focus_fire_win_rate": {},
@@ -144,7 +140,7 @@ def merge_reports(paths: list[Path], since: str | None) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("files", nargs="+", type=Path, help="smax.py result files (other JSON files are skipped)")
+    parser.add_argument("files", nargs="+", type=Path, help="result files of benchmarks.runners.smax (others are skipped)")
     parser.add_argument("--since", default=None, metavar="COMMIT", help="keep only runs at COMMIT or later")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args()

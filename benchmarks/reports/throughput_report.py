@@ -1,5 +1,5 @@
 """
-What ``benchmarks/throughput.py`` derives from its timed runs: the cases it measures, their rates and medians, the
+What ``benchmarks.runners.throughput`` derives from its timed runs: the cases it measures, their rates and medians, the
 ratios of cases measured side by side, issue 7's targets, the printed tables and the JSON (also rebuilt from a
 stored one by ``--resummarize``).
 """
@@ -14,12 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-DIFFICULTIES = ("easy", "medium", "hard")
-TJ_METHODS: dict[str, dict[str, Any]] = {
-    "fdmarl": dict(comm_dim=8, influence_coef=0.1),
-    "ia2c": dict(comm_dim=0, influence_coef=0.0),
-}
-ENGINES = ("stacked", "loop")
+from benchmarks.common.throughput_setup import DIFFICULTIES, ENGINES, TJ_METHODS
+
 TARGETS = {
     "tj_easy_fdmarl_stacked_env_steps_per_s": (">=", 5000.0),
     "tj_hard_over_easy_per_env_step_cost_fdmarl_stacked": ("<=", 2.5),
@@ -222,8 +218,8 @@ def resummarize(path: Path, out: Path) -> dict[str, Any]:
     meta = {key: value for key, value in stored.items() if key not in ("targets", "ratios", "cases")}
     meta["resummarized"] = {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "how": "throughput.py --resummarize: medians, ratios (of wall-clock and of CPU-time rates) and targets recomputed "
-        "from the stored per-repeat runs (no new runs)",
+        "how": "python -m benchmarks.runners.throughput --resummarize: medians, ratios (of wall-clock and of CPU-time "
+        "rates) and targets recomputed from the stored per-repeat runs (no new runs)",
     }
     result = build_result(cases, meta)
     out.write_text(json.dumps(result, indent=2) + "\n")

@@ -1,7 +1,7 @@
 """
 The README's Python API example against the zoo on the same entry: training speed, side by side.
 
-    python benchmarks/api_speed.py [--timesteps 40000] [--repeats 3]
+    python -m benchmarks.runners.api_speed [--timesteps 40000] [--repeats 3]
 
 Each repeat runs, in fresh processes one after the other (alternating which goes first), the README example's team
 (``grid_meet_v1-8x8``, the grounded channel, ``FDMARL``'s defaults: no thread setting of the caller's) and
@@ -21,10 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import provenance
+from benchmarks.common import REPOSITORY, RESULTS_DIR, provenance
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "benchmarks" / "results" / "api_speed.json"
+OUT = RESULTS_DIR / "api_speed.json"
 API = """
 import json, sys, time
 from sb3_fdmarl import FDMARL
@@ -44,7 +43,9 @@ print(json.dumps({"env_steps_per_s": int(sys.argv[1]) / (time.perf_counter() - s
 
 
 def api_rate(timesteps: int) -> float:
-    done = subprocess.run([sys.executable, "-c", API, str(timesteps)], cwd=ROOT, capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", API, str(timesteps)], cwd=REPOSITORY, capture_output=True, text=True, check=True
+    )
     return json.loads(done.stdout.strip().splitlines()[-1])["env_steps_per_s"]
 
 
@@ -56,7 +57,7 @@ def zoo_rate(timesteps: int) -> float:
             command = [sys.executable, "-m", "zoo.train", "--algo", "fdmarl_grounded", "--env", "grid_meet_v1-8x8"]
             command += ["-n", str(n), "-f", logs, "--seed", "0", "--eval-freq", "0", "--verbose", "0"]
             start = time.perf_counter()
-            subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True)
+            subprocess.run(command, cwd=REPOSITORY, capture_output=True, text=True, check=True)
             elapsed.append(time.perf_counter() - start)
     return timesteps / (elapsed[1] - elapsed[0])
 
@@ -74,7 +75,7 @@ def main() -> None:
             rates[name].append(measure(args.timesteps))
             print(f"repeat {repeat} {name}: {rates[name][-1]:,.0f} env steps/s", flush=True)
     ratios = [zoo / api for api, zoo in zip(rates["api"], rates["zoo"], strict=True)]
-    report = provenance.report_header("api_speed", "benchmarks/api_speed.py", args)
+    report = provenance.report_header("api_speed", args)
     report.update(rates=rates, zoo_over_api_median=statistics.median(ratios))
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"zoo / API, median over {args.repeats} repeats: {statistics.median(ratios):.3f}; wrote {args.out}")

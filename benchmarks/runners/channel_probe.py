@@ -1,7 +1,7 @@
 """
 What a trained team's messages say, deterministic and sampled: the signalling probe on any task of ``communication.py``.
 
-    python benchmarks/channel_probe.py --task traffic_junction_v1-easy --teams TEAM_DIR [TEAM_DIR ...]
+    python -m benchmarks.runners.channel_probe --task traffic_junction_v1-easy --teams TEAM_DIR [TEAM_DIR ...]
         [--episodes 60] [--out benchmarks/results/channel_probe.json]
 
 Teams are folders written by ``FDMARL.save`` (``communication.py --save-dir DIR``). Each team plays ``--episodes``
@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import Any
 
 import torch as th
-from communication_setup import TASKS, env_fns, eval_seed
-from provenance import git_commit, machine_info
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.communication_setup import TASKS, env_fns, eval_seed
+from benchmarks.common.provenance import git_commit, machine_info
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.probes import collect_messages, message_sources, private_variable_fn, signalling_probe
 
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "channel_probe.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "channel_probe.json"
 
 
 def probe_team(path: str, task_name: str, n_episodes: int) -> dict[str, Any]:

@@ -1,15 +1,15 @@
 """
 Communication benchmark (issue 8): does a learned channel carry information, and does it pay?
 
-    python benchmarks/communication.py                                   # the full benchmark (hours)
-    python benchmarks/communication.py --quick                           # a smoke test (minutes; numbers meaningless)
-    python benchmarks/communication.py --tasks grid_meet_v1-8x8 --methods fdmarl ia2c --seeds 0 1 2 \\
+    python -m benchmarks.runners.communication                           # the full benchmark (hours)
+    python -m benchmarks.runners.communication --quick                   # a smoke test (minutes; numbers meaningless)
+    python -m benchmarks.runners.communication --tasks grid_meet_v1-8x8 --methods fdmarl ia2c --seeds 0 1 2 \\
         --timesteps 300000 --workers 2
-    python benchmarks/communication.py --timesteps grid_meet_v1-8x8=500000 simple_reference_v3=1000000
-    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl -params comm_log_std_init:-1.0
-    python benchmarks/communication.py --tasks grid_meet_v1-16x16 --methods fdmarl_grounded --timesteps 1000000
-                                                                         # the README's headline row
-    python benchmarks/communication.py --tasks grid_meet_v1-16x16-partners --methods ia2c --timesteps 1000000
+    python -m benchmarks.runners.communication --timesteps grid_meet_v1-8x8=500000 simple_reference_v3=1000000
+    python -m benchmarks.runners.communication --tasks grid_meet_v1-16x16 --methods fdmarl -params comm_log_std_init:-1.0
+    python -m benchmarks.runners.communication --tasks grid_meet_v1-16x16 --methods fdmarl_grounded --timesteps 1000000
+                                                                 # the README's headline row
+    python -m benchmarks.runners.communication --tasks grid_meet_v1-16x16-partners --methods ia2c --timesteps 1000000
         # a privileged perfect-channel reference (partners' observations in every input)
 
 Every (task, method, seed) trains one team for the task's budget (``TASKS``; ``--timesteps`` overrides it, for
@@ -26,15 +26,16 @@ wall / CPU time. The scripted references of each task play the same episodes. La
 averaged over 40 more; ``influence_message_marginal`` / ``influence_action_marginal`` with counterfactuals among the
 messages each agent sent), so methods trained with or without an influence are measured alike.
 
-The methods and tasks are defined in ``communication_setup.py``, the scripted references in
-``communication_references.py``, the summaries, targets and tables in ``communication_report.py``.
+The methods and tasks are defined in ``benchmarks.common.communication_setup``, the scripted references in
+``benchmarks.references.communication_references``, the summaries, targets and tables in
+``benchmarks.reports.communication_report``.
 
 Methods (``METHODS``; a method is a flat dict of settings: ``FDMARL`` arguments such as ``comm_dim`` and
 ``influence_coef``, policy arguments listed in ``POLICY_OPTIONS`` such as ``comm_mean_gain``, and everything else
 ``CommA2C`` arguments; they override the task's settings):
 
 The methods named as the zoo's algos (``python -m zoo.train --list``) are those algos; results written before
-2026-12-24 call ``fdmarl`` ``fdmarl_paper`` (``communication_merge.py`` reads them under today's name):
+2026-12-24 call ``fdmarl`` ``fdmarl_paper`` (``benchmarks.reports.communication_merge`` reads them under today's name):
 
 - ``fdmarl``: ``comm_dim=8``, ``influence_coef=0.1``, the paper's configuration (the library defaults);
 - ``fdmarl_aids``: the same plus the decentralized learning aids of ``LEARNING_AIDS`` (placeholder values, to tune);
@@ -62,13 +63,13 @@ is not given, and is an error when it is asked for.
 Tasks (``TASKS``):
 
 - ``grid_meet_v1-8x8``, ``grid_meet_v1-16x16`` (``distance_reward="potential"``, as the zoo entries); references
-  from ``benchmarks/grid_meet_references.py``: ``informed`` (greedy towards the partner's position one step late:
+  from ``benchmarks.references.grid_meet_references``: ``informed`` (greedy towards the partner's position one step late:
   what a perfect channel allows), ``centre`` (go-to-centre, no messages), ``random``;
 - ``grid_meet_v1-32x32`` (not one of issue 8's tasks; its check: success above ``ia2c``'s, content value > 0), the
   same references;
 - ``traffic_junction_v1-easy`` (vision 0), trained on the arrival curriculum 0.1 -> 0.2 over ``[0.125, 0.625]``
   of training (:class:`~sb3_fdmarl.curriculum.ArrivalCurriculumCallback`), evaluated at ``p_arrive=0.2``;
-  references from ``benchmarks/traffic_junction.py``: ``always_gas``, ``random``;
+  references from ``benchmarks.runners.traffic_junction``: ``always_gas``, ``random``;
 - ``traffic_junction_v1-medium`` (vision 0; not one of issue 8's tasks): 10 car slots, curriculum 0.02 -> 0.05 over
   the same span, evaluated at ``p_arrive=0.05``; references ``informed``, ``always_gas``, ``random``;
 - ``simple_reference_v3`` (mpe2, discrete actions, 25 steps): each agent must reach the landmark its *partner*
@@ -96,9 +97,9 @@ so a killed benchmark keeps what finished; it holds the settings, git commit (an
 machine, every run, the summary (mean and std over seeds) and the targets of issue 8 with their check. At the end
 the script prints one table per task and an estimate of the default full run's wall time at the measured speeds.
 ``--save-dir DIR`` keeps every trained team (``FDMARL.save``, as ``DIR/<task>_<method>_seed<seed>/``) for later
-analysis, e.g. by ``benchmarks/grid_meet_diagnosis.py``.
+analysis, e.g. by ``benchmarks.runners.grid_meet_diagnosis``.
 ``--workers N`` trains in N processes (one torch thread each).
-``--curve-every N`` adds a learning curve to each training run (``benchmarks/learning_curve.py``): the task's
+``--curve-every N`` adds a learning curve to each training run (``benchmarks.common.learning_curve``): the task's
 metric (success, or team return on simple_reference) every N env steps, deterministic and sampled, on the first
 ``--curve-episodes`` episodes of the final evaluation (live messages only; the channel and content values are
 measured at the end).
@@ -110,7 +111,6 @@ import argparse
 import datetime
 import json
 import multiprocessing
-import sys
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -121,21 +121,8 @@ from typing import Any
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
-from sb3_fdmarl.evaluation import channel_values
-from sb3_fdmarl.influence_probe import probe_influence
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import provenance  # noqa: E402  (benchmarks/ is not a package)
-from communication_references import REFERENCES, evaluate_reference  # noqa: E402
-from communication_report import (  # noqa: E402
-    channel_summary,
-    check_targets,
-    estimate_full_run,
-    print_tables,
-    summarize,
-)
-from communication_setup import (  # noqa: E402
+from benchmarks.common import provenance
+from benchmarks.common.communication_setup import (
     DEFAULT_OUTPUT,
     DEFAULT_POLICY,
     DEFAULT_TASKS,
@@ -152,9 +139,19 @@ from communication_setup import (  # noqa: E402
     job_task,
     method_problem,
 )
-from learning_curve import curve_callbacks, curve_record  # noqa: E402
-
-from zoo.utils import StoreDict  # noqa: E402  (communication_setup puts the repository root on the path)
+from benchmarks.common.learning_curve import curve_callbacks, curve_record
+from benchmarks.references.communication_references import REFERENCES, evaluate_reference
+from benchmarks.reports.communication_report import (
+    channel_summary,
+    check_targets,
+    estimate_full_run,
+    print_tables,
+    summarize,
+)
+from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
+from sb3_fdmarl.evaluation import channel_values
+from sb3_fdmarl.influence_probe import probe_influence
+from zoo.utils import StoreDict
 
 
 # ---------------------------------------------------------------------------------------------------- runs
@@ -319,7 +316,7 @@ def main() -> None:
         "commit": provenance.git_commit(),  # the code that runs: read before training
         "modified_tracked_files": provenance.git("status", "--porcelain", "--untracked-files=no").splitlines(),
         "machine": provenance.machine_info(torch_threads_per_worker=1),
-        "command": " ".join(sys.argv),
+        "command": provenance.command_line(),
         "settings": {
             "quick": args.quick,
             "seeds": seeds,

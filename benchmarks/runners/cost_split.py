@@ -2,9 +2,9 @@
 
 Usage::
 
-    python benchmarks/cost_split.py [--difficulty easy] [--repeats 5] [--timesteps 20480] [--out PATH]
+    python -m benchmarks.runners.cost_split [--difficulty easy] [--repeats 5] [--timesteps 20480] [--out PATH]
 
-What it measures: ``benchmarks/throughput.py``'s Traffic Junction settings (16 env copies, stacked engine, n_steps 8,
+What it measures: ``benchmarks.runners.throughput``'s Traffic Junction settings (16 env copies, stacked engine, n_steps 8,
 64-64 networks; ``fdmarl``: comm 8, influence 0.1; ``ia2c``: no channel), one process, one torch thread. Each
 repeat trains both teams for ``--timesteps`` env steps (order alternating) after an untimed warm-up, with the
 process CPU time of these phases summed: the agents' decisions, the env step, the influence estimate, the MOC
@@ -23,14 +23,13 @@ from pathlib import Path
 from typing import Any
 
 import torch as th
-from provenance import git_commit, machine_info, write_report
-from throughput import POLICY_KWARGS, TJ_AGENT_KWARGS
-from throughput_report import TJ_METHODS
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.provenance import git_commit, machine_info, write_report
+from benchmarks.common.throughput_setup import POLICY_KWARGS, TJ_AGENT_KWARGS, TJ_METHODS
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import traffic_junction_v0
 
-HERE = Path(__file__).parent
 N_ENVS = 16
 WARMUP_TIMESTEPS = 2048
 PHASES = ("decide", "env_step", "influence", "moc_update", "a2c_update", "other")
@@ -91,7 +90,7 @@ def main() -> None:
     parser.add_argument("--difficulty", default="easy", choices=["easy", "medium", "hard"])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=20480)
-    parser.add_argument("--out", type=Path, default=HERE / "results" / "cost_split.json")
+    parser.add_argument("--out", type=Path, default=RESULTS_DIR / "cost_split.json")
     args = parser.parse_args()
     th.set_num_threads(1)
     start, commit = time.perf_counter(), git_commit()

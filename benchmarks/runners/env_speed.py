@@ -2,8 +2,8 @@
 
 Usage::
 
-    python benchmarks/env_speed.py [--steps N] [--repeats R] [--output PATH]
-    python benchmarks/env_speed.py --n-envs 16 [--steps N] [--repeats R] [--output PATH]
+    python -m benchmarks.runners.env_speed [--steps N] [--repeats R] [--output PATH]
+    python -m benchmarks.runners.env_speed --n-envs 16 [--steps N] [--repeats R] [--output PATH]
 
 Actions are sampled before the clock starts, so the numbers measure ``env.step`` (plus the resets of the
 episodes that end inside the run). An env whose module or package cannot be imported is skipped.
@@ -24,8 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from provenance import machine_info
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.provenance import machine_info
 from sb3_fdmarl.envs import make
 from sb3_fdmarl.envs.batched import batched_env
 
@@ -38,8 +39,8 @@ ENV_IDS = (
     "simple_speaker_listener_v4",
     "simple_reference_v3",
 )
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "env_speed.json"
-DEFAULT_BATCHED_OUTPUT = Path(__file__).parent / "results" / "batched_env_speed.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "env_speed.json"
+DEFAULT_BATCHED_OUTPUT = RESULTS_DIR / "batched_env_speed.json"
 
 
 def measure(env_id: str, steps: int, seed: int) -> tuple[float, int]:

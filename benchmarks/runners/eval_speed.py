@@ -1,8 +1,8 @@
 """
 Evaluation speed: ``channel_values`` (live, zeroed and shuffled messages) on one env copy against several side by side.
 
-    python benchmarks/eval_speed.py                       # TJ easy, grid_meet 8x8, SMAX 3s5z_vs_3s6z; 1 vs 16 copies
-    python benchmarks/eval_speed.py --cases tj_easy --n-envs 1 4 16 --episodes 64 --repeats 5
+    python -m benchmarks.runners.eval_speed               # TJ easy, grid_meet 8x8, SMAX 3s5z_vs_3s6z; 1 vs 16 copies
+    python -m benchmarks.runners.eval_speed --cases tj_easy --n-envs 1 4 16 --episodes 64 --repeats 5
 
 Each case builds an FD-MARL team (``MlpCommPolicy``, 64-64 networks, comm 8, seed 0) and trains it
 for ``--train-steps`` env steps so that its policies are not uniform, then times ``channel_values(team, env_fn,
@@ -14,7 +14,6 @@ shuffled) equal one copy's (returns, lengths, metrics). Written to ``--out`` (de
 
 import argparse
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -22,14 +21,11 @@ from typing import Any
 
 import torch as th
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import provenance  # noqa: E402
+from benchmarks.common import RESULTS_DIR, provenance
+from sb3_fdmarl import FDMARL, channel_values
+from sb3_fdmarl.envs import grid_meet_v0, make, traffic_junction_v0
 
-from sb3_fdmarl import FDMARL, channel_values  # noqa: E402
-from sb3_fdmarl.envs import grid_meet_v0, make, traffic_junction_v0  # noqa: E402
-
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "eval_speed.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "eval_speed.json"
 
 
 def _smax_env() -> Any:
@@ -103,7 +99,7 @@ def main() -> None:
         parser.error("--n-envs must be >= 1, --episodes >= 2 and --repeats >= 1")
     th.set_num_threads(1)
     start = time.perf_counter()
-    report = {**provenance.report_header("eval_speed", "benchmarks/eval_speed.py", args, torch_threads=1), "cases": {}}
+    report = {**provenance.report_header("eval_speed", args, torch_threads=1), "cases": {}}
     for name in args.cases:
         report["cases"][name] = measure_case(name, args)
         provenance.write_report(report, args.out, start)

@@ -2,7 +2,7 @@
 How much each loss term of an agent's update pulls on its parameters: why a message policy gradient drowns the
 grounded channel's autoencoder.
 
-    python benchmarks/gradient_split.py [--comm-coefs 0.1 0.01 0.001] [--r-env-weights 1.0 0.0] [--timesteps 50000]
+    python -m benchmarks.runners.gradient_split [--comm-coefs 0.1 0.01 0.001] [--r-env-weights 1.0 0.0] [--timesteps 50000]
         [--updates 10]
 
 For each ``comm_coef`` and ``r_env_weight`` (the env reward's weight in the comm reward; 0: the influence alone), a
@@ -18,20 +18,17 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 from pathlib import Path
 
-import provenance
 import torch as th
+from stable_baselines3.common.callbacks import CallbackList
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from helpers import collect_rollout  # noqa: E402
+from benchmarks.common import RESULTS_DIR, provenance
+from sb3_fdmarl import FDMARL
+from sb3_fdmarl.envs import make
+from sb3_fdmarl.learning_aids import masked_mean
 
-from sb3_fdmarl import FDMARL  # noqa: E402
-from sb3_fdmarl.envs import make  # noqa: E402
-from sb3_fdmarl.learning_aids import masked_mean  # noqa: E402
-
-OUT = Path(__file__).resolve().parent / "results" / "gradient_split_grounded_influence.json"
+OUT = RESULTS_DIR / "gradient_split_grounded_influence.json"
 POLICY_KWARGS = dict(
     net_arch=[64, 64],
     learn_comm_std=False,
@@ -39,6 +36,18 @@ POLICY_KWARGS = dict(
     message_sees_inbox=False,
     message_decoder_target="observation_and_action",
 )
+
+
+def collect_rollout(team: FDMARL) -> None:
+    """
+    Collect one rollout into every agent's buffer without training on it (the buffers keep their (T, E) layout).
+
+    :param team: a team that has trained (its loggers and env state are set up)
+    """
+    callbacks = {agent_id: CallbackList([]) for agent_id in team.possible_agents}
+    for agent_id, callback in callbacks.items():
+        callback.init_callback(team.agents[agent_id])
+    team.collect_rollouts(callbacks, team._init_callback(None))
 
 
 def loss_terms(agent) -> dict[str, th.Tensor]:
@@ -104,7 +113,7 @@ def main() -> None:
             norms.setdefault("sum", []).append(gradient_norm(sum(terms.values()), parameters))
         cases[case] = {name: statistics.median(values) for name, values in norms.items()}
         print(f"{case}: median gradient norms " + ", ".join(f"{k} {v:.3f}" for k, v in cases[case].items()))
-    report = provenance.report_header("gradient_split", "benchmarks/gradient_split.py", args)
+    report = provenance.report_header("gradient_split", args)
     report.update(max_grad_norm=agent.max_grad_norm, policy_kwargs=POLICY_KWARGS, median_gradient_norms=cases)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {args.out}")

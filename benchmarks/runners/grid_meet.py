@@ -7,9 +7,9 @@ prints success rate, trajectory difference, mean episode reward, env steps and w
 agent-steps/s of an FD-MARL team against plain SB3 A2C on the same network, inputs and n_envs, side by
 side in this run, and reports the median ratio.
 
-    python benchmarks/grid_meet.py                       # the full benchmark (long)
-    python benchmarks/grid_meet.py --timesteps 50000 --seeds 0 --workers 2   # a quick look
-    python benchmarks/grid_meet.py --throughput-only     # only the speed ratio, into grid_meet_throughput.json
+    python -m benchmarks.runners.grid_meet                   # the full benchmark (long)
+    python -m benchmarks.runners.grid_meet --timesteps 50000 --seeds 0 --workers 2   # a quick look
+    python -m benchmarks.runners.grid_meet --throughput-only # only the speed ratio, into grid_meet_throughput.json
 """
 
 import argparse
@@ -27,11 +27,12 @@ import numpy as np
 import stable_baselines3
 import torch as th
 from gymnasium import spaces
-from provenance import git_commit
 from stable_baselines3 import A2C
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_fdmarl
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.provenance import git_commit
 from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.envs import grid_meet_v0
 
@@ -186,9 +187,8 @@ def main() -> None:
     parser.add_argument("--throughput-only", action="store_true", help="skip the learning runs")
     parser.add_argument("--out", default=None, help="JSON file (default: results/grid_meet.json or grid_meet_throughput.json)")
     args = parser.parse_args()
-    results_dir = os.path.join(os.path.dirname(__file__), "results")
     if args.out is None:
-        args.out = os.path.join(results_dir, "grid_meet_throughput.json" if args.throughput_only else "grid_meet.json")
+        args.out = str(RESULTS_DIR / ("grid_meet_throughput.json" if args.throughput_only else "grid_meet.json"))
 
     distance_rewards = {"no": [False], "yes": [True], "both": [False, True]}[args.distance_reward]
     jobs = (

@@ -1,16 +1,17 @@
 """
 Why FD-MARL plateaus on grid_meet_v1: how precise a channel the task needs, and how precise a trained team's is.
 
-    python benchmarks/grid_meet_diagnosis.py --size 16 [--sigmas 0 0.5 1 2 3] [--noise-episodes 400] [--episodes 200]
+    python -m benchmarks.runners.grid_meet_diagnosis --size 16 [--sigmas 0 0.5 1 2 3] [--noise-episodes 400] [--episodes 200]
         [--teams runs/grid_meet_v1-16x16_fdmarl_paper_seed0 ...] [--out benchmarks/results/grid_meet_diagnosis.json]
 
-Teams are folders written by ``FDMARL.save`` (``benchmarks/communication.py --save-dir DIR`` keeps every team it
+Teams are folders written by ``FDMARL.save`` (``benchmarks.runners.communication --save-dir DIR`` keeps every team it
 trains). The episodes of a team trained with seed ``s`` are those of ``communication.py``'s evaluation of it
 (episode ``i`` reset with ``100000 + 1000 * s + i``); the noisy references play the layouts of seed 0's episodes.
 
-1. **The precision the task needs** (no learning): ``grid_meet_references.py``'s memoryless informed reference, but
-   the partner's previous cell reaches it through a noisy channel: each coordinate gets independent Gaussian noise
-   of ``sigma`` cells at every step (rounded, clipped to the grid). Success against ``sigma``.
+1. **The precision the task needs** (no learning): ``benchmarks.references.grid_meet_references``'s memoryless
+   informed reference, but the partner's previous cell reaches it through a noisy channel: each coordinate gets
+   independent Gaussian noise of ``sigma`` cells at every step (rounded, clipped to the grid). Success against
+   ``sigma``.
 2. **The precision a team's messages reach**: each sender's messages on its team's episodes, deterministic (what
    the evaluation sends) and sampled (what receivers hear in training, message noise included), and a probe that
    reads the sender's cell from them (:func:`~sb3_fdmarl.probes.signalling_probe`, ridge regression held out by
@@ -40,17 +41,18 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from communication import eval_seed
-from grid_meet_references import InformedGreedy, InformedMemory, own_cell, play_reference, success_rate
-from provenance import git_commit, machine_info, write_report
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.communication_setup import eval_seed
+from benchmarks.common.provenance import git_commit, machine_info, write_report
+from benchmarks.references.grid_meet_references import InformedGreedy, InformedMemory, own_cell, play_reference, success_rate
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.grid_meet_v0 import AGENTS, MOVES
 from sb3_fdmarl.envs.grid_meet_v1 import parallel_env
 from sb3_fdmarl.evaluation import evaluate_team
 from sb3_fdmarl.probes import collect_messages, signalling_probe
 
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "grid_meet_diagnosis.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "grid_meet_diagnosis.json"
 
 
 class NoisyInformed(InformedGreedy):

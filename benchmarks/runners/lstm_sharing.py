@@ -1,7 +1,7 @@
 """
 Shared or separate actor and critic LSTMs in ``LstmCommPolicy``: success on grid_meet_v1 8x8 during training.
 
-    python benchmarks/lstm_sharing.py [--timesteps 200000] [--every 50000] [--seed 0] [--episodes 50]
+    python -m benchmarks.runners.lstm_sharing [--timesteps 200000] [--every 50000] [--seed 0] [--episodes 50]
 
 Trains an FD-MARL team (comm 8, influence 1.0, 16 env copies, n_steps 8, net [64, 64], the windowed LSTM) with
 ``share_features_extractor=True`` (one LSTM for actor and critic) and with ``False`` (the default: one each), and
@@ -15,13 +15,14 @@ import time
 from pathlib import Path
 
 import torch as th
-from provenance import git_commit, machine_info
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.provenance import git_commit, machine_info
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.grid_meet_v1 import parallel_env
 from sb3_fdmarl.evaluation import channel_values
 
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "lstm_sharing.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "lstm_sharing.json"
 
 
 def main() -> None:

@@ -1,34 +1,33 @@
 """
 SMAC scenarios through JaxMARL's SMAX (issue 9): win rates of FD-MARL and independent A2C, and the adapter's speed.
 
-    python benchmarks/smax.py                                             # all four maps, 3 seeds (many hours here)
-    python benchmarks/smax.py --scenarios 3m 2s3z --timesteps 300000 --workers 2
-    python benchmarks/smax.py --speed-only                                # the adapter alone, 16 copies
-    python benchmarks/smax.py --speed-only --speed-copies 16 128          # also at 128 copies (the 2s3z entry's)
-    python benchmarks/smax.py --scenarios 3m --methods ia2c --seeds 0 -params n_steps:32 learning_rate:0.001
+    python -m benchmarks.runners.smax                                     # all four maps, 3 seeds (many hours here)
+    python -m benchmarks.runners.smax --scenarios 3m 2s3z --timesteps 300000 --workers 2
+    python -m benchmarks.runners.smax --speed-only                        # the adapter alone, 16 copies
+    python -m benchmarks.runners.smax --speed-only --speed-copies 16 128  # also at 128 copies (the 2s3z entry's)
+    python -m benchmarks.runners.smax --scenarios 3m --methods ia2c --seeds 0 -params n_steps:32 learning_rate:0.001
 
 Methods: ``fdmarl`` (the zoo's ``smax-<map>`` entry of ``hyperparams/fdmarl.yml``, the current default configuration)
 and ``ia2c`` (``hyperparams/ia2c.yml``), both with invalid actions masked, plus ``random`` (uniform over the available
 actions) and ``focus_fire`` (scripted: attack the enemy in range with the least health, else chase the closest enemy
-seen; ``smax_references.py``). Each (map, method, seed) trains for ``--timesteps`` env steps (summed over env copies),
-then plays ``--eval-episodes`` deterministic episodes on ``--n-eval-envs`` env copies side by side (episode ``i`` of seed
-``s`` is reset with ``10**6 + 1000 * s + i``), with live messages and with shuffled content for FD-MARL
-(``channel_values``; the curves too play side by side). Deterministic results, shuffled ones included, are the same
-for every ``--n-eval-envs`` up to float rounding; the sampled curve points depend on it. The win rate is SMAX's ``won``
-flag (every enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a learning curve to each run:
-the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic and sampled, every N env
-steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps every trained team
-(``FDMARL.save``) for ``smax_diagnosis.py``. The adapter speed is env steps/s of random masked
-actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop and
-against the simulator's own ceiling, JaxMARL's step scanned inside one jitted call (``smax_speed.py``). The JSON
-(``--out``, default ``benchmarks/results/smax.json``) is rewritten after every finished run; ``smax_merge.py``
+seen; ``benchmarks.references.smax_references``). Each (map, method, seed) trains for ``--timesteps`` env steps
+(summed over env copies), then plays ``--eval-episodes`` deterministic episodes on ``--n-eval-envs`` env copies side
+by side (episode ``i`` of seed ``s`` is reset with ``10**6 + 1000 * s + i``), with live messages and with shuffled
+content for FD-MARL (``channel_values``; the curves too play side by side). Deterministic results, shuffled ones
+included, are the same for every ``--n-eval-envs`` up to float rounding; the sampled curve points depend on it. The
+win rate is SMAX's ``won`` flag (every enemy dead), reported by the env as ``success``. ``--curve-every N`` adds a
+learning curve to each run: the win rate over ``--curve-episodes`` episodes (seeds from ``CURVE_SEED``), deterministic
+and sampled, every N env steps of training (its train times then include these evaluations). ``--save-dir DIR`` keeps
+every trained team (``FDMARL.save``) for ``smax_diagnosis.py``. The adapter speed is env steps/s of random masked
+actions over 16 copies, the batched JAX path (one jitted, vmapped call per step) against the per-copy loop and against
+the simulator's own ceiling, JaxMARL's step scanned inside one jitted call (``smax_speed.py``). The JSON (``--out``,
+default ``benchmarks/results/smax.json``) is rewritten after every finished run; ``benchmarks.reports.smax_merge``
 collects one-run files (``--out`` elsewhere) into that table, keeping the runs of the current zoo entries.
 """
 
 import argparse
 import json
 import multiprocessing
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -36,18 +35,15 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # zoo, also in spawned workers
-import provenance  # noqa: E402
-from smax_references import EVAL_SEED_OFFSET, REFERENCES, reference_win_rate  # noqa: E402
-from smax_speed import adapter_speed  # noqa: E402
-
-from zoo.utils import StoreDict  # noqa: E402
+from benchmarks.common import RESULTS_DIR, provenance
+from benchmarks.references.smax_references import EVAL_SEED_OFFSET, REFERENCES, reference_win_rate
+from benchmarks.runners.smax_speed import adapter_speed
+from zoo.utils import StoreDict
 
 SCENARIOS = ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z")
 METHODS = ("fdmarl", "ia2c")
 CURVE_SEED = 2 * 10**6  # first episode seed of the learning-curve evaluations (the same episodes at every point)
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "smax.json"
 
 
 def train_and_evaluate(
@@ -70,9 +66,9 @@ def train_and_evaluate(
     evaluation and curve episodes side by side (``evaluate_team``'s ``n_envs``).
     """
     import torch as th
-    from learning_curve import curve_callbacks, curve_record
     from stable_baselines3.common.callbacks import CallbackList
 
+    from benchmarks.common.learning_curve import curve_callbacks, curve_record
     from sb3_fdmarl import FDMARL, channel_values
     from sb3_fdmarl.envs import make
     from zoo.hyperparams import load_hyperparams, team_arguments
@@ -190,7 +186,7 @@ def main() -> None:
     args = parser.parse_args()
 
     report: dict[str, Any] = {
-        **provenance.report_header("smax", "benchmarks/smax.py", args, torch_threads_per_worker=1),
+        **provenance.report_header("smax", args, torch_threads_per_worker=1),
         "adapter_speed_16_copies": {},
         "random_win_rate": {},
         "focus_fire_win_rate": {},

@@ -2,12 +2,12 @@
 What a team does in SMAX battles, beside the scripted references (issue 9): how its episodes end, how its allies die,
 and how it fires.
 
-    python benchmarks/smax.py --scenarios 3m --methods ia2c --seeds 0 --timesteps 2000000 --save-dir runs/smax
-    python benchmarks/smax_diagnosis.py runs/smax/3m_ia2c_seed0 --scenario 3m --episodes 100
+    python -m benchmarks.runners.smax --scenarios 3m --methods ia2c --seeds 0 --timesteps 2000000 --save-dir runs/smax
+    python -m benchmarks.runners.smax_diagnosis runs/smax/3m_ia2c_seed0 --scenario 3m --episodes 100
 
 Per policy (the saved team, deterministic unless ``--sampled``, and the references ``focus_fire`` and ``random`` of
-``smax_references.py``) over the same episodes (episode ``i`` reset with ``EVAL_SEED_OFFSET + i``, the seed-0
-evaluation episodes of ``smax.py``):
+``benchmarks.references.smax_references``) over the same episodes (episode ``i`` reset with ``EVAL_SEED_OFFSET + i``,
+the seed-0 evaluation episodes of ``smax.py``):
 
 - ``won`` / ``lost`` (every ally dead) / ``timed_out`` shares, mean episode length;
 - ``timed_out_out_of_sight``: share of episodes that time out with every living enemy beyond every living ally's
@@ -25,7 +25,6 @@ team trained with it; ``ally_deaths_by_walls`` then counts combat deaths at the 
 
 import argparse
 import json
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -34,14 +33,11 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import provenance  # noqa: E402
-from smax_references import EVAL_SEED_OFFSET, FIRST_ATTACK, focus_fire_action  # noqa: E402
+from benchmarks.common import RESULTS_DIR, provenance
+from benchmarks.references.smax_references import EVAL_SEED_OFFSET, FIRST_ATTACK, focus_fire_action
+from zoo.utils import StoreDict
 
-from zoo.utils import StoreDict  # noqa: E402
-
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "smax_diagnosis.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "smax_diagnosis.json"
 Policy = Callable[[dict[str, np.ndarray], dict[str, np.ndarray], bool], dict[str, int]]
 """``(observations, action masks, episode start) -> actions`` of the alive allies."""
 
@@ -157,7 +153,7 @@ def team_policy(team: Any, deterministic: bool) -> Policy:
 
 
 def reference_policy(name: str, env: Any, seed: int = 0) -> Policy:
-    """``focus_fire`` or ``random`` (uniform over the available actions) of ``smax_references.py``."""
+    """``focus_fire`` or ``random`` (uniform over the available actions) of ``benchmarks.references.smax_references``."""
     smax, rng = env.core.env, np.random.default_rng(seed)
     layout = (smax.num_allies, smax.num_enemies, len(smax.unit_features))
 
@@ -196,7 +192,7 @@ def main() -> None:
         "benchmark": "smax_diagnosis",
         "date": time.strftime("%Y-%m-%d"),
         "commit": provenance.git_commit(),
-        "command": " ".join(["benchmarks/smax_diagnosis.py", *sys.argv[1:]]),
+        "command": provenance.command_line(),
         "scenario": args.scenario,
         "env_kwargs": args.env_kwargs,
         "deterministic_teams": not args.sampled,

@@ -2,10 +2,10 @@
 
 Usage::
 
-    python benchmarks/throughput.py [--repeats R] [--timesteps N] [--warmup W] [--device cpu|cuda] [--n-envs 16]
+    python -m benchmarks.runners.throughput [--repeats R] [--timesteps N] [--warmup W] [--device cpu|cuda] [--n-envs 16]
         [--scenarios traffic_junction grid_meet speaker_listener] [--difficulties easy medium hard] [--out PATH]
-    python benchmarks/throughput.py --quick        # a smoke test (seconds; numbers meaningless)
-    python benchmarks/throughput.py --resummarize benchmarks/results/throughput.json   # recompute derived numbers
+    python -m benchmarks.runners.throughput --quick        # a smoke test (seconds; numbers meaningless)
+    python -m benchmarks.runners.throughput --resummarize benchmarks/results/throughput.json   # recompute derived numbers
 
 What it times: ``learn(N)`` of an already built and warmed-up model (a short ``learn`` right after
 construction; construction and warm-up are not timed), in this one process with one torch thread. Every
@@ -16,7 +16,7 @@ training: rollouts (agents' decisions, env steps, buffer adds), influence, MOC a
   curriculum start; no curriculum callback): ``fdmarl`` (comm 8, influence 0.1) and ``ia2c`` (comm 0), each with
   ``engine="stacked"`` and ``engine="loop"``, all with the same A2C settings (``TJ_AGENT_KWARGS``,
   ``POLICY_KWARGS``, 16 env copies) so that only the number of agents differs between the levels.
-- **grid_meet 8x8**: an FD-MARL team (stacked, comm 8, influence 1.0, ``benchmarks/grid_meet.py``'s settings)
+- **grid_meet 8x8**: an FD-MARL team (stacked, comm 8, influence 1.0, ``benchmarks.runners.grid_meet``'s settings)
   against plain SB3 ``A2C`` on the same per-agent transitions (``grid_meet.SingleAgentGridMeet``: alpha's
   observation and a zero inbox, the same network, 16 env copies in a ``DummyVecEnv``).
 - **mpe2 simple_speaker_listener_v4** (``continuous_actions=False, max_cycles=25``; the settings of
@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import importlib.util
 import json
 import os
 import platform
@@ -47,36 +46,24 @@ from pathlib import Path
 from typing import Any
 
 import torch as th
-from provenance import git_commit
-from provenance import machine_info as shared_machine_info
 from stable_baselines3 import A2C
 from stable_baselines3.common.vec_env import DummyVecEnv
-from throughput_report import DIFFICULTIES, ENGINES, TJ_METHODS, Case, build_result, print_tables, resummarize
 
 import sb3_fdmarl
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.provenance import git_commit
+from benchmarks.common.provenance import machine_info as shared_machine_info
+from benchmarks.common.throughput_setup import DIFFICULTIES, ENGINES, POLICY_KWARGS, TJ_AGENT_KWARGS, TJ_METHODS
+from benchmarks.reports.throughput_report import Case, build_result, print_tables, resummarize
+from benchmarks.runners import grid_meet
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import grid_meet_v0, traffic_junction_v0
 
-HERE = Path(__file__).parent
-DEFAULT_OUTPUT = HERE / "results" / "throughput.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "throughput.json"
 SCENARIOS = ("traffic_junction", "grid_meet", "speaker_listener")
-POLICY_KWARGS: dict[str, Any] = dict(net_arch=[64, 64])
-TJ_AGENT_KWARGS: dict[str, Any] = dict(n_steps=8, learning_rate=7e-4, ent_coef=0.01, gamma=0.99)
 # hyperparams/fdmarl.yml, simple_speaker_listener_v4
 SL_AGENT_KWARGS: dict[str, Any] = dict(n_steps=5, learning_rate=7e-4, ent_coef=0.01, gamma=0.95)
 SL_METHODS = TJ_METHODS
-
-
-def load_grid_meet_benchmark() -> Any:
-    """``benchmarks/grid_meet.py`` as a module (its reference env and settings), whatever the working directory."""
-    spec = importlib.util.spec_from_file_location("grid_meet_benchmark", HERE / "grid_meet.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-GRID_MEET = load_grid_meet_benchmark()
 
 
 def team_case(scenario: str, name: str, env_fn: Callable[[], Any], args: argparse.Namespace, **kwargs: Any) -> Case:
@@ -114,24 +101,24 @@ def make_cases(args: argparse.Namespace) -> list[Case]:
                 lambda: grid_meet_v0.parallel_env(size=8),
                 args,
                 engine="stacked",
-                policy_kwargs=GRID_MEET.POLICY_KWARGS,
-                agent_kwargs=GRID_MEET.AGENT_KWARGS,
-                **GRID_MEET.VARIANTS["fdmarl"],
+                policy_kwargs=grid_meet.POLICY_KWARGS,
+                agent_kwargs=grid_meet.AGENT_KWARGS,
+                **grid_meet.VARIANTS["fdmarl"],
             )
         )
 
         def build_sb3() -> A2C:
             return A2C(
                 "MultiInputPolicy",
-                DummyVecEnv([GRID_MEET.SingleAgentGridMeet] * args.n_envs),
+                DummyVecEnv([grid_meet.SingleAgentGridMeet] * args.n_envs),
                 seed=0,
                 device=args.device,
-                policy_kwargs=dict(GRID_MEET.POLICY_KWARGS),
-                **GRID_MEET.AGENT_KWARGS,
+                policy_kwargs=dict(grid_meet.POLICY_KWARGS),
+                **grid_meet.AGENT_KWARGS,
             )
 
         settings = dict(
-            GRID_MEET.AGENT_KWARGS, n_envs=args.n_envs, policy="MultiInputPolicy", policy_kwargs=GRID_MEET.POLICY_KWARGS
+            grid_meet.AGENT_KWARGS, n_envs=args.n_envs, policy="MultiInputPolicy", policy_kwargs=grid_meet.POLICY_KWARGS
         )
         cases.append(Case("grid_meet", "sb3_a2c", build_sb3, 1, settings))
     if "speaker_listener" in args.scenarios:

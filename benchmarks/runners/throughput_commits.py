@@ -2,12 +2,12 @@
 
 Usage::
 
-    python benchmarks/throughput_commits.py --base 6b8ef47 [--head WORKTREE] [--difficulties easy hard]
+    python -m benchmarks.runners.throughput_commits --base 6b8ef47 [--head WORKTREE] [--difficulties easy hard]
         [--grid-meet-v1 8 16 32] [--methods fdmarl ia2c] [--repeats 5] [--timesteps 10240] [--out PATH]
-    python benchmarks/throughput_commits.py --base 591611f --difficulties --tj-v1-easy-entries \
+    python -m benchmarks.runners.throughput_commits --base 591611f --difficulties --tj-v1-easy-entries \
         --methods fdmarl_grounded fdmarl ia2c       # the traffic_junction_v1-easy zoo entries' settings
 
-What it measures: for every case (env x method, ``benchmarks/throughput.py``'s settings: 16 env copies,
+What it measures: for every case (env x method, ``benchmarks.runners.throughput``'s settings: 16 env copies,
 stacked engine, n_steps 8, 64-64 networks, comm 8 and influence 0.1 for ``fdmarl``; the envs are Traffic Junction v0
 at each of ``--difficulties`` and grid_meet_v1 at each of ``--grid-meet-v1`` sizes, with ``distance_reward="potential"``
 as the zoo entries; ``--difficulties`` with no value measures no Traffic Junction case), env steps per second of
@@ -36,11 +36,10 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from throughput import POLICY_KWARGS, TJ_AGENT_KWARGS
-from throughput_report import TJ_METHODS as METHODS
+from benchmarks.common import REPOSITORY, RESULTS_DIR
+from benchmarks.common.throughput_setup import POLICY_KWARGS, TJ_AGENT_KWARGS
+from benchmarks.common.throughput_setup import TJ_METHODS as METHODS
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_OUTPUT_DIR = ROOT / "benchmarks" / "results"
 WARMUP_TIMESTEPS = 2048
 GRID_MEET_V1 = "grid_meet_v1-"
 TJ_V1_EASY = "v1-easy"
@@ -92,8 +91,19 @@ def measure(env_name: str, method: str, timesteps: int) -> dict[str, Any]:
 
 
 def run_measurement(checkout: Path, env_name: str, method: str, timesteps: int) -> dict[str, Any]:
-    env = dict(os.environ, PYTHONPATH=str(checkout), OMP_NUM_THREADS="1")
-    command = [sys.executable, str(Path(__file__).resolve()), "--measure", env_name, method, str(timesteps)]
+    """
+    One measurement in a fresh process that imports ``sb3_fdmarl`` from ``checkout``.
+
+    :param checkout: the working tree whose library is measured
+    :param env_name: a Traffic Junction difficulty, ``grid_meet_v1-<size>x<size>`` or ``v1-easy``
+    :param method: a key of ``METHODS`` (of ``ENTRY_SETTINGS`` for ``v1-easy``)
+    :param timesteps: env steps of the timed ``learn``
+    """
+    # The checkout comes first on the path (its sb3_fdmarl); a checkout from before 2026-12-24 has no benchmarks
+    # package, so this module is found in this repository, after it (a newer checkout measures with its own copy).
+    path = os.pathsep.join([str(checkout), str(REPOSITORY)])
+    env = dict(os.environ, PYTHONPATH=path, OMP_NUM_THREADS="1")
+    command = [sys.executable, "-m", __spec__.name, "--measure", env_name, method, str(timesteps)]
     done = subprocess.run(command, env=env, cwd=checkout, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"measurement at {checkout} failed:\n{done.stderr[-2000:]}")
@@ -103,14 +113,14 @@ def run_measurement(checkout: Path, env_name: str, method: str, timesteps: int) 
     return result
 
 
-def git(*args: str, cwd: Path = ROOT) -> str:
+def git(*args: str, cwd: Path = REPOSITORY) -> str:
     return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True, text=True).stdout.strip()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", help="git revision to compare against (required)")
-    parser.add_argument("--head", type=Path, default=ROOT, help="checkout to measure (default: this one, as it is)")
+    parser.add_argument("--head", type=Path, default=REPOSITORY, help="checkout to measure (default: this one, as it is)")
     parser.add_argument("--difficulties", nargs="*", default=["easy"], choices=["easy", "medium", "hard"])
     parser.add_argument("--grid-meet-v1", nargs="*", type=int, default=[], choices=[8, 16, 32], help="grid sizes")
     parser.add_argument(
@@ -187,7 +197,7 @@ def main() -> None:
         load_average_at_end=list(os.getloadavg()),
         cases=summary,
     )
-    out = args.out or DEFAULT_OUTPUT_DIR / f"throughput_commits_{base_commit[:7]}_{head_commit[:7]}.json"
+    out = args.out or RESULTS_DIR / f"throughput_commits_{base_commit[:7]}_{head_commit[:7]}.json"
     out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"{'case':26s} {'base':>8s} {'head':>8s} {'head/base':>9s}")
     for case, row in summary.items():

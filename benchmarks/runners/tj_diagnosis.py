@@ -1,10 +1,10 @@
 """
 Where a Traffic Junction team's failures come from, and which of them its messages' content prevents.
 
-    python benchmarks/tj_diagnosis.py --teams runs/traffic_junction_v1-easy_fdmarl_no_relay_seed0 ... \\
+    python -m benchmarks.runners.tj_diagnosis --teams runs/traffic_junction_v1-easy_fdmarl_no_relay_seed0 ... \\
         [--task traffic_junction_v1-easy] [--episodes 200] [--out benchmarks/results/tj_diagnosis.json]
 
-Teams are folders written by ``FDMARL.save`` (``benchmarks/communication.py --save-dir DIR``); each plays the
+Teams are folders written by ``FDMARL.save`` (``benchmarks.runners.communication --save-dir DIR``); each plays the
 evaluation episodes ``communication.py`` gave it (same env, same seeds), with live messages and with each message's
 content shuffled (``evaluate_team(messages="shuffle")``: presence kept, content drawn from the sender's other
 episodes). Always-gas, the scripted reference that never brakes, plays the seed-0 episodes.
@@ -36,16 +36,17 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from communication_setup import TASKS, env_fns, eval_seed
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseParallelWrapper
-from provenance import git_commit, machine_info, write_report
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.communication_setup import TASKS, env_fns, eval_seed
+from benchmarks.common.provenance import git_commit, machine_info, write_report
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs.traffic_junction_v0 import GAS
 from sb3_fdmarl.evaluation import evaluate_team
 
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "tj_diagnosis.json"
+DEFAULT_OUTPUT = RESULTS_DIR / "tj_diagnosis.json"
 CAUSES = ("entry", "junction", "same_road")
 
 

@@ -2,10 +2,10 @@
 
 Usage::
 
-    python benchmarks/traffic_junction.py [--seeds 0 1 2] [--timesteps N] [--difficulty easy|medium]
+    python -m benchmarks.runners.traffic_junction [--seeds 0 1 2] [--timesteps N] [--difficulty easy|medium]
         [--eval-episodes E] [--out benchmarks/results/traffic_junction.json]
 
-Protocol (DESIGN.md section 4):
+Protocol (the paper's metrics, as the docs' results pages state them):
 
 - methods: ``fdmarl`` (``comm_dim=8``, ``influence_coef=0.1``), optionally ``fdmarl_noinf`` (``influence_coef=0``),
   and ``ia2c`` (``comm_dim=0``: independent A2C
@@ -16,7 +16,7 @@ Protocol (DESIGN.md section 4):
 - evaluation on separate episodes (seeds ``EVAL_SEED_OFFSET + 1000 * seed + i``) at the final rate,
   ``p_arrive=(end, end)``, both with the policies' modes (deterministic) and with sampled actions and messages;
 - three scripted references on the very same evaluation episodes: always-gas, uniform random actions and
-  ``informed`` (privileged: what a perfect channel allows, see :func:`informed`);
+  ``informed`` (privileged: what a perfect channel allows; ``benchmarks.references.traffic_junction_references``);
 - env steps are ``env.step`` calls summed over the training env copies (``team.num_timesteps``); training
   speed is env steps per second of ``learn`` wall time and per second of this process's CPU time (the latter
   is what to compare on a shared machine), in one process with one torch thread.
@@ -31,7 +31,6 @@ import argparse
 import datetime
 import functools
 import json
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -41,13 +40,14 @@ import numpy as np
 import torch as th
 from pettingzoo import ParallelEnv
 
+from benchmarks.common import RESULTS_DIR
+from benchmarks.common.communication_setup import CURRICULUM_FRACTION
+from benchmarks.common.provenance import git_commit, machine_info
+from benchmarks.references.traffic_junction_references import REFERENCES, ScriptedPolicy
 from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.envs import make
-from sb3_fdmarl.envs.traffic_junction_v0 import BRAKE, GAS, LAYOUTS
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # also when loaded by path (tests, other scripts)
-from provenance import git_commit, machine_info  # noqa: E402
+from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
 
 METHODS: dict[str, dict[str, Any]] = {
     "fdmarl": dict(comm_dim=8, influence_coef=0.1),
@@ -57,54 +57,8 @@ METHODS: dict[str, dict[str, Any]] = {
 N_ENVS = 16
 AGENT_KWARGS: dict[str, Any] = dict(n_steps=10, learning_rate=7e-4, ent_coef=0.01, gamma=0.99, gae_lambda=1.0, vf_coef=0.5)
 POLICY_KWARGS: dict[str, Any] = dict(net_arch=[64, 64])
-CURRICULUM_FRACTION = (0.125, 0.625)
 EVAL_SEED_OFFSET = 100_000
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "traffic_junction.json"
-ScriptedPolicy = Callable[[ParallelEnv, np.random.Generator], dict[str, int]]
-
-
-def always_gas(env: ParallelEnv, rng: np.random.Generator) -> dict[str, int]:
-    return dict.fromkeys(env.agents, GAS)
-
-
-def uniform_random(env: ParallelEnv, rng: np.random.Generator) -> dict[str, int]:
-    return {agent: int(rng.choice((GAS, BRAKE))) for agent in env.agents}
-
-
-def informed(env: ParallelEnv, rng: np.random.Generator) -> dict[str, int]:
-    """
-    Privileged (reads the env's state): every car knows every car's cell, and all follow one convention: gas
-    unless the move would end on a cell another car ends on, the car further along its route first (then the lower
-    route id, then the lower slot). A message sent after the sender's move can tell its cell to every receiver at
-    the next decision, so this is what a perfect channel allows a decentralized team (a car that arrived this step
-    has sent nothing yet, but it sits on its entry cell, behind every car of its lane). Collision-free where no car
-    arrives onto an occupied entry cell (version 0); in version 1 a car braking on its entry cell can still be hit.
-    """
-    base = env.unwrapped
-    slots = np.flatnonzero(base.alive)
-    route, position = base.route_id[slots], base.route_pos[slots]
-    cells = base._car_cells()[slots]
-    leaving = position + 1 >= base._route_len[route]
-    targets = np.where(leaving, -1, base._route_cells[route, np.minimum(position + 1, base._route_len[route] - 1)])
-    order = np.lexsort((slots, route, -position))
-    gas = np.ones(len(slots), dtype=bool)
-    changed = True
-    while changed:  # a brake only ever turns gas into brake: at most one pass per car
-        changed, claimed = False, set(cells[~gas].tolist())
-        for k in order:
-            if not gas[k] or leaving[k]:
-                continue
-            if targets[k] in claimed:
-                gas[k], changed = False, True
-                claimed.add(int(cells[k]))
-            else:
-                claimed.add(int(targets[k]))
-    actions = dict.fromkeys(env.agents, GAS)
-    actions.update({env.possible_agents[slot]: GAS if go else BRAKE for slot, go in zip(slots, gas, strict=True)})
-    return actions
-
-
-REFERENCES: dict[str, ScriptedPolicy] = {"always_gas": always_gas, "random": uniform_random, "informed": informed}
+DEFAULT_OUTPUT = RESULTS_DIR / "traffic_junction.json"
 
 
 def env_fns(difficulty: str) -> tuple[Callable[[], ParallelEnv], Callable[[], ParallelEnv]]:

@@ -15,7 +15,7 @@ subclasses it; v0 stays the paper's protocol), with two changes:
   does not pay for hovering next to the partner. ``"paper"`` (or ``True``) is v0's ``size / max(d, 1)``;
   ``None`` (or ``False``, the default) adds nothing.
 
-Default slack: ``DEFAULT_SLACK = 2``, chosen from the scripted references of ``benchmarks/grid_meet_references.py``
+Default slack: ``DEFAULT_SLACK = 2``, chosen from the scripted references of ``benchmarks/references/grid_meet_references.py``
 (``benchmarks/results/grid_meet_references.json``; success rate in %, 1000 layouts per cell, seeds 0..999, the
 same layouts for every slack). "Informed" agents walk towards the partner's position known one step late (what a
 perfect channel carries) and see walls only through their own 3x3 window, without or with a memory of the walls

@@ -1,0 +1,1 @@
+"""Scripted and privileged references that play the runners' evaluation episodes."""
