@@ -28,7 +28,7 @@ $(TESTS): $(BASE)
 install: $(BASE)
 
 test: $(TESTS)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadgroup
 
 lint: $(TESTS)
 	$(PY) -m ruff check sb3_fdmarl zoo tests benchmarks docs
