@@ -10,24 +10,28 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule
 
-from sb3_fdmarl.action_influence import action_influence, action_moc_nll, seeded_generator
+from sb3_fdmarl.action_influence import seeded_generator
+from sb3_fdmarl.agent_influence import (
+    InfluenceSettings,
+    counterfactual_messages,
+    influence_rewards,
+    moc_batch,
+    train_moc_steps,
+)
 from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
 from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
-from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan, steps_tensor
+from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan
+from sb3_fdmarl.comm_losses import LossWeights, comm_a2c_loss
 from sb3_fdmarl.comm_options import check_comm_options
-from sb3_fdmarl.influence import KLEstimator, influence_reward
-from sb3_fdmarl.learning_aids import LearningAidOptions, learning_aid_loss, marginal_gaussian_nll, masked_mean
+from sb3_fdmarl.influence import KLEstimator
+from sb3_fdmarl.learning_aids import LearningAidOptions
 from sb3_fdmarl.lstm_policy import LstmCommPolicy
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.rollout_batches import (
-    build_action_influence_batch,
-    build_action_moc_batch,
     build_influence_batch,
     build_moc_batch,
-    moc_pair_mask,
     next_features,
-    trains_moc,
 )
 from sb3_fdmarl.safe_loading import SafeLoadingMixin
 
@@ -286,64 +290,41 @@ class CommA2C(SafeLoadingMixin, A2C):
             build_moc_batch(self.policy, buffer, steps, features, self.moc_gradient_steps),
         )
 
+    @property
+    def influence_settings(self) -> InfluenceSettings:
+        """The settings of this agent's influence estimate."""
+        return InfluenceSettings(
+            self.influence_target,
+            self.counterfactual_messages,
+            self.n_counterfactuals,
+            self.kl_estimator,
+            self.n_kl_samples,
+            self.influence_clip,
+        )
+
     def sample_counterfactuals(self, current_obs: Any, actions: th.Tensor, source: str | None = None) -> th.Tensor:
         """
-        ``(n_counterfactuals, B, d)`` squashed counterfactual messages (no gradient), drawn with the agent's own
-        generator (``influence_generator``): from its own message policy at the stored inputs and actions
-        (``counterfactual_messages="policy"``), or among the messages it sent at the active steps of this rollout
-        (``"marginal"``).
+        :func:`~sb3_fdmarl.agent_influence.counterfactual_messages` of this agent's rollout, drawn with its own
+        generator (``influence_generator``).
 
         :param source: ``"policy"`` or ``"marginal"``; ``None``: the agent's ``counterfactual_messages``
         """
-        if (source or self.counterfactual_messages) == "marginal":
-            buffer = self.rollout_buffer
-            sent_at = buffer.active > 0 if (buffer.active > 0).any() else np.ones_like(buffer.active, dtype=bool)
-            sent = th.tanh(th.as_tensor(buffer.messages[sent_at], device=self.device))  # (n_sent, d)
-            n_steps = buffer.messages.shape[0] * buffer.messages.shape[1]
-            generator = self.influence_generator
-            drawn = th.randint(len(sent), (self.n_counterfactuals, n_steps), generator=generator, device=generator.device)
-            return sent[drawn]
-        with th.no_grad():
-            distribution = self.policy.message_distribution(current_obs, actions).distribution
-            mean, std = distribution.mean, distribution.stddev
-            noise = th.randn(
-                (self.n_counterfactuals, *mean.shape), generator=self.influence_generator, device=mean.device, dtype=mean.dtype
-            )
-            return th.tanh(mean + std * noise)
+        return counterfactual_messages(
+            self.policy,
+            self.rollout_buffer,
+            current_obs,
+            actions,
+            self.n_counterfactuals,
+            source or self.counterfactual_messages,
+            self.influence_generator,
+        )
 
     def compute_influence_rewards(self) -> np.ndarray:
         """
         Influence reward of every stored step, ``(n_steps, n_envs)``, from this agent's MOC (no gradient), for its
-        ``influence_target``.
-
-        Step ``t`` gets 0 where the agent was absent or its life ended at ``t`` (it cannot hear the answers).
-        The partners counted are those that answer at ``t+1`` (their message is in the inbox at ``t+2``); for the
-        last step of the rollout, whose ``t+2`` is not known yet, those that were present at ``t``. The action
-        influence (:mod:`sb3_fdmarl.action_influence`) counts the partners that answer at ``t+2``.
+        ``influence_target`` (:func:`~sb3_fdmarl.agent_influence.influence_rewards`).
         """
-        if self.policy.moc is None:
-            return np.zeros_like(self.rollout_buffer.rewards)
-        if self.influence_target == "action":  # evaluated on the pairs that count only
-            batch: Any = build_action_influence_batch(self.policy, self.rollout_buffer, self.rollout_buffer.with_final())
-            valid = steps_tensor(self.device, batch.valid.astype(np.float32))
-            batch = batch._replace(receivers=batch.receivers * valid[:, None])
-        else:
-            batch = self.influence_batch()
-        counterfactuals = self.sample_counterfactuals(batch.current_obs, batch.actions)
-        estimate = action_influence if self.influence_target == "action" else influence_reward
-        with th.no_grad():
-            influence = estimate(
-                self.policy.moc,
-                batch.contexts if self.influence_target == "action" else batch.next_features,
-                batch.sent_messages,
-                counterfactuals,
-                batch.receivers,
-                estimator=self.kl_estimator,
-                n_kl_samples=self.n_kl_samples,
-                clip=self.influence_clip,
-                generator=self.influence_generator,
-            )
-        return influence.cpu().numpy().reshape(batch.valid.shape) * batch.valid
+        return influence_rewards(self.policy, self.rollout_buffer, self.influence_settings, self.influence_generator)
 
     def apply_influence_rewards(self, influence: np.ndarray) -> None:
         """
@@ -364,41 +345,17 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.logger.record("comm/influence_coef", coef)
 
     def moc_batch(self) -> MocBatch | None:
-        """
-        The MOC's training data of this rollout: own features at ``t+1``, own message at ``t``, the messages
-        received at ``t+2`` (pre-squash) and their mask; ``None`` when no transition is usable.
-        """
-        if not trains_moc(self.policy, self.rollout_buffer, self.moc_gradient_steps):
-            return None
-        steps = self.rollout_buffer.with_final()
-        if self.influence_target == "action":
-            return build_action_moc_batch(self.policy, self.rollout_buffer, steps)
-        if moc_pair_mask(self.rollout_buffer, steps).sum() == 0:
-            return None
-        return build_moc_batch(
-            self.policy, self.rollout_buffer, steps, next_features(self.policy, steps), self.moc_gradient_steps
-        )
+        """The MOC's training data of this rollout (:func:`~sb3_fdmarl.agent_influence.moc_batch`)."""
+        return moc_batch(self.policy, self.rollout_buffer, self.influence_target, self.moc_gradient_steps)
 
     def train_moc(self) -> MocStats | None:
         """
-        Gaussian NLL of the messages received at ``t+2`` given own features at ``t+1`` and own message at ``t``.
+        The MOC's update on this rollout when its influence is due (:func:`~sb3_fdmarl.agent_influence.train_moc_steps`).
 
         :return: the last MOC loss and the NLL under the batch marginal, or ``None`` when no transition is usable
         """
         batch = self.moc_batch() if self.influence_due() else None
-        if batch is None:
-            return None
-        moc, optimizer = self.policy.moc, self.policy.moc_optimizer
-        assert moc is not None and optimizer is not None
-        for _ in range(self.moc_gradient_steps):
-            if self.influence_target == "action":
-                loss = action_moc_nll(moc, batch)
-            else:
-                loss = moc.nll(batch.features, batch.own_messages, batch.targets, batch.target_mask)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-        return MocStats(loss.item(), marginal_gaussian_nll(batch.targets, batch.target_mask).item())
+        return None if batch is None else train_moc_steps(self.policy, batch, self.influence_target, self.moc_gradient_steps)
 
     def collect_rollouts(self, *args: Any, **kwargs: Any) -> bool:
         raise RuntimeError(
@@ -408,52 +365,21 @@ class CommA2C(SafeLoadingMixin, A2C):
 
     def compute_loss(self, data: CommRolloutBufferSamples) -> tuple[th.Tensor, dict[str, float]]:
         """
-        Masked A2C loss of both heads on one batch; steps with ``active == 0`` contribute nothing.
+        Masked A2C loss of both heads on one batch (:func:`~sb3_fdmarl.comm_losses.comm_a2c_loss`); steps with
+        ``active == 0`` contribute nothing.
 
         :return: the loss and its terms (for logging)
         """
-        actions = data.actions
-        if isinstance(self.action_space, spaces.Discrete):
-            actions = actions.long().flatten()
-        messages = data.messages if self.comm_dim > 0 else None
-        values, log_prob, entropy, comm_values, comm_log_prob, comm_entropy = self.policy.evaluate_actions_and_messages(
-            data.observations, actions, messages
+        weights = LossWeights(
+            self.ent_coef,
+            self.vf_coef,
+            self.comm_coef,
+            self.comm_ent_coef,
+            self.comm_vf_coef,
+            self.message_autoencoder_coef,
+            self.normalize_advantage,
         )
-        mask = data.active
-        advantages = data.advantages
-        if self.normalize_advantage and mask.sum() > 1:
-            advantages = (advantages - masked_mean(advantages, mask)) / (advantages[mask > 0].std() + 1e-8)
-        policy_loss = -masked_mean(advantages * log_prob, mask)
-        value_loss = masked_mean((data.returns - values.flatten()) ** 2, mask)
-        entropy_loss = -masked_mean(-log_prob if entropy is None else entropy, mask)
-        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-        terms = {
-            "policy_loss": policy_loss.item(),
-            "value_loss": value_loss.item(),
-            "entropy_loss": entropy_loss.item(),
-            "active_fraction": mask.mean().item(),
-        }
-        if self.comm_dim > 0:
-            assert comm_values is not None and comm_log_prob is not None and comm_entropy is not None
-            comm_policy_loss = -masked_mean(data.comm_advantages * comm_log_prob, mask)
-            comm_value_loss = masked_mean((data.comm_returns - comm_values.flatten()) ** 2, mask)
-            comm_entropy_loss = -masked_mean(comm_entropy, mask)
-            loss = loss + self.comm_coef * comm_policy_loss + self.comm_ent_coef * comm_entropy_loss
-            loss = loss + self.comm_vf_coef * comm_value_loss
-            terms.update(
-                comm_policy_loss=comm_policy_loss.item(),
-                comm_value_loss=comm_value_loss.item(),
-                comm_entropy_loss=comm_entropy_loss.item(),
-            )
-            loss = loss + learning_aid_loss(self.policy, self.learning_aid_options, data, actions, terms)
-            if self.message_autoencoder_coef > 0:
-                assert messages is not None
-                reconstruction = masked_mean(
-                    self.policy.message_reconstruction_error(data.observations, actions, messages), mask
-                )
-                terms["message_reconstruction"] = reconstruction.item()
-                loss = loss + self.message_autoencoder_coef * reconstruction
-        return loss, terms
+        return comm_a2c_loss(self.policy, data, weights, self.learning_aid_options)
 
     def train(self) -> None:
         """One A2C gradient step on both heads (masked), after one MOC update."""
