@@ -24,9 +24,18 @@ from benchmarks.common import REPOSITORY, RESULTS_DIR
 
 PAGE = REPOSITORY / "docs" / "results_influence.md"
 A, B = "fdmarl_grounded", "fdmarl_grounded_influence"
-PAIRED = {  # task: (result file, metric)
+PAIRED: dict[str, tuple[str | tuple[str, ...], str]] = {  # task: (result file or files, metric)
     "grid_meet_v1-16x16": ("influence_grid_meet_v1-16x16_1M.json", "success"),
     "simple_speaker_listener_v4": ("influence_simple_speaker_listener_v4_1M.json", "return"),
+    "traffic_junction_v1-medium, comm_dim 16 (grounded runs at c3afac8, + influence at acb1caf)": (
+        (
+            "communication_tj_medium_grounded_c16_seed0_2M.json",
+            "communication_tj_medium_grounded_c16_seed1_2M.json",
+            "communication_tj_medium_grounded_influence_c16_seed0_2M.json",
+            "communication_tj_medium_grounded_influence_c16_seed1_2M.json",
+        ),
+        "success",
+    ),
 }
 VARIANTS = {  # other runs of B, each beside the A runs of its task's paired file
     "grid_meet_v1-16x16, decoder also reconstructs the sent action": "influence_grid_meet_v1-16x16_1M_decoder_action.json",
@@ -47,11 +56,14 @@ THROUGHPUT = "throughput_commits_591611f_tj_v1_easy_entries.json"
 GRADIENTS = "gradient_split_grounded_influence.json"
 
 
-def learners(name: str) -> list[dict[str, Any]]:
-    path = RESULTS_DIR / name
-    if not path.exists():
-        return []
-    return [run for run in json.loads(path.read_text())["runs"] if run["kind"] == "learner"]
+def learners(names: str | tuple[str, ...]) -> list[dict[str, Any]]:
+    """The learner runs of the result files ``names`` (one name or several), those that exist."""
+    runs = []
+    for name in (names,) if isinstance(names, str) else names:
+        path = RESULTS_DIR / name
+        if path.exists():
+            runs += [run for run in json.loads(path.read_text())["runs"] if run["kind"] == "learner"]
+    return runs
 
 
 def value(run: dict[str, Any], metric: str) -> float:
@@ -80,8 +92,9 @@ def fmt(number: float, metric: str) -> str:
     return f"{number:.1f}" if metric == "success" else f"{number:.2f}"
 
 
-def paired_section(task: str, name: str, metric: str) -> list[str]:
-    runs = learners(name)
+def paired_section(task: str, names: str | tuple[str, ...], metric: str) -> list[str]:
+    runs = learners(names)
+    name = names if isinstance(names, str) else "`, `".join(path for path in names if (RESULTS_DIR / path).exists())
     by_seed = {(run["method"], run["seed"]): run for run in runs}
     seeds = sorted(seed for method, seed in by_seed if method == A and (B, seed) in by_seed)
     unit = "success %" if metric == "success" else "team return"
@@ -110,8 +123,12 @@ def paired_section(task: str, name: str, metric: str) -> list[str]:
     lines += [
         "",
         f"Means over {len(seeds)} seeds: grounded {fmt(means[0], metric)}, + action influence {fmt(means[1], metric)}; "
-        f"paired difference {statistics.fmean(differences):+.2f} (std {spread:.2f}), one-sided p = "
-        f'{one_sided_p(differences):.3f} for "+ action influence above grounded".',
+        f"paired difference {statistics.fmean(differences):+.2f} (std {spread:.2f}), "
+        + (
+            f'one-sided p = {one_sided_p(differences):.3f} for "+ action influence above grounded".'
+            if len(differences) > 1
+            else "no test with one seed."
+        ),
         "",
     ]
     return lines
