@@ -28,6 +28,7 @@ __all__ = [
     "MESSAGE_MODES",
     "BatchTeam",
     "EnvFn",
+    "EpisodeGenerators",
     "Inbox",
     "MessageBank",
     "Team",

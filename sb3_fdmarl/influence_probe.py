@@ -116,7 +116,8 @@ def probe_influence(
     callbacks: dict[str, BaseCallback] = {agent_id: CallbackList([]) for agent_id in team.possible_agents}
     for agent_id, callback in callbacks.items():
         callback.init_callback(team.agents[agent_id])
-    team.learn(0, reset_num_timesteps=False)  # a loaded team: its agents' rollout state and envs set up, nothing trained
+    if not team.has_rollout_state:  # a loaded team: its agents' rollout state and envs are set up, nothing is trained
+        team.learn(0)
     team_callback = CallbackList([])
     team_callback.init_callback(team)  # type: ignore[arg-type]
     totals = {key: [0.0, 0.0] for key in keys}

@@ -44,6 +44,11 @@ class TeamRollout:
     masked_actions: dict[str, int]
     _state_ready: bool
 
+    @property
+    def has_rollout_state(self) -> bool:
+        """Whether the episode state of the env copies is set up (by a first ``learn``, even ``learn(0)``)."""
+        return self._state_ready
+
     def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
         raise NotImplementedError
 

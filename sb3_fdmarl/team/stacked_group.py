@@ -24,7 +24,9 @@ from sb3_fdmarl.team.group_optim import GroupOptimizerStep, clip_grad_norms_
 from sb3_fdmarl.team.row_buckets import bucket_weights, gather_rows, row_buckets
 from sb3_fdmarl.team.stacked_influence import group_influence
 from sb3_fdmarl.team.stacked_losses import group_policy_losses
-from sb3_fdmarl.team.stacked_networks import StackedNetworks
+from sb3_fdmarl.team.stacked_networks import MASKED_LOGIT, TRAINING_SETTINGS, GroupDecision, StackedNetworks, stack_key
+
+__all__ = ["MASKED_LOGIT", "TRAINING_SETTINGS", "GroupDecision", "StackedGroup", "StackedNetworks", "stack_key"]
 
 
 class StackedGroup(StackedNetworks):

@@ -63,7 +63,7 @@ def _stackable_modules(policy: CommActorCriticPolicy) -> dict[str, nn.Module]:
     modules: dict[str, nn.Module] = {
         "pi": policy.mlp_extractor.policy_net,
         "vf": policy.mlp_extractor.value_net,
-        # a factored head stacks its linear layer; the group forms the joint log-probabilities (_action_log_probs)
+        # a factored head stacks its linear layer; the group forms the joint log-probabilities (action_log_probs)
         "action": policy.action_net.linear if isinstance(policy.action_net, FactoredActionNet) else policy.action_net,
         "value": policy.value_net,
     }
