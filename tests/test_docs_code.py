@@ -94,10 +94,18 @@ def test_the_api_example_evaluates_one_and_sixteen_copies_alike(tmp_path, monkey
     assert (tmp_path / "teams" / "grid_meet" / "manifest.json").exists()
 
 
+def _pages_with_zoo_commands() -> list[str]:
+    return sorted({where.rsplit(":", 1)[0] for where, _ in zoo_commands()})
+
+
+def test_the_zoo_commands_include_a_resume():
+    assert any("--resume" in command for _, command in zoo_commands())
+
+
 @pytest.mark.expensive
-def test_every_zoo_command_runs_from_another_folder(tmp_path):
-    commands = zoo_commands()
-    assert any("--resume" in command for _, command in commands)
+@pytest.mark.parametrize("page", _pages_with_zoo_commands())
+def test_every_zoo_command_runs_from_another_folder(tmp_path, page):
+    commands = [(where, command) for where, command in zoo_commands() if where.rsplit(":", 1)[0] == page]
     for where, command in commands:  # in page order: a resume or enjoy follows the train that made its run folder
         if POSTGRES in command:
             continue
