@@ -18,6 +18,8 @@ ENV_KWARGS = {"cleanup": dict(max_cycles=50)}
 POLICY_KWARGS = {"cleanup": dict(features_extractor_class=SmallCnnExtractor, net_arch=[])}
 # per-agent cost grows with the number of agents
 TIMESTEPS = {"cleanup": 400, "traffic_junction-hard": 1000, "traffic_junction_v1-hard": 1000}
+# SMAX steps through JAX (about 20 ms a lock-step step here); 30 updates of 10 steps cover the smoke
+TIMESTEPS.update({env_id: 300 for env_id in SHIPPED_IDS if env_id.startswith("smax")})
 DEFAULT_TIMESTEPS = 2000
 BUFFER_FIELDS = (
     "rewards",

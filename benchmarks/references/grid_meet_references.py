@@ -235,7 +235,7 @@ def smallest_slack(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.strip().splitlines()[0])
     parser.add_argument("--episodes", type=int, default=1000, help="episodes (layouts) per size, slack and policy")
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 16])
     parser.add_argument("--slacks", type=int, nargs="+", default=[0, 1, 2, 3, 4])

@@ -70,7 +70,7 @@ def check_consistent(runs: list[dict[str, Any]]) -> dict[str, int]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.strip().splitlines()[0])
     parser.add_argument("files", type=Path, nargs="+", help="result files of benchmarks.runners.communication")
     parser.add_argument("--references", action="store_true", help="play the scripted references of every seed")
     parser.add_argument("--out", type=Path, default=None, help="where to write the merged report (default: nowhere)")

@@ -83,7 +83,9 @@ def summarize_pairs(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {__spec__.name}", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--a", type=Path, nargs="+", required=True, help="result files of learner A")
     parser.add_argument("--b", type=Path, nargs="+", required=True, help="result files of learner B (the baseline)")
     parser.add_argument("--metric", choices=METRICS, default="success")

@@ -139,7 +139,9 @@ def merge_reports(paths: list[Path], since: str | None) -> dict[str, Any]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {__spec__.name}", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("files", nargs="+", type=Path, help="result files of benchmarks.runners.smax (others are skipped)")
     parser.add_argument("--since", default=None, metavar="COMMIT", help="keep only runs at COMMIT or later")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUTPUT)

@@ -240,7 +240,9 @@ def resolve_methods(requested: list[str] | None) -> tuple[list[str], dict[str, s
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {__spec__.name}", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=DEFAULT_TASKS)
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=None, help="default: all buildable ones")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default 0 1 2)")

@@ -79,7 +79,7 @@ def measure_batched(env_id: str, n_envs: int, steps: int, seed: int, native: boo
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="env steps per repeat")
     parser.add_argument("--repeats", type=int, default=3, help="repeats per env (the median is reported)")
     parser.add_argument("--output", type=Path, default=None, help="JSON file to write")

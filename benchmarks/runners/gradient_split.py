@@ -73,7 +73,7 @@ def gradient_norm(term: th.Tensor, parameters: list[th.Tensor]) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.splitlines()[1])
     parser.add_argument("--comm-coefs", type=float, nargs="+", default=[0.1, 0.01, 0.001])
     parser.add_argument("--r-env-weights", type=float, nargs="+", default=[1.0, 0.0])
     parser.add_argument("--timesteps", type=int, default=50_000)

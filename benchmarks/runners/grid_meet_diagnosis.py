@@ -186,7 +186,7 @@ def diagnose_team(path: Path, size: int, episodes: int) -> dict[str, Any]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.strip().splitlines()[0])
     parser.add_argument("--size", type=int, default=16)
     parser.add_argument(
         "--sigmas", type=float, nargs="*", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0], help="none: teams only"

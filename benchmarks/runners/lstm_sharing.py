@@ -26,7 +26,7 @@ DEFAULT_OUTPUT = RESULTS_DIR / "lstm_sharing.json"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.strip().splitlines()[0])
     parser.add_argument("--timesteps", type=int, default=200_000)
     parser.add_argument("--every", type=int, default=50_000)
     parser.add_argument("--seed", type=int, default=0)

@@ -166,7 +166,9 @@ def reference_policy(name: str, env: Any, seed: int = 0) -> Policy:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {__spec__.name}", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("teams", nargs="*", type=Path, help="saved teams (FDMARL.save directories)")
     parser.add_argument("--scenario", default="3m")
     parser.add_argument("--episodes", type=int, default=100)

@@ -118,7 +118,7 @@ def git(*args: str, cwd: Path = REPOSITORY) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.splitlines()[0])
     parser.add_argument("--base", help="git revision to compare against (required)")
     parser.add_argument("--head", type=Path, default=REPOSITORY, help="checkout to measure (default: this one, as it is)")
     parser.add_argument("--difficulties", nargs="*", default=["easy"], choices=["easy", "medium", "hard"])

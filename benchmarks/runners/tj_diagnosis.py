@@ -144,7 +144,7 @@ def print_summary(name: str, mode: str, summary: dict[str, Any]) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.strip().splitlines()[0])
     parser.add_argument("--task", default="traffic_junction_v1-easy", choices=[t for t in TASKS if "traffic" in t])
     parser.add_argument("--teams", type=Path, nargs="*", default=[], help="team folders (FDMARL.save)")
     parser.add_argument("--episodes", type=int, default=200, help="evaluation episodes per team and message mode")

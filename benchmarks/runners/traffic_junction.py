@@ -175,7 +175,7 @@ def print_table(summaries: dict[str, dict[str, dict[str, float]]], n_seeds: int)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog=f"python -m {__spec__.name}", description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds")
     parser.add_argument("--timesteps", type=int, default=300_000, help="training env steps per run (over all env copies)")
     parser.add_argument("--difficulty", choices=["easy", "medium"], default="easy", help="Traffic Junction level")
