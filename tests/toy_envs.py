@@ -157,3 +157,21 @@ class RelayEnv(ParallelEnv):
         if done:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+
+class SharedSpaceReferentialGame(ReferentialGame):
+    """:class:`ReferentialGame` with one observation space for both agents (what one shared network needs):
+    the speaker sees ``[bit one-hot, 0]``, the listener ``[0, 0, 1]``."""
+
+    metadata = {"name": "referential_shared_v0"}
+
+    def __init__(self):
+        super().__init__()
+        shared = (spaces.Box(0.0, 1.0, (3,), dtype=np.float32), spaces.Discrete(2))
+        self._spaces = {"speaker": shared, "listener": shared}
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {
+            "speaker": np.append(np.eye(2, dtype=np.float32)[self.bit], 0.0).astype(np.float32),
+            "listener": np.array([0.0, 0.0, 1.0], dtype=np.float32),
+        }

@@ -105,6 +105,7 @@ CURRICULUM_FRACTION = (0.125, 0.625)
 """Share of training over which every Traffic Junction benchmark (and zoo entry) raises the arrival rate."""
 TJ_EVAL_RATE = LAYOUTS["easy"].p_arrive[1]
 TJ_MEDIUM_EVAL_RATE = LAYOUTS["medium"].p_arrive[1]
+TJ_HARD_EVAL_RATE = LAYOUTS["hard"].p_arrive[1]
 EVAL_SEED_OFFSET = 100_000
 QUICK = dict(timesteps=2_048, eval_episodes=4, seeds=[0, 1, 2])
 DEFAULT_OUTPUT = RESULTS_DIR / "communication.json"
@@ -169,6 +170,14 @@ TASKS: dict[str, Task] = {
         "traffic_junction_v1-medium",
         timesteps=2_000_000,
         eval_env_kwargs=dict(p_arrive=(TJ_MEDIUM_EVAL_RATE, TJ_MEDIUM_EVAL_RATE)),
+        **TJ_TASK,
+        target="no target of issue 8; FD-MARL success above ia2c's, content value > 0",
+    ),
+    # the paper's Table II (issue 49): 20 car slots on two by two crossing two-way roads (18x18), curriculum 0.03 -> 0.05
+    "traffic_junction_v1-hard": Task(
+        "traffic_junction_v1-hard",
+        timesteps=2_000_000,
+        eval_env_kwargs=dict(p_arrive=(TJ_HARD_EVAL_RATE, TJ_HARD_EVAL_RATE)),
         **TJ_TASK,
         target="no target of issue 8; FD-MARL success above ia2c's, content value > 0",
     ),

@@ -168,6 +168,7 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-32x32": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "traffic_junction_v1-easy": TJ_REFERENCES,
     "traffic_junction_v1-medium": TJ_REFERENCES,
+    "traffic_junction_v1-hard": TJ_REFERENCES,
     # privileged learners' tasks: the references are those of the tasks they extend
     "traffic_junction_v1-easy-partners": {},
     "grid_meet_v1-8x8-partners": {},
