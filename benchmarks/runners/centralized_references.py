@@ -17,7 +17,7 @@ Settings (``REFERENCE_SETTINGS``): IC3Net's Traffic Junction settings (hidden si
 RMSprop at 1e-3, gamma 1, value coefficient 0.01, no entropy bonus, detach every 10 steps). Each update takes one
 rollout of whole episodes of about 500 env steps, as IC3Net's batch (``n_steps`` = the episode length, ``n_envs``
 copies: 25 on easy, 12 on medium, 6 on hard). IC3Net's gate is learned (IC3Net's code keeps it open on Traffic
-Junction: ``-params gated:false`` runs that).
+Junction: method ``ic3net_open_gate`` runs that, which makes it CommNet with individualized rewards).
 
 ``--checkpoint-dir DIR`` saves each trainer every ``--checkpoint-every`` env steps (``DIR/<task>_<method>_seed<s>.pt``
 and its curve so far); a later run with the same arguments resumes from there (the run of a killed session goes on).
@@ -44,7 +44,11 @@ from sb3_fdmarl.references.evaluation import evaluate_reference, reference_chann
 from sb3_fdmarl.references.trainer import CentralizedCommTrainer
 from zoo.utils import StoreDict
 
-METHODS: dict[str, type[CentralizedCommTrainer]] = {"commnet": CommNet, "ic3net": IC3Net}
+METHODS: dict[str, tuple[type[CentralizedCommTrainer], dict[str, Any]]] = {
+    "commnet": (CommNet, {}),
+    "ic3net": (IC3Net, {}),
+    "ic3net_open_gate": (IC3Net, dict(gated=False)),  # IC3Net's code on Traffic Junction (comm_action_one)
+}
 REFERENCE_SETTINGS: dict[str, Any] = dict(
     learning_rate=1e-3, gamma=1.0, value_coef=0.01, ent_coef=0.0, detach_gap=10, hidden_size=128, comm_passes=1,
     recurrent=True,
@@ -103,8 +107,8 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     th.set_num_threads(1)
     task = TASKS[job["task"]]
     train_env, eval_env = env_fns(task)
-    method = METHODS[job["method"]]
-    settings = {**REFERENCE_SETTINGS, **rollout_shape(job["task"]), **job["overrides"]}
+    method, method_settings = METHODS[job["method"]]
+    settings = {**REFERENCE_SETTINGS, **rollout_shape(job["task"]), **method_settings, **job["overrides"]}
     checkpoint = (
         Path(job["checkpoint_dir"]) / f"{job['task']}_{job['method']}_seed{job['seed']}.pt" if job["checkpoint_dir"] else None
     )
