@@ -29,6 +29,7 @@ NOT_RUN = {  # a bash line's start: why the test does not run it
     "make ": "a Makefile target (CI runs make test and make docs-check)",
     "pip install": "an install command",
     "source .venv": "activating the environment",
+    "python -m benchmarks.runners.centralized_references": "tests/test_references.py runs it on a tiny budget, resumed",
 }
 WHOLE_BLOCK = 'python -c "import sys, nbformat'  # clears notebook outputs in place (tests/test_notebooks.py checks them)
 POSTGRES = "--storage postgresql"  # tests/test_optuna_postgres.py runs such studies against a real server

@@ -10,7 +10,8 @@ It writes
   the seeds of the files each cell names, with the content value) and each cell's per-seed numbers and files;
 - README.md's headline table, between the ``<!-- headline:start -->`` / ``<!-- headline:end -->`` markers;
 - ``benchmarks/results/INDEX.md``: every result file with its benchmark, date, commit and command;
-- ``docs/results_influence.md`` (``influence_report.py``).
+- ``docs/results_influence.md`` (``influence_report.py``);
+- ``docs/results_table2.md``, the paper's Table II beside ours (``table2_report.py``).
 
 A cell is declared by the files it reads and the method it picks from them; numbers are never typed by hand. Results
 written before 2026-12-24 call the paper's method ``fdmarl_paper``: it is read as ``fdmarl``.
@@ -22,39 +23,22 @@ import argparse
 import json
 import statistics
 import sys
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports import influence_report
+from benchmarks.reports import influence_report, table2_report
+from benchmarks.reports.result_cells import CONTENT, Row, fmt, read, runs_of, seeds_glob, summary, value
 
 RESULTS_PAGE = REPOSITORY / "docs" / "results.md"
 README = REPOSITORY / "README.md"
 INDEX = RESULTS_DIR / "INDEX.md"
-CONTENT = "content_value"  # in the row's metric: success (a share) or return
 START, END = "<!-- headline:start -->", "<!-- headline:end -->"
-LEGACY_METHOD_NAMES = {"fdmarl_paper": "fdmarl"}
 METHODS = {  # zoo algo: column title
     "fdmarl_grounded": "`fdmarl_grounded`",
     "fdmarl_grounded_influence": "`fdmarl_grounded_influence`",
     "fdmarl": "`fdmarl` (paper)",
     "ia2c": "`ia2c`",
 }
-
-
-@dataclass(frozen=True)
-class Row:
-    """One task at one budget: the files each method's cell reads (globs under ``benchmarks/results``)."""
-
-    task: str
-    budget: str
-    metric: str  # "success" (in %) or "return"
-    files: dict[str, tuple[str, ...]]
-
-
-def seeds_glob(pattern: str, seeds: range) -> tuple[str, ...]:
-    return tuple(pattern.format(seed) for seed in seeds)
 
 
 HEADLINE = [
@@ -131,35 +115,6 @@ HEADLINE = [
         },
     ),
 ]
-
-
-def read(name: str) -> dict[str, Any]:
-    return json.loads((RESULTS_DIR / name).read_text())
-
-
-def runs_of(row: Row, method: str) -> list[tuple[str, dict[str, Any]]]:
-    """(file, run) of every learner run of ``method`` on the row's task in the cell's files, by seed."""
-    found: dict[int, tuple[str, dict[str, Any]]] = {}
-    for name in row.files.get(method, ()):
-        for run in read(name)["runs"]:
-            if run.get("kind") == "reference" or run.get("task") != row.task:
-                continue
-            if LEGACY_METHOD_NAMES.get(run["method"], run["method"]) == method:
-                found.setdefault(run["seed"], (name, run))
-    return [found[seed] for seed in sorted(found)]
-
-
-def value(run: dict[str, Any], key: str, metric: str) -> float:
-    return 100 * run[key] if metric == "success" else run[key]
-
-
-def fmt(number: float, metric: str) -> str:
-    return f"{number:.1f}" if metric == "success" else f"{number:.2f}"
-
-
-def summary(numbers: list[float], metric: str) -> str:
-    spread = f" ± {fmt(statistics.stdev(numbers), metric)}" if len(numbers) > 1 else ""
-    return f"{fmt(statistics.fmean(numbers), metric)}{spread}"
 
 
 def cell(row: Row, method: str) -> str:
@@ -271,6 +226,7 @@ def pages() -> dict[Path, str]:
         README: readme_text(README.read_text()),
         INDEX: index_text(),
         influence_report.PAGE: influence_report.page(),
+        table2_report.PAGE: table2_report.page(),
     }
 
 
