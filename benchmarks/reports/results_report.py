@@ -48,6 +48,7 @@ HEADLINE = [
         "success",
         {
             "fdmarl_grounded": seeds_glob("communication_tj_grounded_c16_seed{}_2M.json", range(4)),
+            "fdmarl": ("communication_tj_autoencoder_2M.json",),  # seeds 0 and 1, beside fdmarl_autoencoder
             "ia2c": seeds_glob("communication_tj_ia2c_seed{}_2M.json", range(6)),
         },
     ),
