@@ -1,11 +1,13 @@
 """The privacy boundary: agents share nothing but the messages the router delivers."""
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import torch as th
 from helpers import collect_rollout
 from mpe2 import simple_speaker_listener_v4
+from test_import_layout import _import_graph
 from toy_envs import CountingEnv
 
 from sb3_fdmarl import FDMARL
@@ -73,3 +75,12 @@ def test_inputs_hold_only_own_observation_and_inbox_of_detached_numpy_messages()
         assert np.abs(buffer.observations["inbox"]).max() <= 1.0
         # Rewards are the agent's own env reward only (CountingEnv pays 1 per active step, plus a bootstrap on truncation).
         assert np.all(buffer.rewards[~active] == 0.0)
+
+
+def test_the_centralized_references_are_the_only_exemption_and_nothing_imports_them():
+    """CommNet and IC3Net (``sb3_fdmarl.references``) share one network across agents: no other module may use them."""
+    graph = _import_graph()
+    importers = {name for name, targets in graph.items() if any(t.startswith("sb3_fdmarl.references") for t in targets)}
+    assert importers and all(name.startswith("sb3_fdmarl.references") for name in importers)
+    for path in (Path(__file__).resolve().parents[1] / "sb3_fdmarl" / "references").glob("*.py"):
+        assert "entralized" in path.read_text().split('"""')[1], f"{path.name} does not say it is centralized"

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
-from test_import_layout import _import_graph
 from toy_envs import ReferentialGame, SharedSpaceReferentialGame
 
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
@@ -196,14 +195,6 @@ def test_the_arrival_curriculum_drives_a_reference_as_a_team():
     trainer.learn(200, callback=callback)
     assert callback.progress == 1.0
     assert all(env.unwrapped.arrival_rate == pytest.approx(0.2) for env in trainer.envs)
-
-
-def test_nothing_outside_the_references_imports_them():
-    graph = _import_graph()
-    importers = {name for name, targets in graph.items() if any(t.startswith("sb3_fdmarl.references") for t in targets)}
-    assert importers and all(name.startswith("sb3_fdmarl.references") for name in importers)
-    for path in (ROOT / "sb3_fdmarl" / "references").glob("*.py"):
-        assert "entralized" in path.read_text().split('"""')[1], f"{path.name} does not say it is centralized"
 
 
 def test_the_benchmark_runner_resumes_from_its_checkpoint(tmp_path):

@@ -22,7 +22,7 @@ from benchmarks.reports.result_cells import Row, fmt, runs_of, seeds_glob, summa
 PAGE = REPOSITORY / "docs" / "results_table2.md"
 LEVELS = ("easy", "medium", "hard")
 BUDGET = "2M"
-CURVE_STEPS = (200_000, 500_000, 1_000_000, 1_500_000, 2_000_000)
+CURVE_STEPS = (200_000, 400_000, 800_000, 1_200_000, 1_600_000, 2_000_000)
 
 
 @dataclass(frozen=True)
