@@ -1,0 +1,45 @@
+"""Table II's cells read the runs of their method and task from the files they name, and only those."""
+
+import json
+
+import pytest
+
+from benchmarks.reports import result_cells, table2_report
+
+
+@pytest.fixture
+def results_dir(tmp_path, monkeypatch):
+    monkeypatch.setattr(result_cells, "RESULTS_DIR", tmp_path)
+    monkeypatch.setattr(table2_report, "RESULTS_DIR", tmp_path)
+    return tmp_path
+
+
+def write(folder, name, runs):
+    (folder / name).write_text(json.dumps({"runs": runs}))
+
+
+def run(method, seed, success, content=None, task="traffic_junction_v1-easy", **extra):
+    record = dict(task=task, method=method, seed=seed, kind="learner", success=success, env_steps_per_s=1000.0 * (seed + 1))
+    return {**record, **({} if content is None else {"content_value": content}), **extra}
+
+
+def test_cells_summarise_their_methods_runs_and_show_the_paper_beside(results_dir):
+    curve = {"env_steps": [200_000, 400_000], "success_deterministic": [0.5, 0.7]}
+    for seed, success in enumerate((0.8, 0.9)):
+        write(results_dir, f"centralized_tj_easy_2M_seed{seed}.json", [
+            run("ic3net", seed, success, content=0.1 * (seed + 1), curve=curve),
+            run("commnet", seed, 0.5, content=0.0),
+            run("ic3net", seed, 0.0, task="traffic_junction_v1-medium"),
+        ])  # fmt: skip
+    write(results_dir, "communication_tj_ia2c_seed0_2M.json", [run("ia2c", 0, 0.6, content=0.3)])
+    rows = {row.title: row for row in table2_report.ROWS}
+    assert table2_report.ours(rows["IC3"], "easy") == "85.0 ± 7.1 (2), content 15.0"
+    assert table2_report.ours(rows["CommNet"], "easy") == "50.0 ± 0.0 (2), content 0.0"
+    assert table2_report.ours(rows["IC3"], "medium") == "-"  # those runs are in the easy files only
+    assert table2_report.ours(rows["IC"], "easy") == "60.0 (1)"  # no content for a learner without a channel
+    assert table2_report.ours(rows["IC2"], "easy") == "not built"
+    assert table2_report.paper(rows["IC3"], "hard") == "72.4 ± 9.6"
+    page = table2_report.page()
+    assert "| IC3 | 93.0 ± 3.7 | 85.0 ± 7.1 (2), content 15.0 | 89.3 ± 2.5 | - |" in page
+    assert "| IC3 | 50.0 (2) | 70.0 (2) | - |" in page  # the curve's points at 0.2M and 0.4M
+    assert "| IC3 | 1,500 | - | - |" in page  # median env steps/s
