@@ -72,7 +72,7 @@ class CheckpointAndCurve(BaseCallback):
         super().__init__()
         self.job, self.eval_env, self.checkpoint, self.curve = job, eval_env, checkpoint, curve
         self.next_curve = self._after(curve["env_steps"][-1] if curve["env_steps"] else 0, job["curve_every"])
-        self.next_checkpoint = self._after(0, job["checkpoint_every"])
+        self.next_checkpoint = float("inf")  # set from the trainer's steps when training starts
 
     @staticmethod
     def _after(done: int, every: int) -> float:

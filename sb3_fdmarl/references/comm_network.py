@@ -25,6 +25,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_fdmarl.envs.batched import BatchedStep
+
 COMMUNICATION_MODES = ("live", "zero", "shuffle")
 
 
@@ -43,6 +45,17 @@ def stack_agents(observations: dict[str, np.ndarray], agents: list[str]) -> th.T
     """``(n_envs, n_agents, obs_dim)`` float32 from per-agent ``(n_envs, *obs_shape)`` arrays, in ``agents`` order."""
     stacked = np.stack([observations[agent] for agent in agents], axis=1)
     return th.as_tensor(stacked, dtype=th.float32).reshape(stacked.shape[0], len(agents), -1)
+
+
+def fresh_slots(step: BatchedStep) -> th.Tensor:
+    """``(n_envs, n_agents)`` bool: the agent slots whose state starts over after ``step`` (a new agent, a new episode)."""
+    return th.as_tensor(step.new_life.T.copy()) | th.as_tensor(step.episode_ended).unsqueeze(1)
+
+
+def restart_slots(state: tuple[th.Tensor, th.Tensor], fresh: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """``state`` with the ``fresh`` slots' hidden state and cell set to zero (:meth:`CommNetwork.initial_state`)."""
+    keep = (~fresh).float().unsqueeze(-1)
+    return state[0] * keep, state[1] * keep
 
 
 def mean_of_others(sent: th.Tensor, senders: th.Tensor, receivers: th.Tensor, present: th.Tensor) -> th.Tensor:

@@ -18,7 +18,7 @@ from pettingzoo import ParallelEnv
 from torch.distributions import Categorical
 
 from sb3_fdmarl.envs.batched import batched_env
-from sb3_fdmarl.references.comm_network import stack_agents
+from sb3_fdmarl.references.comm_network import fresh_slots, restart_slots, stack_agents
 
 if TYPE_CHECKING:
     from sb3_fdmarl.references.trainer import CentralizedCommTrainer
@@ -99,9 +99,8 @@ def evaluate_reference(
         if not playing.any():
             break
         next_present = th.as_tensor(result.present.T.copy())
-        fresh = th.as_tensor(result.new_life.T.copy()) | th.as_tensor(result.episode_ended).unsqueeze(1)
-        keep = (~fresh).float().unsqueeze(-1)
-        state = (out.state[0] * keep, out.state[1] * keep)
+        fresh = fresh_slots(result)
+        state = restart_slots(out.state, fresh)
         if out.gate_logits is not None:
             speaking = th.where(fresh, th.zeros_like(fresh), _choose(out.gate_logits, deterministic).bool())
         obs, present = stack_agents(result.observations, agents), next_present

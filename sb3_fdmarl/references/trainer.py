@@ -36,7 +36,7 @@ from stable_baselines3.common.logger import Logger, configure
 from torch.distributions import Categorical
 
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, batched_env
-from sb3_fdmarl.references.comm_network import CommNetwork, stack_agents
+from sb3_fdmarl.references.comm_network import CommNetwork, fresh_slots, restart_slots, stack_agents
 from sb3_fdmarl.references.returns import mixed_returns
 
 EnvFn = Callable[[], ParallelEnv]
@@ -198,7 +198,7 @@ class CentralizedCommTrainer:
             result = self.vec_env.step({agent: env_actions[:, i] for i, agent in enumerate(self.possible_agents)})
             ended = th.as_tensor(result.episode_ended)
             next_present = th.as_tensor(result.present.T.copy())
-            fresh = th.as_tensor(result.new_life.T.copy()) | ended.unsqueeze(1)  # slots whose state starts over
+            fresh = fresh_slots(result)
             log_probs.append(log_prob)
             entropies.append(entropy)
             values.append(out.values)
@@ -206,9 +206,7 @@ class CentralizedCommTrainer:
             acting.append(self._present.float())
             life_goes_on.append((next_present & ~fresh).float())
             episode_goes_on.append((~ended).float())
-            hidden, cell = out.state
-            keep = (~fresh).float().unsqueeze(-1)
-            hidden, cell = hidden * keep, cell * keep
+            hidden, cell = restart_slots(out.state, fresh)
             if (step + 1) % self.config["detach_gap"] == 0:
                 hidden, cell = hidden.detach(), cell.detach()
             speaking = gates.bool() if gates is not None else th.ones_like(next_present)
