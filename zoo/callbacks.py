@@ -70,6 +70,8 @@ class TeamEvalCallback(BaseCallback):
 
     def _init_callback(self) -> None:
         check_n_envs(self.model, self.n_eval_envs)  # before training, not at the first evaluation
+        if self.log_path is not None:
+            os.makedirs(os.path.dirname(self.log_path), exist_ok=True)
 
     def restore(self, keep_until: int) -> None:
         """

@@ -6,6 +6,7 @@ the same episodes (seeds ``eval_seed + i``) at every point. The sampled evaluati
 generator, so a run with a curve does not follow the random stream of the same run without one.
 """
 
+import os
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,9 @@ from zoo.callbacks import TeamEvalCallback
 CURVE_MODES = ("deterministic", "sampled")
 
 
-def curve_callbacks(env_fn: EnvFn, every: int, episodes: int, eval_seed: int, n_envs: int = 1) -> dict[str, TeamEvalCallback]:
+def curve_callbacks(
+    env_fn: EnvFn, every: int, episodes: int, eval_seed: int, n_envs: int = 1, log_path: str | None = None
+) -> dict[str, TeamEvalCallback]:
     """
     One evaluation callback per mode (none when ``every <= 0``).
 
@@ -25,13 +28,22 @@ def curve_callbacks(env_fn: EnvFn, every: int, episodes: int, eval_seed: int, n_
     :param episodes: episodes per evaluation
     :param eval_seed: seed of the first evaluation episode
     :param n_envs: env copies that play an evaluation's episodes side by side
+    :param log_path: folder of each mode's ``curve_<mode>/evaluations.npz`` (``None``: not saved), what a resumed run
+        continues (``TeamEvalCallback.restore``)
     :return: the callbacks by mode, to pass to ``FDMARL.learn`` and then to :func:`curve_record`
     """
     if every <= 0:
         return {}
     return {
         mode: TeamEvalCallback(
-            env_fn, episodes, every, deterministic=mode == "deterministic", eval_seed=eval_seed, verbose=0, n_eval_envs=n_envs
+            env_fn,
+            episodes,
+            every,
+            log_path=None if log_path is None else os.path.join(log_path, f"curve_{mode}"),
+            deterministic=mode == "deterministic",
+            eval_seed=eval_seed,
+            verbose=0,
+            n_eval_envs=n_envs,
         )
         for mode in CURVE_MODES
     }

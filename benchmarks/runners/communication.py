@@ -98,7 +98,9 @@ machine, every run, the summary (mean and std over seeds) and the targets of iss
 the script prints one table per task and an estimate of the default full run's wall time at the measured speeds.
 ``--save-dir DIR`` keeps every trained team (``FDMARL.save``, as ``DIR/<task>_<method>_seed<seed>/``) for later
 analysis, e.g. by ``benchmarks.runners.grid_meet_diagnosis``.
-``--workers N`` trains in N processes (one torch thread each).
+``--workers N`` trains in N processes (one torch thread each). ``--checkpoint-dir DIR`` saves every training each
+``--checkpoint-every`` env steps (``benchmarks.common.resumable_training``); the same command run again resumes each
+unfinished training from its last checkpoint.
 ``--curve-every N`` adds a learning curve to each training run (``benchmarks.common.learning_curve``): the task's
 metric (success, or team return on simple_reference) every N env steps, deterministic and sampled, on the first
 ``--curve-episodes`` episodes of the final evaluation (live messages only; the channel and content values are
@@ -122,6 +124,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from benchmarks.common import provenance
+from benchmarks.common.communication_evaluation import evaluate_trained
 from benchmarks.common.communication_setup import (
     DEFAULT_OUTPUT,
     DEFAULT_POLICY,
@@ -140,17 +143,15 @@ from benchmarks.common.communication_setup import (
     method_problem,
 )
 from benchmarks.common.learning_curve import curve_callbacks, curve_record
+from benchmarks.common.resumable_training import checkpoint_callback, load_latest, run_folder
 from benchmarks.references.communication_references import REFERENCES, evaluate_reference
 from benchmarks.reports.communication_report import (
-    channel_summary,
     check_targets,
     estimate_full_run,
     print_tables,
     summarize,
 )
 from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
-from sb3_fdmarl.evaluation import channel_values
-from sb3_fdmarl.influence_probe import probe_influence
 from zoo.utils import StoreDict
 
 
@@ -160,21 +161,30 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
     th.set_num_threads(1)
     task = job_task(job)
     train_env, eval_env = env_fns(task)
-    team = build_team(task, job["method"], job["seed"], train_env, overrides=job.get("overrides"))
-    callbacks: list[BaseCallback] = []
+    folder = run_folder(job)
+    team = load_latest(folder, train_env, ENGINE)
+    resumed_from = 0 if team is None else team.num_timesteps
+    if team is None:
+        team = build_team(task, job["method"], job["seed"], train_env, overrides=job.get("overrides"))
+    callbacks: list[BaseCallback] = [] if folder is None else [checkpoint_callback(folder, job["checkpoint_every"], team)]
     if task.curriculum_fraction is not None:
         callbacks.append(ArrivalCurriculumCallback(curriculum_fraction=task.curriculum_fraction))
-    curve = curve_callbacks(eval_env, job["curve_every"], job["curve_episodes"], eval_seed(job["seed"]))
+    log_path = None if folder is None else str(folder)
+    curve = curve_callbacks(eval_env, job["curve_every"], job["curve_episodes"], eval_seed(job["seed"]), log_path=log_path)
+    for callback in curve.values() if resumed_from else ():
+        callback.restore(resumed_from)
     start, start_cpu = time.perf_counter(), time.process_time()
-    team.learn(job["timesteps"], callback=CallbackList([*callbacks, *curve.values()]))
+    callback = CallbackList([*callbacks, *curve.values()])
+    team.learn(max(job["timesteps"] - resumed_from, 0), callback=callback, reset_num_timesteps=not resumed_from)
     train_wall, train_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     run: dict[str, Any] = {
         **job,
         "kind": "learner",
         "env_steps": team.num_timesteps,
-        "train_wall_s": round(train_wall, 2),
+        "resumed_at_env_steps": resumed_from,
+        "train_wall_s": round(train_wall, 2),  # this process's part of the training when resumed
         "train_cpu_s": round(train_cpu, 2),
-        "env_steps_per_s": team.num_timesteps / train_wall,
+        "env_steps_per_s": (team.num_timesteps - resumed_from) / train_wall,
     }
     if curve:
         run["curve"] = curve_record(curve, "return" if task.metric == "episode_return" else task.metric)
@@ -183,31 +193,7 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
         team.save(run["saved_team"])
     if task.curriculum_fraction is not None:
         run["final_training_arrival_rate"] = float(team.envs[0].unwrapped.arrival_rate)
-    start = time.perf_counter()
-    channel: dict[str, Any] = {}
-    for mode, deterministic in (("deterministic", True), ("sampled", False)):
-        result = channel_values(
-            team, eval_env, n_episodes=job["eval_episodes"], metric="episode_return", deterministic=deterministic,
-            seed=eval_seed(job["seed"]),
-        )  # fmt: skip
-        channel[mode] = channel_summary(result)
-        if result["evaluations"]["shuffle"].get("n_unshuffled"):
-            channel[mode]["n_unshuffled"] = result["evaluations"]["shuffle"]["n_unshuffled"]
-    run["eval_wall_s"] = round(time.perf_counter() - start, 2)
-    run["channel"] = channel
-    metric = "return" if task.metric == "episode_return" else task.metric
-    for mode, suffix in (("deterministic", ""), ("sampled", "_sampled")):
-        for name in ("success", "return"):
-            if channel[mode][name] is not None:
-                run[name + suffix] = channel[mode][name]["live"]
-        if channel[mode][metric] is not None:
-            run["channel_value" + suffix] = channel[mode][metric]["channel_value"]
-            run["content_value" + suffix] = channel[mode][metric]["content_value"]
-    if job.get("influence_probe", True):  # after the evaluation: the probe's rollouts move the team's env state on
-        start = time.perf_counter()
-        for target, value in probe_influence(team, n_train_rollouts=200, n_measure_rollouts=40, seed=job["seed"]).items():
-            run[f"influence_{target}"] = value
-        run["influence_probe_wall_s"] = round(time.perf_counter() - start, 2)
+    run.update(evaluate_trained(team, job, eval_env))
     return run
 
 
@@ -265,6 +251,10 @@ def main() -> None:
         "--save-dir", type=Path, default=None, help="save each trained team there, as <task>_<method>_seed<seed>/"
     )
     parser.add_argument(
+        "--checkpoint-dir", type=Path, default=None, help="checkpoint each training there; a rerun resumes from it"
+    )
+    parser.add_argument("--checkpoint-every", type=int, default=200_000, metavar="N", help="env steps between checkpoints")
+    parser.add_argument(
         "-params",
         "--hyperparams",
         nargs="+",
@@ -285,6 +275,8 @@ def main() -> None:
     eval_episodes = args.eval_episodes or (QUICK["eval_episodes"] if args.quick else 200)
     if eval_episodes < 2:
         raise SystemExit("--eval-episodes must be >= 2 (the shuffle draws messages from other episodes)")
+    if args.checkpoint_every < 1:
+        raise SystemExit(f"--checkpoint-every must be >= 1 env step, got {args.checkpoint_every}")
     if args.curve_every > 0 and args.curve_episodes < 1:
         raise SystemExit(f"--curve-episodes must be >= 1 with --curve-every, got {args.curve_episodes}")
     out = args.out or (QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
@@ -309,6 +301,8 @@ def main() -> None:
                     save_dir=None if args.save_dir is None else str(args.save_dir),
                     curve_every=args.curve_every,
                     curve_episodes=args.curve_episodes,
+                    checkpoint_dir=None if args.checkpoint_dir is None else str(args.checkpoint_dir),
+                    checkpoint_every=args.checkpoint_every,
                 )
                 for name in methods
             ]
