@@ -355,3 +355,50 @@ smax-3s5z_vs_3s6z:
     net_arch: [64, 64]
   env_kwargs:
     timeout_terminates: true
+
+# grid_meet_v2, the paper's protocol (issue 50: Table V): the 3x3 window only, an LSTM over the last 4 steps;
+# the other learner settings are grid_meet_v1's, UNTUNED. distance_reward: true gives the table's other column.
+grid_meet_v2-8x8:
+  n_timesteps: !!float 1e6
+  policy: LstmCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: false
+
+grid_meet_v2-16x16:
+  n_timesteps: !!float 2e6
+  policy: LstmCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: false
+
+grid_meet_v2-32x32:
+  n_timesteps: !!float 3e6
+  policy: LstmCommPolicy
+  n_envs: 16
+  n_steps: 8
+  learning_rate: !!float 7e-4
+  gamma: 0.99
+  ent_coef: 0.01
+  comm_dim: 8
+  influence_coef: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  env_kwargs:
+    distance_reward: false

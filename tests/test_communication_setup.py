@@ -59,7 +59,7 @@ def test_grid_meet_partner_observations_hold_the_partners_cell(setup):
     env = told_fn()
     observations, _ = env.reset(seed=5)
     alpha = env.possible_agents[0]
-    own = env.unwrapped._observation(1)
+    own = env.unwrapped._observations()[env.possible_agents[1]]
     assert np.array_equal(observations[alpha][own.size :], own)
     assert np.allclose(observations[alpha][-2:] * (env.unwrapped.size - 1), env.unwrapped.positions[1])
 
@@ -99,3 +99,24 @@ def test_speaker_listener_references_order_by_what_the_listener_knows():
             for name in ("env_channel", "no_comm", "random")
         }
     assert returns["env_channel"] > returns["no_comm"] + 5 > returns["random"] + 10
+
+
+@pytest.mark.parametrize("size", ["8x8", "16x16"])
+def test_grid_meet_v2_informed_reference_meets_and_random_walks_mostly_do_not(size):
+    with benchmark_module("references.communication_references") as references:
+        success = {
+            name: references.evaluate_reference(
+                dict(kind="reference", task=f"grid_meet_v2-{size}", method=name, seed=0, eval_episodes=40)
+            )["success"]
+            for name in ("informed_memory", "random")
+        }
+    assert success["informed_memory"] >= 0.95 and success["random"] <= success["informed_memory"] - 0.3
+
+
+def test_grid_meet_v2_tasks_train_windowed_lstm_agents(setup):
+    task = setup.TASKS["grid_meet_v2-8x8"]
+    team = setup.build_team(task, "fdmarl", 0, setup.env_fns(task)[0], n_envs=2)
+    assert task.policy == "LstmCommPolicy" and team.window == 4
+    assert team.envs[0].unwrapped.metadata["name"] == "grid_meet_v2"
+    mlp = setup.build_team(task, "ia2c", 0, setup.env_fns(task)[0], n_envs=2, overrides={"policy": "MlpCommPolicy"})
+    assert mlp.window == 1

@@ -116,7 +116,7 @@ def test_observation_is_wall_window_and_own_position():
     free = np.ones((8, 8), dtype=bool)
     free[1, 0] = False
     env = _env_with_layout(free, (0, 0), (5, 5))
-    obs = env._observation(0)
+    obs = env._observations()["alpha"]
     window = obs[:9].reshape(3, 3)
     np.testing.assert_array_equal(window, [[1, 1, 1], [1, 0, 0], [1, 1, 0]])
     np.testing.assert_allclose(obs[9:], [0.0, 0.0])

@@ -127,6 +127,7 @@ class Task:
     curriculum_fraction: tuple[float, float] | None = None  # ArrivalCurriculumCallback's span
     target: str = ""  # issue 8's target, checked by check_targets
     partner_observations: bool = False  # privileged: PartnerObservations on both envs (not in the default run)
+    policy: str = DEFAULT_POLICY  # a method's or -params' ``policy`` replaces it
 
 
 GRID_TASK: dict[str, Any] = dict(  # both grid_meet_v1 tasks, as the zoo entries
@@ -134,6 +135,12 @@ GRID_TASK: dict[str, Any] = dict(  # both grid_meet_v1 tasks, as the zoo entries
     metric="success",
     env_kwargs=dict(distance_reward="potential"),
     target="FD-MARL success >= 90 % of informed's, content value >= 30 points, >= 20 points above ia2c and centre",
+)
+GRID_V2_TASK: dict[str, Any] = dict(  # the paper's protocol (issue 50): the 3x3 window only, LSTMs over 4 steps
+    agent_kwargs=GRID_AGENT_KWARGS,
+    metric="success",
+    policy="LstmCommPolicy",
+    target="no target of issue 8; the paper's Table V (issue 50)",
 )
 TJ_TASK: dict[str, Any] = dict(  # both Traffic Junction tasks: vision 0, trained on the arrival curriculum
     agent_kwargs=TJ_AGENT_KWARGS,
@@ -158,6 +165,12 @@ TASKS: dict[str, Task] = {
         timesteps=2_000_000,  # the zoo entry's budget
         **dict(GRID_TASK, target="no target of issue 8; FD-MARL success above ia2c's, content value > 0"),
     ),
+    # the paper's Table V (issue 50): grid_meet_v2 without distance reward, both agents rewarded; --env-kwargs
+    # distance_reward:True and rewarded_agents:alpha give the other settings
+    **{
+        f"grid_meet_v2-{size}x{size}": Task(f"grid_meet_v2-{size}x{size}", timesteps=timesteps, **GRID_V2_TASK)
+        for size, timesteps in ((8, 1_000_000), (16, 2_000_000), (32, 3_000_000))
+    },
     "traffic_junction_v1-easy": Task(
         "traffic_junction_v1-easy",
         timesteps=1_500_000,  # issue 8's measurements (FD-MARL 83-90 %, ia2c 80-87.5 % on v0); IC3Net: ~160M
@@ -318,10 +331,10 @@ def build_team(
 ) -> FDMARL:
     """
     The method's team for ``task``; ``overrides`` (``-params``) replace the method's settings of the same name
-    (``policy:LstmCommPolicy`` replaces the policy, ``DEFAULT_POLICY`` otherwise).
+    (``policy:LstmCommPolicy`` replaces the policy, the task's ``policy`` otherwise).
     """
     settings = {**METHODS[method], **(overrides or {})}
-    policy = settings.pop("policy", DEFAULT_POLICY)
+    policy = settings.pop("policy", task.policy)
     team_kwargs, agent_kwargs, policy_kwargs = split_settings(settings)
     agent_kwargs.update(
         {name: to_value(value) for name, value in agent_kwargs.items() if name in SCHEDULES and isinstance(value, str)}

@@ -43,6 +43,28 @@ class GridMeetReference(Scripted):
         return self.reference.act(env.unwrapped, observations, previous, rng)
 
 
+class GridMeetWindowReference(GridMeetReference):
+    """
+    One of ``benchmarks.references.grid_meet_references``'s policies on grid_meet_v2, whose agents observe no position:
+    each agent's cell is read from the env and appended to its window as v1 observes it (privileged; ``random`` reads
+    nothing), and the informed policies hear the partner's cell one step late, as a perfect channel carries it.
+    """
+
+    def reset(self, env: ParallelEnv) -> None:
+        super().reset(env)
+        self.previous: Observations | None = None
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        grid = env.unwrapped
+        positioned = {
+            agent: np.concatenate([observations[agent][:9], grid.positions[index] / (grid.size - 1)])
+            for index, agent in enumerate(grid.possible_agents)
+        }
+        actions = self.reference.act(grid, positioned, self.previous, rng)
+        self.previous = positioned
+        return actions
+
+
 class TrafficJunctionReference(Scripted):
     """One of ``benchmarks.references.traffic_junction_references``'s policies (they ignore observations)."""
 
@@ -162,10 +184,14 @@ class UniformRandom(Scripted):
 TJ_REFERENCES: dict[str, Callable[[], Scripted]] = {
     name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
 }
+GRID_V2_REFERENCES: dict[str, Callable[[], Scripted]] = {
+    name: functools.partial(GridMeetWindowReference, name) for name in ("informed_memory", "random")
+}
 REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-8x8": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "grid_meet_v1-16x16": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
     "grid_meet_v1-32x32": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},
+    **{f"grid_meet_v2-{size}": GRID_V2_REFERENCES for size in ("8x8", "16x16", "32x32")},
     "traffic_junction_v1-easy": TJ_REFERENCES,
     "traffic_junction_v1-medium": TJ_REFERENCES,
     "traffic_junction_v1-hard": TJ_REFERENCES,

@@ -127,7 +127,6 @@ from benchmarks.common import provenance
 from benchmarks.common.communication_evaluation import evaluate_trained
 from benchmarks.common.communication_setup import (
     DEFAULT_OUTPUT,
-    DEFAULT_POLICY,
     DEFAULT_TASKS,
     ENGINE,
     EVAL_SEED_OFFSET,
@@ -320,7 +319,7 @@ def main() -> None:
             "eval_seeds": f"{EVAL_SEED_OFFSET} + 1000 * seed + episode",
             "workers": args.workers,
             "engine": f"{ENGINE} (agents it cannot stack, e.g. LstmCommPolicy, run on the loop engine)",
-            "policy": args.hyperparams.get("policy", DEFAULT_POLICY),
+            "policy": args.hyperparams.get("policy", "each task's (tasks.<id>.policy)"),
             "methods": {name: {**METHODS[name], **args.hyperparams} for name in methods},
             "overrides": args.hyperparams,
             "env_overrides": args.env_kwargs,

@@ -93,6 +93,7 @@ register("cleanup", "sb3_fdmarl.envs.cleanup_v0:parallel_env")
 for _size in (8, 16, 32):
     register(f"grid_meet-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v0:parallel_env", size=_size)
     register(f"grid_meet_v1-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v1:parallel_env", size=_size)
+    register(f"grid_meet_v2-{_size}x{_size}", "sb3_fdmarl.envs.grid_meet_v2:parallel_env", size=_size)
 for _scenario in ("3m", "2s3z", "5m_vs_6m", "3s5z_vs_3s6z"):  # the paper's SMAC maps; 2c_vs_64zg has no SMAX counterpart
     register(f"smax-{_scenario}", "sb3_fdmarl.envs.smax_v0:parallel_env", scenario=_scenario)
 register("simple_speaker_listener_v4", "mpe2.simple_speaker_listener_v4:parallel_env", continuous_actions=False)

@@ -1,5 +1,6 @@
-"""Native batched stepping of grid_meet copies (:class:`~sb3_fdmarl.envs.grid_meet.v0.GridMeetEnv` and
-:class:`~sb3_fdmarl.envs.grid_meet.v1.GridMeetV1Env`: v1's deadline is each copy's ``max_steps``, its potential
+"""Native batched stepping of grid_meet copies (:class:`~sb3_fdmarl.envs.grid_meet.v0.GridMeetEnv`,
+:class:`~sb3_fdmarl.envs.grid_meet.v1.GridMeetV1Env` and :class:`~sb3_fdmarl.envs.grid_meet.v2.GridMeetV2Env`, whose
+observations each version's ``window_observations`` builds: v1's deadline is each copy's ``max_steps``, its potential
 shaping each copy's :meth:`~sb3_fdmarl.envs.grid_meet.v0.GridMeetEnv.shaping_scale`).
 
 Steps are vectorised over the copies; a reset goes through the copy's own ``reset`` (its layout sampling, with
@@ -28,7 +29,7 @@ class BatchedGridMeet(BatchedParallelEnv):
     copy and keeps its ``steps`` counter up to date. Step the copies only through this object once it is reset.
 
     :param copies: grid_meet envs of one version and one size (of a class that sets ``batches_natively`` itself:
-        ``GridMeetEnv`` or ``GridMeetV1Env``, not a subclass of them)
+        ``GridMeetEnv``, ``GridMeetV1Env`` or ``GridMeetV2Env``, not a subclass of them)
     """
 
     def __init__(self, copies: Sequence[GridMeetCopy]):
@@ -38,7 +39,7 @@ class BatchedGridMeet(BatchedParallelEnv):
         version = type(self.envs[0])
         if not batches_natively(version) or any(type(env) is not version or env.size != self.size for env in self.envs):
             raise ValueError(
-                "batched grid_meet copies must be of one of ['GridMeetEnv', 'GridMeetV1Env'] and share one "
+                "batched grid_meet copies must be of one of ['GridMeetEnv', 'GridMeetV1Env', 'GridMeetV2Env'] and share one "
                 f"version and size, got {sorted({(type(env).__name__, env.size) for env in self.envs})}"
             )
         self.free = np.ones((self.n_envs, self.size, self.size), dtype=bool)
@@ -47,7 +48,8 @@ class BatchedGridMeet(BatchedParallelEnv):
         self.steps = np.zeros(self.n_envs, dtype=np.int64)
 
     def reset(self, seed: int | None = None) -> BatchedReset:
-        observations = np.zeros((2, self.n_envs, 11), dtype=np.float32)
+        width = self.envs[0].observation_space(self.possible_agents[0]).shape[0]
+        observations = np.zeros((2, self.n_envs, width), dtype=np.float32)
         for index in range(self.n_envs):
             self._start_episode(index, None if seed is None else seed + index, observations)
         return BatchedReset(self._per_agent(observations), np.ones((2, self.n_envs), dtype=bool))
@@ -117,11 +119,11 @@ class BatchedGridMeet(BatchedParallelEnv):
         )
 
     def _observe(self) -> np.ndarray:
-        """``(2, n_envs, 11)``: each agent's 3x3 wall window and normalised position."""
+        """``(2, n_envs, width)``: each agent's observation, by its version's ``window_observations``."""
         rows = self.positions[..., 0, None] + _WINDOW[:, 0]
         cols = self.positions[..., 1, None] + _WINDOW[:, 1]
         walls = self.walls[np.arange(self.n_envs)[:, None, None], rows, cols]
-        obs = np.concatenate([walls, self.positions / (self.size - 1)], axis=2).astype(np.float32)
+        obs = type(self.envs[0]).window_observations(walls, self.positions, self.size)
         return obs.transpose(1, 0, 2).copy()
 
     def _per_agent(self, stacked: np.ndarray) -> dict[str, np.ndarray]:

@@ -89,7 +89,7 @@ class GridMeetEnv(ParallelEnv):
     def batched(cls, copies: Sequence[GridMeetEnv]) -> BatchedParallelEnv:
         """
         All ``copies`` stepped in one NumPy call (:class:`~sb3_fdmarl.envs.grid_meet.batched.BatchedGridMeet`) for
-        v0 and v1; a subclass may step differently, so its copies go through the per-copy loop (unless it sets
+        v0, v1 and v2; a subclass may step differently, so its copies go through the per-copy loop (unless it sets
         ``batches_natively`` itself).
 
         :param copies: envs of this class and one size
@@ -127,15 +127,25 @@ class GridMeetEnv(ParallelEnv):
             return
         raise RuntimeError(f"could not sample a connected layout in {MAX_LAYOUT_TRIES} tries (wall_prob={self.wall_prob})")
 
-    def _observation(self, index: int) -> np.ndarray:
-        row, col = self.positions[index]
-        padded = np.zeros((self.size + 2, self.size + 2), dtype=bool)
-        padded[1:-1, 1:-1] = self.free
-        walls = ~padded[row : row + 3, col : col + 3]
-        return np.concatenate([walls.ravel(), self.positions[index] / (self.size - 1)]).astype(np.float32)
+    @staticmethod
+    def window_observations(walls: np.ndarray, positions: np.ndarray, size: int) -> np.ndarray:
+        """
+        Each agent's observation from its wall window and both agents' cells (one rule for this env and the batched
+        stepping): here the wall window and the agent's own normalised (row, col).
+
+        :param walls: ``(n, 2, 9)`` each agent's 3x3 wall window, row-major
+        :param positions: ``(n, 2, 2)`` both agents' (row, col)
+        :param size: side of the grid
+        :return: ``(n, 2, 11)`` float32 observations
+        """
+        return np.concatenate([walls, positions / (size - 1)], axis=-1).astype(np.float32)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        return {agent: self._observation(index) for index, agent in enumerate(AGENTS)}
+        padded = np.zeros((self.size + 2, self.size + 2), dtype=bool)
+        padded[1:-1, 1:-1] = self.free
+        walls = np.stack([~padded[row : row + 3, col : col + 3].ravel() for row, col in self.positions])
+        observations = self.window_observations(walls[None], self.positions[None], self.size)[0]
+        return {agent: observations[index] for index, agent in enumerate(AGENTS)}
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict[str, Any], dict[str, dict]]:
         if seed is not None:
