@@ -35,6 +35,7 @@ def test_a_killed_communication_run_resumes_from_its_last_checkpoint(tmp_path):
     run = json.loads((tmp_path / "run.json").read_text())["runs"][0]
     assert 1024 <= run["resumed_at_env_steps"] < 16384 and run["resumed_at_env_steps"] % 1024 == 0
     assert run["env_steps"] == 16384
+    assert set(run["agent_returns"]) == set(run["agent_returns_sampled"]) == {"alpha", "beta"}
     assert run["curve"]["env_steps"] == list(range(2048, 16385, 2048))
     assert (checkpoints / "team_16384_steps" / "manifest.json").is_file()
 

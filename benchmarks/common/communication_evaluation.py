@@ -19,8 +19,9 @@ def evaluate_trained(team: FDMARL, job: dict[str, Any], eval_env: EnvFn) -> dict
     :param team: the trained team
     :param job: the benchmark job (``task``, ``seed``, ``eval_episodes``; ``influence_probe=False`` skips the probe)
     :param eval_env: builds the evaluation env
-    :return: ``channel`` (per mode), ``success`` / ``return`` / ``channel_value`` / ``content_value`` (and their
-        ``_sampled`` twins), ``eval_wall_s`` and the probe's ``influence_*`` entries
+    :return: ``channel`` (per mode), ``success`` / ``return`` / ``channel_value`` / ``content_value``, each agent's
+        mean return ``agent_returns`` and, where the env reports it, ``trajectory_difference`` (with live messages), all
+        with their ``_sampled`` twins, ``eval_wall_s`` and the probe's ``influence_*`` entries
     """
     task = job_task(job)
     run: dict[str, Any] = {}
@@ -34,6 +35,11 @@ def evaluate_trained(team: FDMARL, job: dict[str, Any], eval_env: EnvFn) -> dict
         channel[mode] = channel_summary(result)
         if result["evaluations"]["shuffle"].get("n_unshuffled"):
             channel[mode]["n_unshuffled"] = result["evaluations"]["shuffle"]["n_unshuffled"]
+        live = result["evaluations"]["live"]
+        suffix = "" if deterministic else "_sampled"
+        run["agent_returns" + suffix] = {agent: summary["mean"] for agent, summary in live["agent_returns"].items()}
+        if "trajectory_difference" in live["metrics"]:  # over the successful episodes (grid_meet)
+            run["trajectory_difference" + suffix] = live["metrics"]["trajectory_difference"]["mean"]
     run["eval_wall_s"] = round(time.perf_counter() - start, 2)
     run["channel"] = channel
     metric = "return" if task.metric == "episode_return" else task.metric
