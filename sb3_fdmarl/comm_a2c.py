@@ -21,12 +21,13 @@ from sb3_fdmarl.agent_influence import (
 from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
 from sb3_fdmarl.argument_checks import is_integer
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
-from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats, explained_variance_or_nan
+from sb3_fdmarl.comm_batches import InfluenceBatch, MocBatch, MocStats
 from sb3_fdmarl.comm_losses import LossWeights, comm_a2c_loss
 from sb3_fdmarl.comm_options import check_comm_options
 from sb3_fdmarl.influence import KLEstimator
 from sb3_fdmarl.learning_aids import LearningAidOptions
 from sb3_fdmarl.lstm_policy import LstmCommPolicy
+from sb3_fdmarl.message_privacy import MessagePrivacy, message_mechanism
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.rollout_batches import (
     build_influence_batch,
@@ -34,6 +35,7 @@ from sb3_fdmarl.rollout_batches import (
     next_features,
 )
 from sb3_fdmarl.safe_loading import SafeLoadingMixin
+from sb3_fdmarl.update_logging import record_update
 
 
 class CommA2C(SafeLoadingMixin, A2C):
@@ -88,6 +90,11 @@ class CommA2C(SafeLoadingMixin, A2C):
         ``influence_coef=0``) the influence estimate and the MOC update are skipped; with ``k > 0`` they run on every
         ``k``-th update as a diagnostic (``comm/influence_mean``, ``train/moc_loss``; the MOC then learns from those
         rollouts only); 0: never
+    :param message_noise_multiplier: differentially private messages (:mod:`sb3_fdmarl.message_privacy`): each
+        message is clipped to L2 norm ``message_clip`` and perturbed by Gaussian noise of std
+        ``message_noise_multiplier * 2 * message_clip`` inside the agent, before it leaves; 0: off
+    :param message_clip: L2 norm each message is clipped to before the noise (``None``: ``sqrt(comm_dim)``)
+    :param message_delta: the delta of the logged ``(epsilon, delta)`` (``privacy/epsilon_*``)
     :param comm_std_final: a message noise that anneals: the std goes geometrically (linear in log-std, by the
         progress of each ``learn`` call) from ``exp(policy_kwargs["comm_log_std_init"])`` to this value, so that
         messages explore early and carry their sender's input precisely later (DIAL, Foerster et al. 2016, trains
@@ -126,6 +133,9 @@ class CommA2C(SafeLoadingMixin, A2C):
         influence_target: str = "message",
         counterfactual_messages: str = "policy",
         influence_log_interval: int = 0,
+        message_noise_multiplier: float = 0.0,
+        message_clip: float | None = None,
+        message_delta: float = 1e-5,
         policy_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -176,6 +186,13 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.counterfactual_messages = counterfactual_messages
         self.influence_log_interval = int(influence_log_interval)
         self.channel_diagnostics_due = True  # the team sets it False for updates whose logs nobody will dump
+        MessagePrivacy(message_noise_multiplier, message_clip, message_delta)  # checked now, built in _setup_model
+        self.message_noise_multiplier, self.message_clip, self.message_delta = (
+            message_noise_multiplier,
+            message_clip,
+            message_delta,
+        )
+        self.message_privacy_counts = [0, 0]  # messages sent, most in an episode: what a saved agent keeps
         n_steps = kwargs.get("n_steps", 5)  # A2C's default
         if not is_integer(n_steps) or n_steps < 1:
             raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
@@ -201,6 +218,7 @@ class CommA2C(SafeLoadingMixin, A2C):
         super()._setup_model()
         self.influence_coef_schedule = FloatSchedule(self.influence_coef)
         self.influence_generator = seeded_generator(self.seed, self.device)
+        self.message_mechanism = message_mechanism(self)
         if self.message_autoencoder_coef > 0 and self.comm_dim > 0 and self.policy.message_decoder is None:
             raise ValueError(
                 f"message_autoencoder_coef={self.message_autoencoder_coef} needs a message decoder: "
@@ -226,6 +244,7 @@ class CommA2C(SafeLoadingMixin, A2C):
             "influence_coef_schedule",
             "channel_diagnostics_due",
             "influence_generator",
+            "message_mechanism",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -233,6 +252,15 @@ class CommA2C(SafeLoadingMixin, A2C):
         if self.policy.moc_optimizer is not None:
             state_dicts.append("policy.moc_optimizer")
         return state_dicts, variables
+
+    def save(self, *args: Any, **kwargs: Any) -> None:
+        if self.message_mechanism is not None:
+            self.message_privacy_counts = [self.message_mechanism.messages_sent, self.message_mechanism.most_in_an_episode]
+        super().save(*args, **kwargs)
+
+    def outgoing_messages(self, messages: np.ndarray) -> np.ndarray:
+        """The messages ``(n, comm_dim)`` as they leave this agent: through its Gaussian mechanism when it has one."""
+        return messages if self.message_mechanism is None else self.message_mechanism.release(messages)
 
     def current_influence_coef(self) -> float:
         """``influence_coef`` at the current training progress (0 during the ``influence_warmup``)."""
@@ -396,24 +424,5 @@ class CommA2C(SafeLoadingMixin, A2C):
         self.record_update(terms, moc)
 
     def record_update(self, terms: dict[str, float], moc: MocStats | None) -> None:
-        """Count one update and log its loss terms, channel diagnostics, explained variances, stds and MOC losses."""
-        buffer = self.rollout_buffer
-        active = buffer.active > 0
-        self._n_updates += 1
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for name, value in terms.items():
-            self.logger.record(f"train/{name}", value)
-        if hasattr(self.policy, "log_std"):
-            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
-        if self.channel_diagnostics_due:  # statistics of the whole buffer: only for updates whose logs are dumped
-            self.logger.record(
-                "train/explained_variance", explained_variance_or_nan(buffer.values[active], buffer.returns[active])
-            )
-            if self.comm_dim > 0:
-                comm_explained_var = explained_variance_or_nan(buffer.comm_values[active], buffer.comm_returns[active])
-                self.logger.record("train/comm_explained_variance", comm_explained_var)
-        if self.comm_dim > 0:
-            self.logger.record("train/comm_std", th.exp(self.policy.comm_log_std).mean().item())
-        if moc is not None:
-            self.logger.record("train/moc_loss", moc.loss)
-            self.logger.record("train/moc_information_gain", moc.marginal_nll - moc.loss)
+        """Count one update and log it (:func:`~sb3_fdmarl.update_logging.record_update`)."""
+        record_update(self, terms, moc)

@@ -69,6 +69,13 @@ def _float(low: float | None = None, high: float | None = None, low_open: bool =
     return check
 
 
+def _float_or_null(low: float, low_open: bool) -> Check:
+    def check(value: Any) -> str | None:
+        return None if value is None or _in_bounds(value, low, None, low_open) else f"{_bounds(low, None, low_open)} or null"
+
+    return check
+
+
 def _float_or_schedule(low: float, low_open: bool) -> Check:
     expected = f"{_bounds(low, None, low_open)} or a schedule 'lin_<number>'"
 
@@ -166,6 +173,9 @@ COMM_AGENT_KEYS: dict[str, Check] = {
     "comm_std_final": _float(0.0, low_open=True),
     "message_autoencoder_coef": _float(0.0),
     "influence_log_interval": _integer(0),
+    "message_noise_multiplier": _float(0.0),
+    "message_clip": _float_or_null(0.0, low_open=True),
+    "message_delta": _float(0.0, 1.0, low_open=True),
 }
 
 

@@ -256,6 +256,8 @@ class TeamPredictor:
         """The agent's env actions (one per row) and messages for a batch of its inputs."""
         agent = self.team.agents[agent_id]
         actions, messages = agent.policy.predict_with_message(inputs, deterministic=deterministic)
+        if messages is not None:  # as they leave the agent: through its own mechanism (private messages), if any
+            messages = agent.outgoing_messages(messages)
         return [env_action(agent.action_space, action) for action in actions], messages
 
     def _checked_call(

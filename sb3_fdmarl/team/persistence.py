@@ -74,6 +74,12 @@ def _write_team(team: SavedTeam, path: str) -> None:
         "seed": team.seed,
         "observation_spaces": {agent_id: repr(agent.observation_space) for agent_id, agent in team.agents.items()},
         "action_spaces": {agent_id: repr(agent.action_space) for agent_id, agent in team.agents.items()},
+        # what each agent's messages reveal, at most (sb3_fdmarl.message_privacy); informative, not read back
+        "message_privacy": {
+            agent_id: agent.message_mechanism.state()
+            for agent_id, agent in team.agents.items()
+            if agent.message_mechanism is not None
+        },
     }
     with open(os.path.join(path, MANIFEST_FILE), "w") as file:
         json.dump(manifest, file, indent=2)

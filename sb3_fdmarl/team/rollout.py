@@ -134,11 +134,12 @@ class TeamRollout:
                 inputs[agent_id], inbox_present[agent_id] = self._agent_inputs(slot, agent_id)
             decisions = self.engine.decide(inputs)
             step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
-            messages = {
-                slot: message
+            messages = {  # each through its sender's own mechanism (differentially private messages), if it has one
+                slot: self.agents[agent_id].outgoing_messages(message)
                 for slot, agent_id in enumerate(self.possible_agents)
                 if (message := decisions[agent_id].sent) is not None
             }
+            self._count_private_messages(step.episode_ended)
             if messages:
                 senders = list(messages)
                 self.router.post_all(
@@ -168,6 +169,13 @@ class TeamRollout:
         self._finish_rollout(agent_callbacks)
         callback.on_rollout_end()
         return True
+
+    def _count_private_messages(self, episode_ended: np.ndarray) -> None:
+        """Each private sender's messages of this step enter its episode counts; ended episodes close them."""
+        for slot, agent in enumerate(self.agents.values()):
+            if agent.message_mechanism is not None:
+                agent.message_mechanism.count_episode_messages(self._active[slot])
+                agent.message_mechanism.end_episodes(episode_ended)
 
     def _bootstrap_truncated(self, step: BatchedStep, env_rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
