@@ -20,6 +20,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sb3_fdmarl.envs.grid_meet_v0 import GridMeetEnv
+from sb3_fdmarl.envs.grid_meet_v2 import GridMeetV2Env
 from sb3_fdmarl.envs.traffic_junction_v0 import TrafficJunctionEnv
 from sb3_fdmarl.evaluation import EnvFn, Team, evaluate_team
 
@@ -108,7 +109,8 @@ def private_variable_fn(env: ParallelEnv) -> PrivateFn:
     """
     The private variable of a sender in ``env``'s family, read from its observation.
 
-    - grid_meet (v0, v1): its normalised position ``(row, col) / (size - 1)``, the last 2 entries of its observation;
+    - grid_meet (v0, v1): its normalised position ``(row, col) / (size - 1)``, the last 2 entries of its observation
+      (grid_meet_v2 observes no position: a ``ValueError``);
     - Traffic Junction (v0, v1): ``route_id / (n_routes - 1)`` (``obs[1]``) and its normalised location
       ``(row, col) / (size - 1)``, decoded from the location word of the centre cell of its window.
 
@@ -116,6 +118,8 @@ def private_variable_fn(env: ParallelEnv) -> PrivateFn:
     :return: ``private_fn(agent_id, observation)``
     """
     base = env.unwrapped
+    if isinstance(base, GridMeetV2Env):
+        raise ValueError("grid_meet_v2 observes no position (only its 3x3 window): pass your own private_fn")
     if isinstance(base, GridMeetEnv):
         return lambda agent_id, observation: np.asarray(observation[-2:], dtype=np.float64)
     if isinstance(base, TrafficJunctionEnv):
@@ -132,7 +136,16 @@ def private_variable_fn(env: ParallelEnv) -> PrivateFn:
     raise ValueError(f"no private variable known for {type(base).__name__}; pass your own private_fn")
 
 
-def _split(episodes: np.ndarray, test_fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def split_by_episode(episodes: np.ndarray, test_fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The train and test episodes of a sample, drawn at random (``test_fraction`` of them held out, at least one on each
+    side), so that one episode's steps never sit on both sides.
+
+    :param episodes: ``(n,)`` the episode of each step
+    :param test_fraction: share of the episodes held out
+    :param rng: the generator of the draw
+    :return: the sorted train episodes and test episodes
+    """
     unique = rng.permutation(np.unique(episodes))
     if len(unique) < 2:
         raise ValueError(f"the probe splits by episode: it needs samples from >= 2 episodes, got {len(unique)}")
@@ -194,7 +207,7 @@ def signalling_probe(
     if not 0.0 < test_fraction < 1.0 or n_shuffles < 1:
         raise ValueError(f"test_fraction must be in (0, 1) and n_shuffles >= 1, got {test_fraction}, {n_shuffles}")
     rng = np.random.default_rng(seed)
-    train_episodes, test_episodes = _split(ep, test_fraction, rng)
+    train_episodes, test_episodes = split_by_episode(ep, test_fraction, rng)
     train, test = np.isin(ep, train_episodes), np.isin(ep, test_episodes)
     if train.sum() < 2 or test.sum() < 2:
         raise ValueError(
@@ -234,7 +247,7 @@ def message_sources(
     :param seed: seed of the split
     :return: ``{"inbox": R², "observation": R², "both": R²}`` (NaN where every held-out message dim is constant)
     """
-    train_episodes, test_episodes = _split(samples.episodes, test_fraction, np.random.default_rng(seed))
+    train_episodes, test_episodes = split_by_episode(samples.episodes, test_fraction, np.random.default_rng(seed))
     train, test = np.isin(samples.episodes, train_episodes), np.isin(samples.episodes, test_episodes)
     inputs = {
         "inbox": samples.inboxes,
