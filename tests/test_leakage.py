@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers import benchmark_module
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import make
@@ -72,3 +73,22 @@ def test_grid_meet_v2_has_no_position_to_audit():
     team = FDMARL("MlpCommPolicy", lambda: make("grid_meet_v2-8x8"), n_envs=1, comm_dim=4, policy_kwargs=dict(net_arch=[16]))
     with pytest.raises(ValueError, match="grid_meet_v2 observes no position"):
         audit_team(team, lambda: make("grid_meet_v2-8x8"), n_episodes=2)
+
+
+def test_the_audit_runner_reports_a_saved_private_teams_epsilons_and_scores(tmp_path):
+    team = FDMARL("MlpCommPolicy", lambda: make("grid_meet_v1-8x8"), n_envs=2, seed=3,
+                  agent_kwargs=dict(n_steps=4, message_noise_multiplier=2.0))  # fmt: skip
+    team.learn(64)
+    team.save(tmp_path / "team")
+    with benchmark_module("runners.leakage_audit") as runner:
+        result = runner.audit_saved_team(str(tmp_path / "team"), "grid_meet_v1-8x8", n_episodes=4)
+    assert result["seed"] == 3 and set(result["senders"]) == {"alpha", "beta"}
+    assert (
+        result["message_privacy"]["alpha"]["messages_sent"] == 64
+        and result["message_privacy"]["alpha"]["epsilon_lifetime"] > 0
+    )
+    assert set(result["summary"]) == {"observation", "cell"} and set(result["summary"]["cell"]) == {
+        "live",
+        "chance",
+        "ceiling",
+    }

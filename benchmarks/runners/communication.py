@@ -192,6 +192,13 @@ def train_and_evaluate(job: dict[str, Any]) -> dict[str, Any]:
         team.save(run["saved_team"])
     if task.curriculum_fraction is not None:
         run["final_training_arrival_rate"] = float(team.envs[0].unwrapped.arrival_rate)
+    private = {
+        agent_id: agent.message_mechanism.state()
+        for agent_id, agent in team.agents.items()
+        if agent.message_mechanism is not None
+    }
+    if private:  # differentially private messages (-params message_noise_multiplier:Z)
+        run["message_privacy"] = private
     run.update(evaluate_trained(team, job, eval_env))
     return run
 
