@@ -62,9 +62,14 @@ def attack(
     binary: bool,
     settings: AttackSettings = AttackSettings(),
     seed: int = 0,
+    train_groups: np.ndarray | None = None,
 ) -> dict[str, float]:
     """
     Fit the attacker on ``(x_train, y_train)`` and score it on ``(x_test, y_test)``.
+
+    A fifth of the train groups (episodes) is held out to stop the fit early: the attacker keeps the parameters of its
+    best epoch on them, or predicts a constant (the train mean; the train majority) when that does better, so a
+    message that carries nothing scores about 0 R² (the majority's accuracy), not below.
 
     :param x_train: ``(n, k)`` what the attacker sees
     :param y_train: ``(n, d)`` what it recovers (``binary``: one column of 0 / 1)
@@ -73,7 +78,9 @@ def attack(
     :param binary: a classification (cross-entropy; scored by accuracy) instead of a regression (mean squared
         error on standardised targets; scored by the mean held-out R² over the target columns that vary)
     :param settings: the attacker's size and training
-    :param seed: seed of its initialisation
+    :param seed: seed of its initialisation and of the early-stopping split
+    :param train_groups: ``(n_train,)`` the episode of each train row, so the early-stopping split never cuts an
+        episode (``None``: every row its own group)
     :return: ``{"score", "n_train", "n_test"}`` and, for ``binary``, ``"stderr"`` of the accuracy (steps counted as
         independent, so it understates the spread of correlated steps) and ``"majority"`` (the accuracy of always
         guessing the train majority)
@@ -94,18 +101,38 @@ def attack(
     with th.no_grad():
         for parameter in model.parameters():
             parameter.copy_(th.randn(parameter.shape, generator=generator) * (1.0 / np.sqrt(max(parameter.shape[-1], 1))))
-    optimizer = th.optim.Adam(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
-    for _ in range(settings.epochs):
-        output = model(inputs)
+
+    def loss_of(output: th.Tensor, target: th.Tensor) -> th.Tensor:
         if binary:
-            loss = nn.functional.binary_cross_entropy_with_logits(output.squeeze(-1), targets)
-        else:
-            loss = nn.functional.mse_loss(output, targets)
+            return nn.functional.binary_cross_entropy_with_logits(output.squeeze(-1), target)
+        return nn.functional.mse_loss(output, target)
+
+    groups = np.arange(len(x_train)) if train_groups is None else np.asarray(train_groups)
+    held = np.isin(groups, np.random.default_rng(seed).permutation(np.unique(groups))[: max(1, len(np.unique(groups)) // 5)])
+    fit, validation = th.as_tensor(~held), th.as_tensor(held)
+    if not fit.any():
+        fit = validation = th.ones(len(x_train), dtype=th.bool)
+    optimizer = th.optim.Adam(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
+    best_loss, best_state = float("inf"), None  # early stopping on the held-out train groups
+    for epoch in range(settings.epochs + 1):
+        with th.no_grad():
+            validation_loss = float(loss_of(model(inputs[validation]), targets[validation]))
+        if validation_loss < best_loss:
+            best_loss, best_state = validation_loss, {key: value.clone() for key, value in model.state_dict().items()}
+        if epoch == settings.epochs:
+            break
+        loss = loss_of(model(inputs[fit]), targets[fit])
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+    assert best_state is not None  # epoch 0 always sets it
+    model.load_state_dict(best_state)
     with th.no_grad():
-        prediction = model(test_inputs).numpy()
+        constant = th.full_like(model(inputs[validation]), 0.0)
+        if binary:  # the constant predictor of the fit rows' majority
+            constant += 10.0 if float(targets[fit].mean()) >= 0.5 else -10.0
+        use_constant = float(loss_of(constant, targets[validation])) <= best_loss
+        prediction = (constant[:1].expand(len(test_inputs), -1) if use_constant else model(test_inputs)).numpy()
     result: dict[str, float] = {"n_train": float(len(x_train)), "n_test": float(len(x_test))}
     if binary:
         accuracy = float(((prediction.reshape(-1) > 0) == (y_test.reshape(-1) > 0.5)).mean())
@@ -153,7 +180,7 @@ def audit_sender(
     for name, (values, binary) in targets.items():
         values = values.reshape(len(values), -1)
         report[name] = {
-            source: attack(x[train], values[train], x[test], values[test], binary, settings, seed)
+            source: attack(x[train], values[train], x[test], values[test], binary, settings, seed, samples.episodes[train])
             for source, x in sources.items()
             if not (name == "observation" and source == "ceiling")
         }

@@ -31,7 +31,7 @@ def test_the_attacker_reads_what_a_message_carries_and_nothing_from_shuffled_one
     assert 0.1 < report["observation"]["live"]["score"] < 0.4  # one of four entries: about a quarter
     assert "ceiling" not in report["observation"]
     silent = audit_sender(samples_carrying(0.0), {"first": (samples.observations[:, :1], False)}, FAST)
-    assert silent["first"]["live"]["score"] < 0.1
+    assert -0.05 <= silent["first"]["live"]["score"] < 0.1  # early stopping: about 0, not the overfit's negative R²
 
 
 def test_a_binary_attribute_is_scored_by_accuracy_with_its_standard_error():

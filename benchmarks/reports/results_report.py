@@ -11,7 +11,8 @@ It writes
 - README.md's headline table, between the ``<!-- headline:start -->`` / ``<!-- headline:end -->`` markers;
 - ``benchmarks/results/INDEX.md``: every result file with its benchmark, date, commit and command;
 - ``docs/results_influence.md`` (``influence_report.py``);
-- ``docs/results_table2.md``, the paper's Table II beside ours (``table2_report.py``).
+- ``docs/results_table2.md``, the paper's Table II beside ours (``table2_report.py``);
+- ``docs/results_privacy.md``, what messages give away and what privacy costs (``privacy_report.py``).
 
 A cell is declared by the files it reads and the method it picks from them; numbers are never typed by hand. Results
 written before 2026-12-24 call the paper's method ``fdmarl_paper``: it is read as ``fdmarl``.
@@ -26,7 +27,7 @@ import sys
 from pathlib import Path
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports import influence_report, table2_report
+from benchmarks.reports import influence_report, privacy_report, table2_report
 from benchmarks.reports.result_cells import CONTENT, Row, fmt, read, runs_of, seeds_glob, summary, value
 
 RESULTS_PAGE = REPOSITORY / "docs" / "results.md"
@@ -228,6 +229,7 @@ def pages() -> dict[Path, str]:
         INDEX: index_text(),
         influence_report.PAGE: influence_report.page(),
         table2_report.PAGE: table2_report.page(),
+        privacy_report.PAGE: privacy_report.page(),
     }
 
 

@@ -1,0 +1,114 @@
+"""
+What messages give away, and what privacy costs (issue 51): ``docs/results_privacy.md``.
+
+    python -m benchmarks.reports.results_report    # writes this page with the others
+
+It reads two kinds of result files in ``benchmarks/results/``:
+
+- ``privacy_*.json``: ``benchmarks.runners.communication`` runs with ``--save-dir`` (and, for private messages,
+  ``-params message_noise_multiplier:Z``): success, content value and each agent's ``message_privacy`` (epsilon per
+  episode and lifetime);
+- ``leakage_*.json``: ``benchmarks.runners.leakage_audit`` on the saved teams: the attacker's scores per task feature,
+  live, at chance and at the ceiling.
+
+A training run and an audit are joined by the saved team's folder (the run's ``saved_team``, the audit's ``team``).
+Runs are grouped by task, method, noise multiplier and budget; every number is the mean over the group's seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from benchmarks.common import REPOSITORY, RESULTS_DIR
+
+PAGE = REPOSITORY / "docs" / "results_privacy.md"
+FEATURES = ("route", "cell", "observation")
+Group = tuple[str, str, float, int]  # task, method, noise multiplier, budget
+
+
+def _noise(run: dict[str, Any]) -> float:
+    return float(run.get("overrides", {}).get("message_noise_multiplier", 0.0))
+
+
+def training_runs(results: Path = RESULTS_DIR) -> dict[Group, list[dict[str, Any]]]:
+    """The learner runs of every ``privacy_*.json``, by (task, method, noise multiplier, budget), one per seed."""
+    groups: dict[Group, dict[int, dict[str, Any]]] = defaultdict(dict)
+    for path in sorted(results.glob("privacy_*.json")):
+        for run in json.loads(path.read_text())["runs"]:
+            if run.get("kind") == "learner":
+                groups[(run["task"], run["method"], _noise(run), int(run["timesteps"]))].setdefault(run["seed"], run)
+    return {group: [runs[seed] for seed in sorted(runs)] for group, runs in sorted(groups.items())}
+
+
+def audits(results: Path = RESULTS_DIR) -> dict[str, dict[str, Any]]:
+    """Every audited team of the ``leakage_*.json`` files, by its folder."""
+    return {
+        team["team"]: team for path in sorted(results.glob("leakage_*.json")) for team in json.loads(path.read_text())["teams"]
+    }
+
+
+def _mean(numbers: list[float]) -> float | None:
+    return statistics.fmean(numbers) if numbers else None
+
+
+def _cell(number: float | None, scale: float = 1.0, digits: int = 1) -> str:
+    return "-" if number is None else f"{scale * number:.{digits}f}"
+
+
+def _epsilon(runs: list[dict[str, Any]], key: str) -> str:
+    values = [agent[key] for run in runs for agent in run.get("message_privacy", {}).values()]
+    return "∞ (no noise)" if not values else f"{statistics.fmean(values):.3g}"
+
+
+def _leakage(runs: list[dict[str, Any]], audited: dict[str, dict[str, Any]], feature: str) -> str:
+    teams = [audited[run["saved_team"]] for run in runs if run.get("saved_team") in audited]
+    scores = [team["summary"][feature] for team in teams if feature in team["summary"]]
+    if not scores:
+        return "-"
+    parts = [_cell(_mean([score[source] for score in scores if source in score]), digits=2) for source in ("live", "chance")]
+    ceiling = _mean([score["ceiling"] for score in scores if "ceiling" in score])
+    return " / ".join(parts + ([_cell(ceiling, digits=2)] if ceiling is not None else [])) + f" ({len(scores)})"
+
+
+def table(results: Path = RESULTS_DIR) -> list[str]:
+    groups, audited = training_runs(results), audits(results)
+    if not groups:
+        return ["No run recorded yet."]
+    lines = [
+        "| task | method | noise multiplier | env steps | seeds | success % | content pts | ε / episode | ε lifetime | "
+        + " | ".join(f"{feature}: live / chance / ceiling" for feature in FEATURES)
+        + " |",
+        "|---|---|---|---|---|---|---|---|---|" + "---|" * len(FEATURES),
+    ]
+    for (task, method, noise, budget), runs in groups.items():
+        success = _mean([run["success"] for run in runs if "success" in run])
+        content = _mean([run["content_value"] for run in runs if "content_value" in run])
+        cells = [task, method, f"{noise:g}", f"{budget:,}", str(len(runs)), _cell(success, 100), _cell(content, 100)]
+        cells += [_epsilon(runs, "epsilon_per_episode"), _epsilon(runs, "epsilon_lifetime")]
+        cells += [_leakage(runs, audited, feature) for feature in FEATURES]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def page(results: Path = RESULTS_DIR) -> str:
+    lines = [
+        "# Private messages: leakage and utility",
+        "",
+        "Written by `python -m benchmarks.reports.results_report` from the files in `benchmarks/results/` "
+        "(`privacy_*.json`: training and evaluation by `benchmarks.runners.communication --save-dir`; `leakage_*.json`: "
+        "`benchmarks.runners.leakage_audit` on the saved teams). Success and content value (live minus shuffled "
+        "messages, in points) on the task's 200 evaluation episodes per seed, deterministic policies; epsilon at "
+        "delta = 1e-5 from each agent's accountant (mean over agents and seeds; per episode: the most messages any "
+        "training episode had, for a policy that no longer learns; lifetime: every message sent in training). "
+        "Leakage: what an MLP attacker recovers from one sender's sampled messages on held-out episodes (R², or accuracy "
+        "for a binary route), beside the same attacker on shuffled messages (chance) and on the observation itself "
+        "(ceiling; 1 for the observation entries), mean over senders and teams (their number in brackets). "
+        "[Private messages](privacy.md) says what is protected.",
+        "",
+        *table(results),
+    ]
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,38 @@
+"""The privacy page: training runs grouped by noise, joined to the audits of their saved teams."""
+
+import json
+
+from benchmarks.reports import privacy_report
+
+
+def write(folder, name, key, records):
+    (folder / name).write_text(json.dumps({key: records}))
+
+
+def learner(seed, noise, success, team, epsilon=None):
+    record = dict(task="grid_meet_v1-8x8", method="fdmarl_grounded", seed=seed, kind="learner", timesteps=300_000,
+                  success=success, content_value=success / 2, saved_team=team,
+                  overrides={} if noise == 0 else {"message_noise_multiplier": noise})  # fmt: skip
+    if epsilon is not None:
+        record["message_privacy"] = {
+            agent: {"epsilon_per_episode": epsilon, "epsilon_lifetime": 10 * epsilon} for agent in "ab"
+        }
+    return record
+
+
+def audit(team, live, chance=0.0, ceiling=1.0):
+    return {"team": team, "summary": {"cell": {"live": live, "chance": chance, "ceiling": ceiling}}}
+
+
+def test_runs_are_grouped_by_noise_and_joined_to_their_audits(tmp_path):
+    write(tmp_path, "privacy_grid8_z0_seed0.json", "runs", [learner(0, 0, 0.9, "t/z0s0")])
+    write(tmp_path, "privacy_grid8_z0_seed1.json", "runs", [learner(1, 0, 0.8, "t/z0s1")])
+    write(tmp_path, "privacy_grid8_z1_seed0.json", "runs", [learner(0, 1.0, 0.5, "t/z1s0", epsilon=20.0)])
+    write(tmp_path, "communication_other.json", "runs", [learner(0, 0, 0.1, "t/other")])  # not a privacy file
+    write(tmp_path, "leakage_grid8.json", "teams", [audit("t/z0s0", 0.8), audit("t/z0s1", 0.6), audit("t/z1s0", 0.1)])
+    lines = privacy_report.table(tmp_path)
+    rows = {line.split(" | ")[2]: line for line in lines[2:]}
+    assert set(rows) == {"0", "1"}
+    assert "| 2 | 85.0 | 42.5 | ∞ (no noise) | ∞ (no noise) | - | 0.70 / 0.00 / 1.00 (2) | - |" in rows["0"]
+    assert "| 1 | 50.0 | 25.0 | 20 | 200 | - | 0.10 / 0.00 / 1.00 (1) | - |" in rows["1"]
+    assert "No run recorded yet." in privacy_report.page(tmp_path / "empty")
