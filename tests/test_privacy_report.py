@@ -31,8 +31,8 @@ def test_runs_are_grouped_by_noise_and_joined_to_their_audits(tmp_path):
     write(tmp_path, "communication_other.json", "runs", [learner(0, 0, 0.1, "t/other")])  # not a privacy file
     write(tmp_path, "leakage_grid8.json", "teams", [audit("t/z0s0", 0.8), audit("t/z0s1", 0.6), audit("t/z1s0", 0.1)])
     lines = privacy_report.table(tmp_path)
-    rows = {line.split(" | ")[2]: line for line in lines[2:]}
+    rows = {line.split(" | ")[2]: line for line in lines[2:]}  # by noise multiplier
     assert set(rows) == {"0", "1"}
-    assert "| 2 | 85.0 | 42.5 | ∞ (no noise) | ∞ (no noise) | - | 0.70 / 0.00 / 1.00 (2) | - |" in rows["0"]
-    assert "| 1 | 50.0 | 25.0 | 20 | 200 | - | 0.10 / 0.00 / 1.00 (1) | - |" in rows["1"]
+    assert "| 0 | - | 300,000 | 2 | 85.0 | 42.5 | ∞ (no noise) | ∞ (no noise) | - | 0.70 / 0.00 / 1.00 (2) | - |" in rows["0"]
+    assert "| 1 | sqrt(d) | 300,000 | 1 | 50.0 | 25.0 | 20 | 200 | - | 0.10 / 0.00 / 1.00 (1) | - |" in rows["1"]
     assert "No run recorded yet." in privacy_report.page(tmp_path / "empty")

@@ -12,7 +12,7 @@ It reads two kinds of result files in ``benchmarks/results/``:
   live, at chance and at the ceiling.
 
 A training run and an audit are joined by the saved team's folder (the run's ``saved_team``, the audit's ``team``).
-Runs are grouped by task, method, noise multiplier and budget; every number is the mean over the group's seeds.
+Runs are grouped by task, method, noise multiplier, message clip and budget; every number is the mean over the group's seeds.
 """
 
 from __future__ import annotations
@@ -27,20 +27,29 @@ from benchmarks.common import REPOSITORY, RESULTS_DIR
 
 PAGE = REPOSITORY / "docs" / "results_privacy.md"
 FEATURES = ("route", "cell", "observation")
-Group = tuple[str, str, float, int]  # task, method, noise multiplier, budget
+Group = tuple[str, str, float, str, int]  # task, method, noise multiplier, clip, budget
 
 
 def _noise(run: dict[str, Any]) -> float:
     return float(run.get("overrides", {}).get("message_noise_multiplier", 0.0))
 
 
+def _clip(run: dict[str, Any]) -> str:
+    """The message clip of a private run (``sqrt(d)``: the default), ``-`` without noise."""
+    if _noise(run) == 0:
+        return "-"
+    clip = run.get("overrides", {}).get("message_clip")
+    return "sqrt(d)" if clip is None else f"{float(clip):g}"
+
+
 def training_runs(results: Path = RESULTS_DIR) -> dict[Group, list[dict[str, Any]]]:
-    """The learner runs of every ``privacy_*.json``, by (task, method, noise multiplier, budget), one per seed."""
+    """The learner runs of every ``privacy_*.json``, by (task, method, noise multiplier, clip, budget), one per seed."""
     groups: dict[Group, dict[int, dict[str, Any]]] = defaultdict(dict)
     for path in sorted(results.glob("privacy_*.json")):
         for run in json.loads(path.read_text())["runs"]:
             if run.get("kind") == "learner":
-                groups[(run["task"], run["method"], _noise(run), int(run["timesteps"]))].setdefault(run["seed"], run)
+                group = (run["task"], run["method"], _noise(run), _clip(run), int(run["timesteps"]))
+                groups[group].setdefault(run["seed"], run)
     return {group: [runs[seed] for seed in sorted(runs)] for group, runs in sorted(groups.items())}
 
 
@@ -79,15 +88,15 @@ def table(results: Path = RESULTS_DIR) -> list[str]:
     if not groups:
         return ["No run recorded yet."]
     lines = [
-        "| task | method | noise multiplier | env steps | seeds | success % | content pts | ε / episode | ε lifetime | "
+        "| task | method | noise multiplier | clip | env steps | seeds | success % | content pts | ε / episode | ε lifetime | "
         + " | ".join(f"{feature}: live / chance / ceiling" for feature in FEATURES)
         + " |",
-        "|---|---|---|---|---|---|---|---|---|" + "---|" * len(FEATURES),
+        "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(FEATURES),
     ]
-    for (task, method, noise, budget), runs in groups.items():
+    for (task, method, noise, clip, budget), runs in groups.items():
         success = _mean([run["success"] for run in runs if "success" in run])
         content = _mean([run["content_value"] for run in runs if "content_value" in run])
-        cells = [task, method, f"{noise:g}", f"{budget:,}", str(len(runs)), _cell(success, 100), _cell(content, 100)]
+        cells = [task, method, f"{noise:g}", clip, f"{budget:,}", str(len(runs)), _cell(success, 100), _cell(content, 100)]
         cells += [_epsilon(runs, "epsilon_per_episode"), _epsilon(runs, "epsilon_lifetime")]
         cells += [_leakage(runs, audited, feature) for feature in FEATURES]
         lines.append("| " + " | ".join(cells) + " |")
