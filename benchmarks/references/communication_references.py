@@ -218,7 +218,7 @@ def evaluate_reference(job: dict[str, Any]) -> dict[str, Any]:
     policy = REFERENCES[job["task"]][job["method"]]()
     rng = np.random.default_rng(eval_seed(job["seed"]))
     start = time.perf_counter()
-    successes, returns = [], []
+    successes, returns, differences = [], [], []
     for episode in range(job["eval_episodes"]):
         observations, _ = env.reset(seed=eval_seed(job["seed"]) + episode)
         policy.reset(env)
@@ -233,9 +233,14 @@ def evaluate_reference(job: dict[str, Any]) -> dict[str, Any]:
         reported = [value for value in reported if value is not None]
         if reported:
             successes.append(float(reported[0]))
+        differences += [
+            info["trajectory_difference"] for info in list(last_infos.values())[:1] if "trajectory_difference" in info
+        ]
         returns.append(team_return)
     env.close()
     run = {**job, "kind": "reference", "return": float(np.mean(returns)), "eval_wall_s": round(time.perf_counter() - start, 2)}
     if successes:
         run["success"] = float(np.mean(successes))
+    if differences:  # grid_meet: over the successful episodes
+        run["trajectory_difference"] = float(np.mean(differences))
     return run
