@@ -120,3 +120,10 @@ def test_grid_meet_v2_tasks_train_windowed_lstm_agents(setup):
     assert team.envs[0].unwrapped.metadata["name"] == "grid_meet_v2"
     mlp = setup.build_team(task, "ia2c", 0, setup.env_fns(task)[0], n_envs=2, overrides={"policy": "MlpCommPolicy"})
     assert mlp.window == 1
+
+
+def test_the_cleanup_task_builds_cnn_agents_from_the_extractors_name(setup):
+    task = setup.TASKS["cleanup"]
+    team = setup.build_team(task, "fdmarl_grounded", 0, setup.env_fns(task)[0], n_envs=1)
+    assert len(team.agents) == 5 and task.metric == "episode_return"
+    assert all(type(agent.policy.pi_features_extractor).__name__ == "SmallCnnExtractor" for agent in team.agents.values())

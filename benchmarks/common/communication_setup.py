@@ -20,7 +20,7 @@ from benchmarks.common import RESULTS_DIR
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import make
 from sb3_fdmarl.envs.traffic_junction_v0 import LAYOUTS
-from zoo.hyperparams import to_value
+from zoo.hyperparams import policy_kwargs_value, to_value
 
 # ---------------------------------------------------------------------------------------------------- methods
 PAPER: dict[str, Any] = dict(comm_dim=8, influence_coef=0.1)
@@ -212,6 +212,16 @@ TASKS: dict[str, Task] = {
         env_kwargs=dict(local_ratio=0.0),
         target="FD-MARL return above ia2c's (with the env's say channel: simple_reference_v3), content value > 0",
     ),
+    # the paper's Fig. 10 (issue 50): 5 agents, the collective reward (the team return), the zoo entries' settings
+    "cleanup": Task(
+        "cleanup",
+        timesteps=2_000_000,  # what fits this machine (the zoo entry's 50M would take about a day per run)
+        agent_kwargs=dict(n_steps=20, learning_rate=1e-4, gamma=0.99, ent_coef=0.001),
+        metric="episode_return",
+        policy_kwargs=dict(features_extractor_class="SmallCnnExtractor", net_arch=[]),  # by name, as in the zoo's YAML
+        n_envs=8,
+        target="no target of issue 8; the paper's Fig. 10: collective reward above ia2c's",
+    ),
     # not one of issue 8's tasks: mpe2's classic task that needs a channel (only the speaker sees the goal)
     "simple_speaker_listener_v4": Task(
         "simple_speaker_listener_v4",
@@ -347,7 +357,7 @@ def build_team(
             "seed": seed,
             "engine": ENGINE,
             **team_kwargs,
-            "policy_kwargs": {**task.policy_kwargs, **policy_kwargs},
+            "policy_kwargs": policy_kwargs_value({**task.policy_kwargs, **policy_kwargs}),
             "agent_kwargs": {**task.agent_kwargs, **agent_kwargs},
         },
     )

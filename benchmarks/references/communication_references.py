@@ -202,6 +202,7 @@ REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "simple_reference_v3-partners": {},
     "simple_reference_v3-moves-partners": {},
     "simple_reference_v3-moves": {"no_comm": MpeNoComm, "oracle": MpeOracle, "random": UniformRandom},
+    "cleanup": {"random": UniformRandom},
     "simple_reference_v3": {"no_comm": MpeNoComm, "oracle": MpeOracle, "env_channel": MpeEnvChannel, "random": UniformRandom},
     "simple_speaker_listener_v4": {
         "no_comm": SpeakerListenerNoComm,
