@@ -68,6 +68,31 @@ def gaussian_epsilon(noise_multiplier: float, n_messages: int, delta: float) -> 
     return float(optimize.brentq(lambda epsilon: loss.get_delta_for_epsilon(epsilon) - delta, 0.0, upper, xtol=1e-9))
 
 
+def gaussian_mu(epsilon: float, delta: float) -> float:
+    """
+    The ``mu`` of the Gaussian mechanism (sensitivity over noise std; ``sqrt(n) / noise_multiplier`` for ``n`` messages)
+    whose guarantee at ``delta`` is exactly ``epsilon``: the inverse of :func:`gaussian_epsilon`.
+
+    :param epsilon: > 0
+    :param delta: in (0, 1)
+    :return: mu
+    """
+    return 1.0 / float(optimize.brentq(lambda z: gaussian_epsilon(z, 1, delta) - epsilon, 1e-3, 1e4, xtol=1e-10))
+
+
+def information_bound_bits(epsilon: float, delta: float) -> float:
+    """
+    The most a sender's messages under an ``(epsilon, delta)`` guarantee of this mechanism can tell about its private
+    data, in bits: the mutual information is at most the largest KL divergence between the messages' distributions on
+    two inputs, ``mu^2 / 2`` nats for a ``mu``-Gaussian mechanism (the KL of two Gaussians ``mu`` stds apart).
+
+    :param epsilon: the guarantee's epsilon (> 0)
+    :param delta: its delta
+    :return: the bound in bits
+    """
+    return gaussian_mu(epsilon, delta) ** 2 / 2.0 / math.log(2.0)
+
+
 @dataclass(frozen=True)
 class MessagePrivacy:
     """

@@ -10,7 +10,13 @@ from scipy import optimize, stats
 from toy_envs import ReferentialGame
 
 from sb3_fdmarl import FDMARL
-from sb3_fdmarl.message_privacy import GaussianMessageMechanism, MessagePrivacy, gaussian_epsilon
+from sb3_fdmarl.message_privacy import (
+    GaussianMessageMechanism,
+    MessagePrivacy,
+    gaussian_epsilon,
+    gaussian_mu,
+    information_bound_bits,
+)
 
 TINY = dict(policy_kwargs=dict(net_arch=[16]), agent_kwargs=dict(n_steps=5))
 
@@ -39,6 +45,13 @@ def test_the_accountant_matches_dp_accountings_own_composition():
     accountant = PLDAccountant()
     accountant.compose(dp_accounting.SelfComposedDpEvent(dp_accounting.GaussianDpEvent(2.0), 20))
     assert gaussian_epsilon(2.0, 20, 1e-5) == pytest.approx(accountant.get_epsilon(1e-5), rel=1e-3)
+
+
+def test_mu_inverts_epsilon_and_bounds_the_information_of_n_messages():
+    noise_multiplier, n = 2.0, 20
+    epsilon = gaussian_epsilon(noise_multiplier, n, 1e-5)
+    assert gaussian_mu(epsilon, 1e-5) == pytest.approx(math.sqrt(n) / noise_multiplier, rel=1e-4)
+    assert information_bound_bits(epsilon, 1e-5) == pytest.approx(n / (2 * noise_multiplier**2) / math.log(2), rel=1e-3)
 
 
 def test_epsilon_grows_with_messages_and_falls_with_noise():
