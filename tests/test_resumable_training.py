@@ -16,8 +16,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_a_killed_communication_run_resumes_from_its_last_checkpoint(tmp_path):
     command = [
         sys.executable, "-m", "benchmarks.runners.communication", "--tasks", "grid_meet_v1-8x8", "--methods", "ia2c",
-        "--seeds", "0", "--no-references", "--workers", "1", "--eval-episodes", "4", "--curve-every", "2048",
-        "--curve-episodes", "2", "--checkpoint-dir", str(tmp_path / "checkpoints"), "--checkpoint-every", "1024",
+        "--seeds", "0", "--no-references", "--workers", "1", "--eval-episodes", "4", "--eval-envs", "2",
+        "--curve-every", "2048", "--curve-episodes", "2", "--checkpoint-dir", str(tmp_path / "checkpoints"),
+        "--checkpoint-every", "1024",
         "--timesteps", "16384", "--out", str(tmp_path / "run.json"),
     ]  # fmt: skip
     job = dict(task="grid_meet_v1-8x8", method="ia2c", seed=0, timesteps=16384, overrides={}, env_overrides={})

@@ -17,7 +17,8 @@ def evaluate_trained(team: FDMARL, job: dict[str, Any], eval_env: EnvFn) -> dict
     The entries of a training run's record that measure the trained team.
 
     :param team: the trained team
-    :param job: the benchmark job (``task``, ``seed``, ``eval_episodes``; ``influence_probe=False`` skips the probe)
+    :param job: the benchmark job (``task``, ``seed``, ``eval_episodes``, ``eval_envs`` env copies that play them side
+        by side (default 1); ``influence_probe=False`` skips the probe)
     :param eval_env: builds the evaluation env
     :return: ``channel`` (per mode), ``success`` / ``return`` / ``channel_value`` / ``content_value``, each agent's
         mean return ``agent_returns`` and, where the env reports it, ``trajectory_difference`` (with live messages), all
@@ -30,7 +31,7 @@ def evaluate_trained(team: FDMARL, job: dict[str, Any], eval_env: EnvFn) -> dict
     for mode, deterministic in (("deterministic", True), ("sampled", False)):
         result = channel_values(
             team, eval_env, n_episodes=job["eval_episodes"], metric="episode_return", deterministic=deterministic,
-            seed=eval_seed(job["seed"]),
+            seed=eval_seed(job["seed"]), n_envs=job.get("eval_envs", 1),
         )  # fmt: skip
         channel[mode] = channel_summary(result)
         if result["evaluations"]["shuffle"].get("n_unshuffled"):

@@ -241,6 +241,7 @@ def main() -> None:
     parser.add_argument("--timesteps", nargs="+", default=None, metavar="N|TASK=N", help="training budget (env steps)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes per run and mode (200)")
     parser.add_argument("--workers", type=int, default=2, help="training processes at once (one torch thread each)")
+    parser.add_argument("--eval-envs", type=int, default=1, help="env copies per evaluation (deterministic: as with 1)")
     parser.add_argument("--references", action=argparse.BooleanOptionalAction, default=True, help="scripted references")
     parser.add_argument("--out", type=Path, default=None, help=f"JSON file (default {DEFAULT_OUTPUT.name})")
     parser.add_argument("--quick", action="store_true", help=f"smoke test: {QUICK} unless given")
@@ -256,9 +257,7 @@ def main() -> None:
     parser.add_argument(
         "--save-dir", type=Path, default=None, help="save each trained team there, as <task>_<method>_seed<seed>/"
     )
-    parser.add_argument(
-        "--checkpoint-dir", type=Path, default=None, help="checkpoint each training there; a rerun resumes from it"
-    )
+    parser.add_argument("--checkpoint-dir", type=Path, default=None, help="checkpoint each training there (rerun: resume)")
     parser.add_argument("--checkpoint-every", type=int, default=200_000, metavar="N", help="env steps between checkpoints")
     parser.add_argument(
         "-params",
@@ -281,6 +280,8 @@ def main() -> None:
     eval_episodes = args.eval_episodes or (QUICK["eval_episodes"] if args.quick else 200)
     if eval_episodes < 2:
         raise SystemExit("--eval-episodes must be >= 2 (the shuffle draws messages from other episodes)")
+    if args.eval_envs < 1:
+        raise SystemExit(f"--eval-envs must be >= 1, got {args.eval_envs}")
     if args.checkpoint_every < 1:
         raise SystemExit(f"--checkpoint-every must be >= 1 env step, got {args.checkpoint_every}")
     if args.curve_every > 0 and args.curve_episodes < 1:
@@ -294,7 +295,9 @@ def main() -> None:
     jobs = []
     for seed in seeds:  # seed-major: a killed benchmark keeps whole comparisons
         for task_id in args.tasks:
-            common = dict(task=task_id, seed=seed, eval_episodes=eval_episodes, env_overrides=args.env_kwargs)
+            common = dict(
+                task=task_id, seed=seed, eval_episodes=eval_episodes, eval_envs=args.eval_envs, env_overrides=args.env_kwargs
+            )
             if args.references:
                 jobs += [dict(common, kind="reference", method=name) for name in REFERENCES[task_id]]
             jobs += [
