@@ -128,6 +128,9 @@ class TeamRollout:
         callback.on_rollout_start()
         self.engine.start_rollout()
 
+        private = [
+            (slot, agent.message_mechanism) for slot, agent in enumerate(self.agents.values()) if agent.message_mechanism
+        ]
         for _ in range(self.n_steps):
             inputs, inbox_present = {}, {}
             for slot, agent_id in enumerate(self.possible_agents):
@@ -139,7 +142,9 @@ class TeamRollout:
                 for slot, agent_id in enumerate(self.possible_agents)
                 if (message := decisions[agent_id].sent) is not None
             }
-            self._count_private_messages(step.episode_ended)
+            for slot, mechanism in private:  # each private sender's episode counts (differentially private messages)
+                mechanism.count_episode_messages(self._active[slot])
+                mechanism.end_episodes(step.episode_ended)
             if messages:
                 senders = list(messages)
                 self.router.post_all(
@@ -169,13 +174,6 @@ class TeamRollout:
         self._finish_rollout(agent_callbacks)
         callback.on_rollout_end()
         return True
-
-    def _count_private_messages(self, episode_ended: np.ndarray) -> None:
-        """Each private sender's messages of this step enter its episode counts; ended episodes close them."""
-        for slot, agent in enumerate(self.agents.values()):
-            if agent.message_mechanism is not None:
-                agent.message_mechanism.count_episode_messages(self._active[slot])
-                agent.message_mechanism.end_episodes(episode_ended)
 
     def _bootstrap_truncated(self, step: BatchedStep, env_rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
