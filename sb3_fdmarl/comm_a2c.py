@@ -23,6 +23,7 @@ from sb3_fdmarl.learning_aids import LearningAidOptions
 from sb3_fdmarl.lstm_policy import LstmCommPolicy
 from sb3_fdmarl.message_privacy import DECODER_INPUTS, MessagePrivacy, decoder_channel, message_mechanism
 from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.random_stream import RandomStream
 from sb3_fdmarl.safe_loading import SafeLoadingMixin
 from sb3_fdmarl.update_logging import record_update
 
@@ -215,6 +216,7 @@ class CommA2C(InfluenceRewardMixin, SafeLoadingMixin, A2C):
         self.influence_coef_schedule = FloatSchedule(self.influence_coef)
         self.influence_generator = seeded_generator(self.seed, self.device)
         self.message_mechanism = message_mechanism(self)
+        self.random_stream = RandomStream()  # the agent's own sampling stream (engines run its decisions on it)
         if self.message_autoencoder_coef > 0 and self.comm_dim > 0 and self.policy.message_decoder is None:
             raise ValueError(
                 f"message_autoencoder_coef={self.message_autoencoder_coef} needs a message decoder: "
@@ -241,6 +243,7 @@ class CommA2C(InfluenceRewardMixin, SafeLoadingMixin, A2C):
             "channel_diagnostics_due",
             "influence_generator",
             "message_mechanism",
+            "random_stream",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

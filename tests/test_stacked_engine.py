@@ -338,7 +338,7 @@ def test_saved_agent_files_hold_only_their_own_weights(tmp_path):
 
 
 def test_unknown_engine_is_rejected():
-    with pytest.raises(ValueError, match=r"unknown engine 'fast'; allowed: \('stacked', 'loop'\)"):
+    with pytest.raises(ValueError, match=r"unknown engine 'fast'; allowed: \('stacked', 'loop', 'ray'\)"):
         FDMARL("MlpCommPolicy", traffic_junction_env, engine="fast")
 
 

@@ -18,7 +18,7 @@ from sb3_fdmarl.team.stacked_group import StackedGroup
 from sb3_fdmarl.team.stacked_networks import stack_key
 
 AgentInputs = dict[str, np.ndarray]
-ENGINES = ("stacked", "loop")
+ENGINES = ("stacked", "loop", "ray")  # "ray": sb3_fdmarl.team.ray_engine, built by FDMARL itself
 
 
 class AgentDecision(NamedTuple):
@@ -56,7 +56,7 @@ class LoopEngine:
     def decide(self, inputs: Mapping[str, AgentInputs], deterministic: bool = False) -> dict[str, AgentDecision]:
         decisions = {}
         for agent_id, agent in self.agents.items():
-            with th.no_grad():
+            with th.no_grad(), agent.random_stream.active():
                 try:
                     outputs = agent.policy.forward_with_messages(obs_as_tensor(inputs[agent_id], agent.device), deterministic)
                 except ValueError as error:  # e.g. torch's check of NaN distribution parameters
@@ -171,4 +171,4 @@ def make_engine(engine: str, agents: Mapping[str, CommA2C]) -> LoopEngine | Stac
         return StackedEngine(agents)
     if engine == "loop":
         return LoopEngine(agents)
-    raise ValueError(f"unknown engine {engine!r}; allowed: {ENGINES}")
+    raise ValueError(f"unknown engine {engine!r}; allowed here: {ENGINES[:2]} (FDMARL builds engine='ray' itself)")

@@ -2,28 +2,29 @@
 
 import time
 from collections import deque
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from sb3_fdmarl.comm_a2c import CommA2C
+LifeSink = Callable[[list[dict[str, Any]], np.ndarray], None]
 
 
 class EpisodeRecorder:
     """
-    Returns and lengths of every agent's current life and of every copy's team episode; a finished life goes into
-    its agent's ``ep_info_buffer`` as SB3's ``Monitor`` would report it (``rollout/ep_rew_mean`` works), a finished
-    team episode into ``team_episodes``.
+    Returns and lengths of every agent's current life and of every copy's team episode; a finished life goes to
+    its agent as SB3's ``Monitor`` would report it (into its ``ep_info_buffer``: ``rollout/ep_rew_mean`` works), a
+    finished team episode into ``team_episodes``.
 
-    :param agents: the team's agents, in slot order
+    :param life_sinks: per agent, in slot order, what takes its finished lives (``CommA2C._update_info_buffer``)
     :param n_envs: number of env copies
     """
 
-    def __init__(self, agents: dict[str, CommA2C], n_envs: int):
-        self.agents = list(agents.values())
+    def __init__(self, life_sinks: Sequence[LifeSink], n_envs: int):
+        self.life_sinks = list(life_sinks)
         self.n_envs = n_envs
-        self.returns = np.zeros((len(self.agents), n_envs))
-        self.lengths = np.zeros((len(self.agents), n_envs), dtype=np.int64)
+        self.returns = np.zeros((len(self.life_sinks), n_envs))
+        self.lengths = np.zeros((len(self.life_sinks), n_envs), dtype=np.int64)
         self.team_return = np.zeros(n_envs)
         self.team_length = np.zeros(n_envs, dtype=np.int64)
         self.start_time = time.time()
@@ -54,7 +55,7 @@ class EpisodeRecorder:
                 infos[env_index]["is_success"] = bool(success[env_index])
         self.returns[slot, ended] = 0.0
         self.lengths[slot, ended] = 0
-        self.agents[slot]._update_info_buffer(infos, ended)
+        self.life_sinks[slot](infos, ended)
 
     def finish_team_episode(self, env_index: int, team_episodes: deque[dict[str, float]]) -> None:
         """Book copy ``env_index``'s team episode (it was reset) and start afresh there."""

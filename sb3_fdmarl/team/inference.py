@@ -12,6 +12,7 @@ from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import check_agent_ids, env_action
 from sb3_fdmarl.input_window import InputWindow
 from sb3_fdmarl.router import MessageRouter
+from sb3_fdmarl.team.ray_engine import RayEngine
 
 
 class ActingTeam(Protocol):
@@ -296,3 +297,67 @@ class TeamPredictor:
             for agent_id in observations
             if agent_id in masked
         }
+
+
+class TeamPrediction:
+    """``FDMARL.predict`` and ``predict_batch``: a team's actions and messages outside training."""
+
+    _predictor: TeamPredictor
+    engine: Any
+
+    def predict(
+        self,
+        observations: dict[str, np.ndarray],
+        inbox: dict[str, np.ndarray] | None = None,
+        deterministic: bool = False,
+        episode_start: bool = False,
+        action_masks: dict[str, np.ndarray] | None = None,
+    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """
+        Actions and messages of the agents present in ``observations`` (one env, not batched).
+
+        :param observations: ``{agent_id: observation}`` of the agents that act now
+        :param inbox: ``{sender_id: message}`` sent at the previous step (missing senders count as silent);
+            ``None`` at the first step of an episode
+        :param deterministic: use the modes of the action and message distributions
+        :param episode_start: True at the first step of an episode (empties LSTM windows)
+        :param action_masks: ``{agent_id: infos[agent_id]["action_mask"]}``, required for every acting agent whose
+            env reports masks (only available actions are chosen)
+        :return: ``({agent_id: env action}, {agent_id: message to deliver at the next step})``
+        """
+        self._check_local("predict")
+        return self._predictor.predict(observations, inbox, deterministic, episode_start, action_masks)
+
+    def predict_batch(
+        self,
+        observations: Sequence[dict[str, np.ndarray]],
+        inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
+        deterministic: bool = False,
+        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
+        episode_starts: Sequence[bool] | None = None,
+    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
+        """
+        :meth:`predict` for several independent envs at once (one policy call per agent over the envs it acts in),
+        each env copy with its own windows for windowed policies. Deterministic actions and messages are those of
+        :meth:`predict` env by env, up to float rounding; sampled ones come from another order of draws.
+
+        :param observations: per env, ``{agent_id: observation}`` of the agents that act now
+        :param inboxes: per env, ``{sender_id: message}`` sent there at the previous step (``None`` at an
+            episode's first step); ``None``: no env has an inbox
+        :param deterministic: use the modes of the action and message distributions
+        :param action_masks: per env, ``{agent_id: infos[agent_id]["action_mask"]}`` (required where the env
+            reports masks)
+        :param episode_starts: per env, True at the first step of an episode; required for windowed policies
+            (``LstmCommPolicy``), whose windows are then kept per env copy across calls (pass the same envs in
+            the same order every call, ``{}`` for an env where nobody acts)
+        :return: per env, ``({agent_id: env action}, {agent_id: message to deliver at its next step})``
+        """
+        self._check_local("predict_batch")
+        return self._predictor.predict_batch(observations, inboxes, deterministic, action_masks, episode_starts)
+
+    def _check_local(self, method: str) -> None:
+        if isinstance(self.engine, RayEngine):
+            raise ValueError(
+                f"{method} needs the agents in this process, but on engine='ray' each agent's parameters stay in its own "
+                "actor: save the team (team.save(path)) and load it on a local engine (FDMARL.load(path, env_fn))"
+            )

@@ -4,6 +4,7 @@ import json
 import os
 import shutil
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import torch as th
@@ -32,19 +33,48 @@ class SavedTeam(Protocol):
     seed: int | None
 
 
-def save_team(team: SavedTeam, path: str | os.PathLike) -> None:
+@dataclass(frozen=True)
+class SavedAgent:
+    """What the manifest records of one agent's saved zip."""
+
+    file: str  # the zip's name in the team folder
+    observation_space: str  # repr of its input space
+    action_space: str  # repr of its action space
+    message_privacy: dict[str, Any] | None  # what its messages reveal, at most (sb3_fdmarl.message_privacy)
+
+
+AgentSaver = Callable[[str], dict[str, SavedAgent]]  # saves every agent's zip into a folder
+
+
+def save_agents(agents: dict[str, CommA2C], folder: str) -> dict[str, SavedAgent]:
+    """Save every agent's own zip into ``folder``."""
+    saved = {}
+    for agent_id, agent in agents.items():
+        agent.save(os.path.join(folder, f"{agent_id}.zip"))
+        mechanism = agent.message_mechanism
+        privacy = None if mechanism is None else mechanism.state()
+        saved[agent_id] = SavedAgent(f"{agent_id}.zip", repr(agent.observation_space), repr(agent.action_space), privacy)
+    return saved
+
+
+def save_team(team: SavedTeam, path: str | os.PathLike, agent_saver: AgentSaver | None = None) -> None:
     """
     Write every agent's own zip (its parameters only) and the manifest into the folder ``path``.
 
     The folder is written next to ``path`` under a temporary name and renamed into place, an older save at
     ``path`` only after the new one is complete: a process killed mid-save leaves the old folder or the new one,
     never a half-written one under ``path``.
+
+    :param team: the team
+    :param path: the folder
+    :param agent_saver: saves the agents' zips into a folder (default: :func:`save_agents` of ``team.agents``; the
+        Ray engine's actors save their own)
     """
     path = os.fspath(path)
     temporary = f"{path}{TEMPORARY_SUFFIX}"
     shutil.rmtree(temporary, ignore_errors=True)
     os.makedirs(temporary)
-    _write_team(team, temporary)
+    _write_team(team, temporary, agent_saver or (lambda folder: save_agents(team.agents, folder)))
     if os.path.isdir(path):
         replaced = f"{path}{REPLACED_SUFFIX}"
         shutil.rmtree(replaced, ignore_errors=True)
@@ -55,30 +85,25 @@ def save_team(team: SavedTeam, path: str | os.PathLike) -> None:
         os.replace(temporary, path)
 
 
-def _write_team(team: SavedTeam, path: str) -> None:
-    agent_files = {}
-    for agent_id, agent in team.agents.items():
-        agent_files[agent_id] = f"{agent_id}.zip"
-        agent.save(os.path.join(path, agent_files[agent_id]))
+def _write_team(team: SavedTeam, path: str, agent_saver: AgentSaver) -> None:
+    saved = agent_saver(path)
     policy = team.policy
     manifest = {
         "format": MANIFEST_FORMAT,
         "sb3_fdmarl_version": __version__,
         "policy": policy if isinstance(policy, str) else f"{policy.__module__}.{policy.__qualname__}",
         "possible_agents": team.possible_agents,
-        "agent_files": agent_files,
+        "agent_files": {agent_id: agent.file for agent_id, agent in saved.items()},
         "comm_dim": team.comm_dim,
         "window": team.window,
         "n_envs": team.n_envs,
         "num_timesteps": team.num_timesteps,
         "seed": team.seed,
-        "observation_spaces": {agent_id: repr(agent.observation_space) for agent_id, agent in team.agents.items()},
-        "action_spaces": {agent_id: repr(agent.action_space) for agent_id, agent in team.agents.items()},
+        "observation_spaces": {agent_id: agent.observation_space for agent_id, agent in saved.items()},
+        "action_spaces": {agent_id: agent.action_space for agent_id, agent in saved.items()},
         # what each agent's messages reveal, at most (sb3_fdmarl.message_privacy); informative, not read back
         "message_privacy": {
-            agent_id: agent.message_mechanism.state()
-            for agent_id, agent in team.agents.items()
-            if agent.message_mechanism is not None
+            agent_id: agent.message_privacy for agent_id, agent in saved.items() if agent.message_privacy is not None
         },
     }
     with open(os.path.join(path, MANIFEST_FILE), "w") as file:
@@ -147,6 +172,14 @@ def _has_type(key: str, value: Any, expected: type | tuple[type, ...]) -> bool:
     return not isinstance(value, int) or value >= MANIFEST_MINIMUMS.get(key, value)
 
 
+def check_saved_agents(possible_agents: list[str], manifest: dict[str, Any]) -> None:
+    """Reject a team saved for other agents than the env's ``possible_agents``."""
+    if possible_agents != manifest["possible_agents"]:
+        raise ValueError(
+            f"the env's agents {possible_agents} do not match the saved team's agents {manifest['possible_agents']}"
+        )
+
+
 def load_agents(
     possible_agents: list[str],
     agent_spaces: Callable[[str], tuple[spaces.Space, spaces.Space]],
@@ -168,10 +201,7 @@ def load_agents(
     :param manifest: its :func:`read_manifest`
     :param trusted: see ``CommA2C.load``
     """
-    if possible_agents != manifest["possible_agents"]:
-        raise ValueError(
-            f"the env's agents {possible_agents} do not match the saved team's agents {manifest['possible_agents']}"
-        )
+    check_saved_agents(possible_agents, manifest)
     agents = {}
     for agent_id in possible_agents:
         observation_space, action_space = agent_spaces(agent_id)

@@ -16,8 +16,10 @@ from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import BatchedParallelEnv, BatchedStep
 from sb3_fdmarl.input_window import InputWindow
 from sb3_fdmarl.router import MessageRouter
-from sb3_fdmarl.team.engines import AgentDecision, AgentInputs, LoopEngine, StackedEngine
-from sb3_fdmarl.team.episodes import EpisodeRecorder
+from sb3_fdmarl.team.agent_learner import Transition, finish_buffer, store_transition, truncation_bootstrap
+from sb3_fdmarl.team.engines import AgentInputs, LoopEngine, StackedEngine
+from sb3_fdmarl.team.episodes import EpisodeRecorder, LifeSink
+from sb3_fdmarl.team.ray_engine import RayEngine
 
 
 class TeamRollout:
@@ -31,7 +33,7 @@ class TeamRollout:
 
     possible_agents: list[str]
     agents: dict[str, CommA2C]
-    engine: LoopEngine | StackedEngine
+    engine: LoopEngine | StackedEngine | RayEngine
     vec_env: BatchedParallelEnv
     router: MessageRouter
     n_envs: int
@@ -42,7 +44,14 @@ class TeamRollout:
     num_timesteps: int
     ep_info_buffer: deque[dict[str, float]]
     masked_actions: dict[str, int]
+    message_dropout: dict[str, float]
     _state_ready: bool
+
+    @property
+    def local_engine(self) -> LoopEngine | StackedEngine:
+        """The engine, when it runs the agents in this process (not ``engine="ray"``)."""
+        assert not isinstance(self.engine, RayEngine), "the Ray engine collects its own rollouts"
+        return self.engine
 
     @property
     def has_rollout_state(self) -> bool:
@@ -55,6 +64,12 @@ class TeamRollout:
     def agent_observations(self, agent_id: str, observations: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def life_sinks(self) -> list[LifeSink]:
+        """Per agent, what takes its finished lives (its own ``ep_info_buffer``, in its actor on the Ray engine)."""
+        if isinstance(self.engine, RayEngine):
+            return self.engine.life_sinks()
+        return [agent._update_info_buffer for agent in self.agents.values()]
+
     # ----------------------------------------------------------- episode state
     def _reset_state(self) -> None:
         shape = (len(self.possible_agents), self.n_envs)
@@ -66,7 +81,7 @@ class TeamRollout:
         self._active = reset.present.copy()
         self._set_masks(reset.action_masks)
         self._episode_starts = np.ones(shape, dtype=np.float32)
-        self._episodes = EpisodeRecorder(self.agents, self.n_envs)
+        self._episodes = EpisodeRecorder(self.life_sinks(), self.n_envs)
         self._dropout_rng = np.random.default_rng(self.seed)
         self._windows: dict[str, InputWindow] = {}
         if self.window > 1:
@@ -95,7 +110,7 @@ class TeamRollout:
         """
         inputs = self._latest_inputs(agent_id, self._obs[agent_id])
         present = self._inbox_present(agent_id)
-        dropout = self.agents[agent_id].message_dropout
+        dropout = self.message_dropout[agent_id]
         if dropout > 0 and present is not None:
             kept = self._dropout_rng.random(present.shape) >= dropout
             inputs[INBOX_KEY] = inputs[INBOX_KEY] * np.repeat(kept, self.comm_dim, axis=1)
@@ -126,7 +141,8 @@ class TeamRollout:
             agent.rollout_buffer.reset()
             agent_callbacks[agent_id].on_rollout_start()
         callback.on_rollout_start()
-        self.engine.start_rollout()
+        engine = self.local_engine
+        engine.start_rollout()
 
         private = [
             (slot, agent.message_mechanism) for slot, agent in enumerate(self.agents.values()) if agent.message_mechanism
@@ -135,7 +151,7 @@ class TeamRollout:
             inputs, inbox_present = {}, {}
             for slot, agent_id in enumerate(self.possible_agents):
                 inputs[agent_id], inbox_present[agent_id] = self._agent_inputs(slot, agent_id)
-            decisions = self.engine.decide(inputs)
+            decisions = engine.decide(inputs)
             step = self.vec_env.step({agent_id: decision.actions for agent_id, decision in decisions.items()})
             messages = {  # each through its sender's own mechanism (differentially private messages), if it has one
                 slot: self.agents[agent_id].outgoing_messages(message)
@@ -151,16 +167,21 @@ class TeamRollout:
                     [self.possible_agents[slot] for slot in senders], np.stack(list(messages.values())), self._active[senders]
                 )
             env_rewards = np.where(self._active, step.rewards, 0.0).astype(np.float32)
-            rewards, comm_rewards = self._bootstrap_truncated(step, env_rewards)
-            for slot, agent_id in enumerate(self.possible_agents):
-                self._store_step(
-                    slot,
-                    agent_id,
+            bootstrap = self._truncated(step)
+            values = self._terminal_values(step, bootstrap)
+            for slot, (agent_id, agent) in enumerate(self.agents.items()):
+                rewards, comm_rewards = truncation_bootstrap(
+                    agent, env_rewards[slot], bootstrap[slot], *values.get(agent_id, (None, None))
+                )
+                store_transition(
+                    agent,
                     inputs[agent_id],
                     inbox_present[agent_id],
                     decisions[agent_id],
-                    rewards[slot],
-                    comm_rewards[slot],
+                    rewards,
+                    comm_rewards,
+                    self._active[slot],
+                    self._episode_starts[slot],
                 )
             self._advance(step, env_rewards)
             self.num_timesteps += self.n_envs
@@ -175,64 +196,87 @@ class TeamRollout:
         callback.on_rollout_end()
         return True
 
-    def _bootstrap_truncated(self, step: BatchedStep, env_rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def collect_remote_rollouts(self, callback: BaseCallback) -> bool:
         """
-        Env and comm rewards ``(n_agents, n_envs)`` to store, with ``gamma * V(terminal input)`` added where an
-        agent was truncated (PettingZoo truncations: SB3 would not bootstrap them).
-        """
-        rewards = env_rewards.copy()
-        weights = np.array([[agent.r_env_weight] for agent in self.agents.values()], dtype=np.float32)
-        comm_rewards = weights * rewards
-        bootstrap = self._active & step.truncated & ~step.terminated & step.observed_alive & ~step.new_life
-        if bootstrap.any():
-            no_new_life = np.zeros(self.n_envs)
-            terminal = {
-                agent_id: self._agent_inputs_peek(
-                    slot, agent_id, self.agent_observations(agent_id, step.terminal_observations[agent_id]), no_new_life
-                )
-                for slot, agent_id in enumerate(self.possible_agents)
-            }
-            needed = {agent_id for slot, agent_id in enumerate(self.possible_agents) if bootstrap[slot].any()}
-            values = self.engine.values(terminal, needed)
-            for slot, agent_id in enumerate(self.possible_agents):
-                if agent_id in needed:
-                    gamma = self.agents[agent_id].gamma
-                    env_values, comm_values = values[agent_id]
-                    rewards[slot] += np.where(bootstrap[slot], gamma * env_values, 0.0).astype(np.float32)
-                    if comm_values is not None:
-                        comm_rewards[slot] += np.where(bootstrap[slot], gamma * comm_values, 0.0).astype(np.float32)
-        return rewards, comm_rewards
+        :meth:`collect_rollouts` with every agent in a Ray actor of its own (``engine="ray"``): the driver's side.
+        Per step, one call per actor (in parallel) stores the agent's previous transition and returns its actions and
+        outgoing messages; at rollout end each actor computes its own returns and influence rewards.
 
-    def _store_step(
-        self,
-        slot: int,
-        agent_id: str,
-        inputs: AgentInputs,
-        inbox_present: np.ndarray | None,
-        decision: AgentDecision,
-        rewards: np.ndarray,
-        comm_rewards: np.ndarray,
-    ) -> None:
-        agent = self.agents[agent_id]
-        actions = decision.actions
-        if isinstance(agent.action_space, spaces.Discrete):
-            actions = actions.reshape(-1, 1)
-        # Absent steps are stored with zero values so that their advantages are exactly zero (they are masked too).
-        active = self._active[slot].astype(np.float32)
-        agent.rollout_buffer.add(
-            inputs,
-            actions,
-            rewards,
-            self._episode_starts[slot],
-            decision.values * active,
-            decision.log_probs,
-            active=active,
-            comm_reward=comm_rewards,
-            message=decision.messages,
-            comm_value=None if decision.comm_values is None else decision.comm_values * active,
-            comm_log_prob=decision.comm_log_probs,
-            inbox_present=inbox_present,
-        )
+        :return: False when a callback asked to stop training
+        """
+        engine = self.engine
+        assert isinstance(engine, RayEngine)
+        engine.call_all("start_rollout")
+        callback.on_rollout_start()
+        transitions: dict[str, Transition | None] = dict.fromkeys(self.possible_agents)
+        for _ in range(self.n_steps):
+            calls = {}
+            for slot, agent_id in enumerate(self.possible_agents):
+                inputs, inbox_present = self._agent_inputs(slot, agent_id)
+                calls[agent_id] = (
+                    transitions[agent_id],
+                    inputs,
+                    inbox_present,
+                    self._active[slot],
+                    self._episode_starts[slot],
+                )
+            replies = dict(zip(self.possible_agents, engine.call_all("step", per_agent=calls), strict=True))
+            if not all(keep_going for keep_going, _, _ in replies.values()):
+                return False
+            step = self.vec_env.step({agent_id: actions for agent_id, (_, actions, _) in replies.items()})
+            senders = [slot for slot, agent_id in enumerate(self.possible_agents) if replies[agent_id][2] is not None]
+            if senders:
+                messages = np.stack([replies[self.possible_agents[slot]][2] for slot in senders])
+                self.router.post_all([self.possible_agents[slot] for slot in senders], messages, self._active[senders])
+            env_rewards = np.where(self._active, step.rewards, 0.0).astype(np.float32)
+            bootstrap = self._truncated(step)
+            truncated = [agent_id for slot, agent_id in enumerate(self.possible_agents) if bootstrap[slot].any()]
+            terminal = self.terminal_inputs(step, truncated)
+            self._advance(step, env_rewards)
+            for slot, agent_id in enumerate(self.possible_agents):
+                transitions[agent_id] = Transition(
+                    env_rewards[slot], bootstrap[slot], terminal.get(agent_id), step.episode_ended, engine.take_lives(agent_id)
+                )
+            self.num_timesteps += self.n_envs
+            callback.update_locals({"step": step, "decisions": None})
+            if not callback.on_step():
+                return False
+
+        last = {
+            agent_id: (
+                transitions[agent_id],
+                self._agent_inputs_peek(slot, agent_id, self._obs[agent_id], self._episode_starts[slot]),
+                self._inbox_present(agent_id),
+                self._episode_starts[slot],
+            )
+            for slot, agent_id in enumerate(self.possible_agents)
+        }
+        keep_going = all(engine.call_all("end_rollout", per_agent=last))
+        callback.on_rollout_end()
+        return keep_going
+
+    def _truncated(self, step: BatchedStep) -> np.ndarray:
+        """``(n_agents, n_envs)``: where an agent was truncated (PettingZoo truncations: SB3 would not bootstrap them)."""
+        return self._active & step.truncated & ~step.terminated & step.observed_alive & ~step.new_life
+
+    def terminal_inputs(self, step: BatchedStep, agent_ids: list[str]) -> dict[str, AgentInputs]:
+        """The inputs of ``agent_ids`` at their terminal observations of ``step`` (their windows not advanced)."""
+        no_new_life = np.zeros(self.n_envs)
+        return {
+            agent_id: self._agent_inputs_peek(
+                slot, agent_id, self.agent_observations(agent_id, step.terminal_observations[agent_id]), no_new_life
+            )
+            for slot, agent_id in enumerate(self.possible_agents)
+            if agent_id in agent_ids
+        }
+
+    def _terminal_values(self, step: BatchedStep, bootstrap: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray | None]]:
+        """Env and comm values of the terminal inputs of the agents truncated somewhere (``{}`` if none was)."""
+        if not bootstrap.any():
+            return {}
+        needed = {agent_id for slot, agent_id in enumerate(self.possible_agents) if bootstrap[slot].any()}
+        # every agent's terminal input: the stacked engine evaluates a group whole
+        return self.local_engine.values(self.terminal_inputs(step, self.possible_agents), needed)
 
     def _advance(self, step: BatchedStep, rewards: np.ndarray) -> None:
         """Book the step's episodes and move every agent to its next input (auto-reset copies start afresh)."""
@@ -256,14 +300,13 @@ class TeamRollout:
             agent_id: self._agent_inputs_peek(slot, agent_id, self._obs[agent_id], self._episode_starts[slot])
             for slot, agent_id in enumerate(self.possible_agents)
         }
-        values = self.engine.values(final, set(self.possible_agents))
+        values = self.local_engine.values(final, set(self.possible_agents))
         for slot, (agent_id, agent) in enumerate(self.agents.items()):
             env_values, comm_values = values[agent_id]
-            buffer = agent.rollout_buffer
-            buffer.set_final_observation(final[agent_id], self._inbox_present(agent_id))
-            buffer.set_last_values(env_values, self._episode_starts[slot], comm_values)
+            starts = self._episode_starts[slot]
+            finish_buffer(agent, final[agent_id], self._inbox_present(agent_id), env_values, comm_values, starts)
         compute_returns_of_buffers([agent.rollout_buffer for agent in self.agents.values()])
-        self._influence = self.engine.compute_influence()
+        self._influence = self.local_engine.compute_influence()
         for agent_id in self.possible_agents:
             agent_callbacks[agent_id].on_rollout_end()
 

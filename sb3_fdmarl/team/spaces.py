@@ -54,3 +54,28 @@ def resolve_policy_class(policy: str | type[CommActorCriticPolicy]) -> type[Comm
             f"policy must be one of {sorted(CommA2C.policy_aliases)} or a CommActorCriticPolicy subclass, got {policy!r}"
         )
     return policy
+
+
+def check_parallel_env(env: ParallelEnv) -> list[str]:
+    """The ``possible_agents`` of a PettingZoo ``ParallelEnv`` (a clear error for anything else)."""
+    if not (hasattr(env, "possible_agents") and hasattr(env, "observation_space") and hasattr(env, "action_space")):
+        raise ValueError(f"env_fn must build a PettingZoo ParallelEnv, got {type(env).__name__}")
+    possible_agents = list(env.possible_agents)
+    if len(set(possible_agents)) != len(possible_agents) or not possible_agents:
+        raise ValueError(f"possible_agents must be a non-empty list of unique ids, got {possible_agents}")
+    return possible_agents
+
+
+def masked_action_counts(env: ParallelEnv, possible_agents: list[str], seed: int | None) -> dict[str, int]:
+    """``{agent: n_actions}`` of the agents whose first reset (with ``seed``) reports ``infos[agent]["action_mask"]``."""
+    _, infos = env.reset(seed=seed)
+    masked = {}
+    for agent_id in possible_agents:
+        if "action_mask" in (infos.get(agent_id) or {}):
+            action_space = env.action_space(agent_id)
+            if not isinstance(action_space, spaces.Discrete):
+                raise ValueError(
+                    f"agent {agent_id!r} reports an action_mask but its action space is {action_space}, not Discrete"
+                )
+            masked[agent_id] = int(action_space.n)
+    return masked

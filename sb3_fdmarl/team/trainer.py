@@ -4,13 +4,12 @@ import contextlib
 import functools
 import os
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.logger import Logger, configure
 from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
@@ -24,11 +23,20 @@ from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.router import MessageRouter
-from sb3_fdmarl.team.engines import make_engine
-from sb3_fdmarl.team.inference import TeamPredictor
-from sb3_fdmarl.team.persistence import load_agents, read_manifest, save_team
+from sb3_fdmarl.team.agent_learner import prepare_update
+from sb3_fdmarl.team.engines import ENGINES, make_engine
+from sb3_fdmarl.team.inference import TeamPrediction, TeamPredictor
+from sb3_fdmarl.team.persistence import check_saved_agents, load_agents, read_manifest, save_team
+from sb3_fdmarl.team.ray_engine import AgentRecipe, RayEngine, RayOptions
 from sb3_fdmarl.team.rollout import TeamRollout
-from sb3_fdmarl.team.spaces import EnvFn, agent_input_space, channels_last_image, resolve_policy_class
+from sb3_fdmarl.team.spaces import (
+    EnvFn,
+    agent_input_space,
+    channels_last_image,
+    check_parallel_env,
+    masked_action_counts,
+    resolve_policy_class,
+)
 
 # CommA2C arguments the team sets for every agent (_make_agent): not allowed in ``agent_kwargs``
 TEAM_OWNED_AGENT_KWARGS = (
@@ -48,7 +56,7 @@ def torch_threads(n_threads: int | None) -> Iterator[None]:
         th.set_num_threads(previous)
 
 
-class FDMARL(TeamRollout):
+class FDMARL(TeamPrediction, TeamRollout):
     """
     Fully decentralized team of communicating A2C agents (FD-MARL).
 
@@ -71,6 +79,10 @@ class FDMARL(TeamRollout):
     :param engine: ``"stacked"`` (default): agents with one architecture and equal settings run as batched calls
         over their own parameters (``MlpCommPolicy`` with Discrete actions; the others fall back to the loop);
         ``"loop"``: every agent's own SB3 methods one agent at a time (the reference implementation)
+    :param engine_options: options of ``engine="ray"`` (:class:`~sb3_fdmarl.team.ray_engine.RayOptions`: ``address``,
+        ``num_cpus`` per agent actor, ``scheduling_strategy``, ``runtime_env``); ``"ray"`` runs every agent in a Ray
+        actor of its own, on any node of a cluster (its parameters never leave it: :meth:`predict` needs the team
+        saved and loaded on a local engine)
     :param native_env_batching: step the env copies with the env's own batched implementation where it has one
         (Traffic Junction, grid_meet, Cleanup); False loops over the PettingZoo copies
     :param n_threads: torch threads while :meth:`learn` runs (torch's count is restored when it returns): 1 by default,
@@ -94,6 +106,7 @@ class FDMARL(TeamRollout):
         engine: str = "stacked",
         native_env_batching: bool = True,
         n_threads: int | None = 1,
+        engine_options: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
     ):
         comm_dim = check_comm_dim(comm_dim)
@@ -123,11 +136,18 @@ class FDMARL(TeamRollout):
                 f"FDMARL(...) itself, e.g. FDMARL(policy, env_fn, {owned[0]}=...)"
             )
         self.engine_name = engine
+        if engine not in ENGINES:
+            raise ValueError(f"unknown engine {engine!r}; allowed: {ENGINES}")
+        if engine_options and engine != "ray":
+            raise ValueError(
+                f"engine_options are options of engine='ray', got {sorted(engine_options)} with engine={engine!r}"
+            )
+        self.engine_options = RayOptions.from_dict(engine_options) if engine == "ray" else None
         self.window = int(self.policy_kwargs.get("window", self.policy_class.default_window))
         self.envs = [env_fn() for _ in range(n_envs)]
-        self.possible_agents = self._check_env(self.envs[0])
+        self.possible_agents = check_parallel_env(self.envs[0])
         check_seed(seed, max(n_envs, len(self.possible_agents)))  # agent k is seeded with seed + k
-        self.masked_actions = self._masked_actions(self.envs[0])
+        self.masked_actions = masked_action_counts(self.envs[0], self.possible_agents, self.seed)
         if self.comm_dim > 0 and len(self.possible_agents) < 2:
             raise ValueError(f"a message channel needs at least 2 agents, the env has {self.possible_agents}; use comm_dim=0")
         self.vec_env = batched_env(self.envs, native=native_env_batching)
@@ -139,34 +159,14 @@ class FDMARL(TeamRollout):
         self._state_ready = False
         self.agents: dict[str, CommA2C] = {}
         self._predictor = TeamPredictor(self)
-        make_engine(engine, {})  # reject an unknown engine name before building anything
-        if _init_setup_model:
+        if _init_setup_model and engine == "ray":
+            recipes = {agent_id: self._agent_recipe(agent_id, index) for index, agent_id in enumerate(self.possible_agents)}
+            self._setup_remote_agents(recipes)
+        elif _init_setup_model:
             self.agents = {agent_id: self._make_agent(agent_id, index) for index, agent_id in enumerate(self.possible_agents)}
             self._setup_agents()
 
     # ------------------------------------------------------------------ set-up
-    def _check_env(self, env: ParallelEnv) -> list[str]:
-        if not (hasattr(env, "possible_agents") and hasattr(env, "observation_space") and hasattr(env, "action_space")):
-            raise ValueError(f"env_fn must build a PettingZoo ParallelEnv, got {type(env).__name__}")
-        possible_agents = list(env.possible_agents)
-        if len(set(possible_agents)) != len(possible_agents) or not possible_agents:
-            raise ValueError(f"possible_agents must be a non-empty list of unique ids, got {possible_agents}")
-        return possible_agents
-
-    def _masked_actions(self, env: ParallelEnv) -> dict[str, int]:
-        """``{agent: n_actions}`` of the agents whose first reset reports ``infos[agent]["action_mask"]``."""
-        _, infos = env.reset(seed=self.seed)
-        masked = {}
-        for agent_id in self.possible_agents:
-            if "action_mask" in (infos.get(agent_id) or {}):
-                action_space = env.action_space(agent_id)
-                if not isinstance(action_space, spaces.Discrete):
-                    raise ValueError(
-                        f"agent {agent_id!r} reports an action_mask but its action space is {action_space}, not Discrete"
-                    )
-                masked[agent_id] = int(action_space.n)
-        return masked
-
     def agent_spaces(self, agent_id: str, window: int | None = None) -> tuple[spaces.Dict, spaces.Space]:
         """Input space (of ``window`` stacked inputs, default the policy's) and action space of one agent."""
         env = self.envs[0]
@@ -184,11 +184,10 @@ class FDMARL(TeamRollout):
         """A batch of env observations in the agent's layout (channels-first for images)."""
         return VecTransposeImage.transpose_image(observations) if self._transpose_image[agent_id] else observations
 
-    def _make_agent(self, agent_id: str, index: int) -> CommA2C:
-        observation_space, action_space = self.agent_spaces(agent_id)
-        return CommA2C(
-            self.policy,
-            AgentSpaceVecEnv(observation_space, action_space, self.n_envs),
+    def _agent_arguments(self, index: int) -> dict[str, Any]:
+        """The ``CommA2C`` arguments of the agent in slot ``index``, besides its env."""
+        return dict(
+            policy=self.policy,
             comm_dim=self.comm_dim,
             influence_coef=self.influence_coef,
             seed=None if self.seed is None else self.seed + index,
@@ -199,13 +198,37 @@ class FDMARL(TeamRollout):
             **self.agent_kwargs,
         )
 
+    def _make_agent(self, agent_id: str, index: int) -> CommA2C:
+        observation_space, action_space = self.agent_spaces(agent_id)
+        return CommA2C(env=AgentSpaceVecEnv(observation_space, action_space, self.n_envs), **self._agent_arguments(index))
+
+    def _agent_recipe(self, agent_id: str, index: int, saved: str | None = None, **load_kwargs: Any) -> AgentRecipe:
+        """How a Ray actor builds (or, from the zip ``saved``, loads) the agent in slot ``index``."""
+        arguments = self._agent_arguments(index) if saved is None else load_kwargs
+        return AgentRecipe(arguments, *self.agent_spaces(agent_id), self.n_envs, self.n_threads, saved)
+
     def _setup_agents(self) -> None:
         """Check the agents can collect rollouts together and build the engine that runs them."""
-        n_steps = {agent.n_steps for agent in self.agents.values()}
+        self._check_rollout_settings(
+            {
+                agent_id: {"n_steps": agent.n_steps, "message_dropout": agent.message_dropout}
+                for agent_id, agent in self.agents.items()
+            }
+        )
+        self.engine = make_engine(self.engine_name, self.agents)
+
+    def _setup_remote_agents(self, recipes: dict[str, AgentRecipe]) -> None:
+        """Start one Ray actor per agent (each builds its own agent) and check their rollout settings."""
+        assert self.engine_options is not None
+        self.engine = RayEngine(self.possible_agents, recipes, self.engine_options)
+        self._check_rollout_settings(self.engine.settings)
+
+    def _check_rollout_settings(self, settings: dict[str, dict[str, Any]]) -> None:
+        n_steps = {agent["n_steps"] for agent in settings.values()}
         if len(n_steps) != 1:
             raise ValueError(f"all agents must collect rollouts of the same length, got n_steps {sorted(n_steps)}")
         self.n_steps = n_steps.pop()
-        self.engine = make_engine(self.engine_name, self.agents)
+        self.message_dropout = {agent_id: agent["message_dropout"] for agent_id, agent in settings.items()}
 
     # ------------------------------------------------------------------- learn
     def _init_callback(self, callback: MaybeCallback) -> BaseCallback:
@@ -257,6 +280,46 @@ class FDMARL(TeamRollout):
             self.num_timesteps = 0
         else:
             total_timesteps += self.num_timesteps
+        remote = self.engine if isinstance(self.engine, RayEngine) else None
+        agent_callbacks: dict[str, BaseCallback] = {}
+        if remote is None:
+            agent_callbacks = self._setup_agent_learning(total_timesteps, reset_num_timesteps, tb_log_name, progress_bar)
+        else:  # each actor sets its own agent up
+            remote.setup_learn(total_timesteps, self.num_timesteps, reset_num_timesteps, tb_log_name, progress_bar)
+        team_callback = self._init_callback(callback)
+        if reset_num_timesteps or not self._state_ready:
+            self._reset_state()
+        for agent_callback in agent_callbacks.values():
+            agent_callback.on_training_start(locals(), globals())
+        team_callback.on_training_start(locals(), globals())
+
+        iteration = 0
+        while self.num_timesteps < total_timesteps:
+            if remote is None:
+                collected = self.collect_rollouts(agent_callbacks, team_callback)
+            else:
+                collected = self.collect_remote_rollouts(team_callback)
+            if not collected:
+                break
+            iteration += 1
+            if remote is None:
+                for agent in self.agents.values():
+                    prepare_update(agent, iteration, total_timesteps, log_interval)
+                self.local_engine.train()
+            else:  # every actor its own update, in parallel
+                remote.call_all("train", iteration, total_timesteps, log_interval)
+
+        if remote is not None:
+            remote.call_all("training_end")
+        for agent_callback in agent_callbacks.values():
+            agent_callback.on_training_end()
+        team_callback.on_training_end()
+        return self
+
+    def _setup_agent_learning(
+        self, total_timesteps: int, reset_num_timesteps: bool, tb_log_name: str, progress_bar: bool
+    ) -> dict[str, BaseCallback]:
+        """SB3's ``_setup_learn`` of every agent, each with its influence reward callback (its callbacks returned)."""
         agent_callbacks: dict[str, BaseCallback] = {}
         for index, (agent_id, agent) in enumerate(self.agents.items()):
             agent.num_timesteps = self.num_timesteps
@@ -268,31 +331,7 @@ class FDMARL(TeamRollout):
                 tb_log_name=f"{tb_log_name}_{agent_id}",
                 progress_bar=progress_bar and index == 0,
             )
-        team_callback = self._init_callback(callback)
-        if reset_num_timesteps or not self._state_ready:
-            self._reset_state()
-        for agent_callback in agent_callbacks.values():
-            agent_callback.on_training_start(locals(), globals())
-        team_callback.on_training_start(locals(), globals())
-
-        iteration = 0
-        while self.num_timesteps < total_timesteps:
-            if not self.collect_rollouts(agent_callbacks, team_callback):
-                break
-            iteration += 1
-            for agent in self.agents.values():
-                agent._update_current_progress_remaining(agent.num_timesteps, total_timesteps)
-                if log_interval is not None and iteration % log_interval == 0:
-                    agent.dump_logs(iteration)
-                # The channel diagnostics (message SNR, listening) cost extra passes: computed only for the update
-                # whose logs the next dump writes (the aids that use them as losses compute them every update).
-                agent.channel_diagnostics_due = log_interval is not None and (iteration + 1) % log_interval == 0
-            self.engine.train()
-
-        for agent_callback in agent_callbacks.values():
-            agent_callback.on_training_end()
-        team_callback.on_training_end()
-        return self
+        return agent_callbacks
 
     def get_env(self) -> None:
         """Team callbacks get no VecEnv: the team steps PettingZoo envs (``team.envs``)."""
@@ -305,59 +344,13 @@ class FDMARL(TeamRollout):
         """Logger of team-level metrics (team callbacks write here); each agent keeps its own logger."""
         self.logger = logger
 
-    # --------------------------------------------------------------- inference
-    def predict(
-        self,
-        observations: dict[str, np.ndarray],
-        inbox: dict[str, np.ndarray] | None = None,
-        deterministic: bool = False,
-        episode_start: bool = False,
-        action_masks: dict[str, np.ndarray] | None = None,
-    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        """
-        Actions and messages of the agents present in ``observations`` (one env, not batched).
-
-        :param observations: ``{agent_id: observation}`` of the agents that act now
-        :param inbox: ``{sender_id: message}`` sent at the previous step (missing senders count as silent);
-            ``None`` at the first step of an episode
-        :param deterministic: use the modes of the action and message distributions
-        :param episode_start: True at the first step of an episode (empties LSTM windows)
-        :param action_masks: ``{agent_id: infos[agent_id]["action_mask"]}``, required for every acting agent whose
-            env reports masks (only available actions are chosen)
-        :return: ``({agent_id: env action}, {agent_id: message to deliver at the next step})``
-        """
-        return self._predictor.predict(observations, inbox, deterministic, episode_start, action_masks)
-
-    def predict_batch(
-        self,
-        observations: Sequence[dict[str, np.ndarray]],
-        inboxes: Sequence[dict[str, np.ndarray] | None] | None = None,
-        deterministic: bool = False,
-        action_masks: Sequence[dict[str, np.ndarray] | None] | None = None,
-        episode_starts: Sequence[bool] | None = None,
-    ) -> tuple[list[dict[str, Any]], list[dict[str, np.ndarray]]]:
-        """
-        :meth:`predict` for several independent envs at once (one policy call per agent over the envs it acts in),
-        each env copy with its own windows for windowed policies. Deterministic actions and messages are those of
-        :meth:`predict` env by env, up to float rounding; sampled ones come from another order of draws.
-
-        :param observations: per env, ``{agent_id: observation}`` of the agents that act now
-        :param inboxes: per env, ``{sender_id: message}`` sent there at the previous step (``None`` at an
-            episode's first step); ``None``: no env has an inbox
-        :param deterministic: use the modes of the action and message distributions
-        :param action_masks: per env, ``{agent_id: infos[agent_id]["action_mask"]}`` (required where the env
-            reports masks)
-        :param episode_starts: per env, True at the first step of an episode; required for windowed policies
-            (``LstmCommPolicy``), whose windows are then kept per env copy across calls (pass the same envs in
-            the same order every call, ``{}`` for an env where nobody acts)
-        :return: per env, ``({agent_id: env action}, {agent_id: message to deliver at its next step})``
-        """
-        return self._predictor.predict_batch(observations, inboxes, deterministic, action_masks, episode_starts)
-
     # -------------------------------------------------------------- save/load
     def save(self, path: str | os.PathLike) -> None:
-        """Save the team as a folder: one ordinary SB3 zip per agent plus ``manifest.json``."""
-        save_team(self, path)
+        """
+        Save the team as a folder: one ordinary SB3 zip per agent plus ``manifest.json``. On the Ray engine each agent's
+        actor writes its own zip, on its own node: ``path`` is a path on every node (a shared file system).
+        """
+        save_team(self, path, self.engine.save_agents if isinstance(self.engine, RayEngine) else None)
 
     @classmethod
     def load(
@@ -371,6 +364,7 @@ class FDMARL(TeamRollout):
         engine: str = "stacked",
         trusted: bool = False,
         n_threads: int | None = 1,
+        engine_options: dict[str, Any] | None = None,
     ) -> "FDMARL":
         """
         Load a team saved by :meth:`save` onto ``env_fn``'s environment.
@@ -386,6 +380,8 @@ class FDMARL(TeamRollout):
         :param verbose: verbosity of the agents
         :param engine: ``"stacked"`` or ``"loop"``, as in the constructor
         :param n_threads: torch threads while :meth:`learn` runs, as in the constructor
+        :param engine_options: options of ``engine="ray"``, as in the constructor (each actor loads its own agent's
+            zip from ``path``, a path on its node)
         :param trusted: ``True`` lets SB3 unpickle the agent files' ``:serialized:`` entries (custom policies or
             classes, files of older versions); only for folders whose origin you trust
         :raises ValueError: when the manifest is malformed, the env's agents or spaces do not match the saved ones,
@@ -404,8 +400,24 @@ class FDMARL(TeamRollout):
             policy_kwargs={"window": manifest["window"]},
             engine=engine,
             n_threads=n_threads,
+            engine_options=engine_options,
             _init_setup_model=False,
         )
+        if engine == "ray":
+            check_saved_agents(team.possible_agents, manifest)
+            load_kwargs = dict(device=device, tensorboard_log=tensorboard_log, verbose=verbose, trusted=trusted)
+            saved = {
+                agent_id: os.path.abspath(os.path.join(path, manifest["agent_files"][agent_id]))
+                for agent_id in team.possible_agents
+            }
+            team._setup_remote_agents(
+                {
+                    agent_id: team._agent_recipe(agent_id, index, saved[agent_id], **load_kwargs)
+                    for index, agent_id in enumerate(team.possible_agents)
+                }
+            )
+            team.num_timesteps = manifest["num_timesteps"]
+            return team
         team.agents = load_agents(
             team.possible_agents, team.agent_spaces, team.n_envs, path, manifest, device, tensorboard_log, verbose, trusted
         )

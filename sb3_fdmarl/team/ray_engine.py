@@ -1,0 +1,202 @@
+"""The Ray engine: every agent in a Ray actor of its own, on any node of a cluster (``FDMARL(..., engine="ray")``).
+
+An agent's actor (:class:`AgentActor`) builds or loads its own ``CommA2C`` and holds its parameters, buffer and
+optimizer; they never leave it except when it saves its own zip. The driver steps the env copies, routes the messages
+and keeps the episode bookkeeping, as it does on the local engines (:meth:`TeamRollout.collect_remote_rollouts
+<sb3_fdmarl.team.rollout.TeamRollout.collect_remote_rollouts>`).
+Per env step, each actor gets one call with its own input in every env copy (and the previous step's rewards):
+the calls run in parallel and the driver waits for all. At rollout end each actor computes its own returns,
+influence rewards and update, in parallel with the others. Each agent draws from its own random stream
+(:class:`~sb3_fdmarl.random_stream.RandomStream`), so a team trains on this engine as on the loop engine: same seed,
+same parameters up to float rounding.
+
+Ray is an optional extra: ``pip install 'sb3_fdmarl[ray]'``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from sb3_fdmarl.agent_env import AgentSpaceVecEnv
+from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.team.agent_learner import AgentLearner, LifeInfos, Transition
+from sb3_fdmarl.team.episodes import LifeSink
+from sb3_fdmarl.team.persistence import SavedAgent
+
+RAY_OPTIONS = ("address", "num_cpus", "scheduling_strategy", "runtime_env")
+
+
+@dataclass(frozen=True)
+class RayOptions:
+    """
+    Where the Ray engine runs the agents' actors (``FDMARL(..., engine_options={...})``).
+
+    :param address: the cluster to join when Ray is not initialised yet (:func:`ray.init`'s ``address``; ``None``:
+        Ray's default, a cluster started on this machine or else a new local one)
+    :param num_cpus: CPUs each agent's actor reserves
+    :param scheduling_strategy: Ray's placement of the actors: ``"SPREAD"`` (across nodes) or ``"DEFAULT"``
+    :param runtime_env: Ray's ``runtime_env`` of the actors (e.g. ``{"env_vars": ...}``)
+    """
+
+    address: str | None = None
+    num_cpus: float = 1.0
+    scheduling_strategy: str = "SPREAD"
+    runtime_env: dict[str, Any] | None = None
+
+    @classmethod
+    def from_dict(cls, options: dict[str, Any] | None) -> RayOptions:
+        unknown = sorted(set(options or {}) - set(RAY_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown engine_options {unknown} for engine='ray'; allowed: {RAY_OPTIONS}")
+        found = cls(**(options or {}))
+        if isinstance(found.num_cpus, bool) or not isinstance(found.num_cpus, int | float) or found.num_cpus < 0:
+            raise ValueError(f"engine_options num_cpus must be a number >= 0, got {found.num_cpus!r}")
+        if found.scheduling_strategy not in ("SPREAD", "DEFAULT"):
+            raise ValueError(
+                f"engine_options scheduling_strategy must be 'SPREAD' or 'DEFAULT', got {found.scheduling_strategy!r}"
+            )
+        return found
+
+
+def import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as error:
+        raise ImportError("engine='ray' needs Ray: pip install 'sb3_fdmarl[ray]'") from error
+    return ray
+
+
+@dataclass(frozen=True)
+class AgentRecipe:
+    """How an actor builds its agent: a new ``CommA2C`` (``saved`` is None) or one loaded from ``saved``."""
+
+    agent_kwargs: dict[str, Any]  # CommA2C's arguments besides its env (a new agent) or CommA2C.load's (a saved one)
+    observation_space: Any
+    action_space: Any
+    n_envs: int
+    n_threads: int | None
+    saved: str | None = None
+
+
+def _writable(inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Copies of the arrays Ray hands over read-only (torch warns on them)."""
+    return {key: np.array(value) for key, value in inputs.items()}
+
+
+def _writable_transition(transition: Transition) -> Transition:
+    if transition.terminal_inputs is not None:
+        transition.terminal_inputs = _writable(transition.terminal_inputs)
+    return transition
+
+
+class AgentActor(AgentLearner):
+    """An agent's :class:`AgentLearner` in a Ray actor, built there from its recipe (nothing else crosses)."""
+
+    def __init__(self, recipe: AgentRecipe):
+        if recipe.n_threads is not None:
+            th.set_num_threads(recipe.n_threads)
+        env = AgentSpaceVecEnv(recipe.observation_space, recipe.action_space, recipe.n_envs)
+        if recipe.saved is None:
+            agent = CommA2C(env=env, **recipe.agent_kwargs)
+        else:
+            agent = CommA2C.load(recipe.saved, env=env, **recipe.agent_kwargs)
+        super().__init__(agent)
+
+    def step(
+        self,
+        transition: Transition | None,
+        inputs: dict[str, np.ndarray],
+        inbox_present: np.ndarray | None,
+        active: np.ndarray,
+        episode_starts: np.ndarray,
+    ) -> tuple[bool, np.ndarray, np.ndarray | None]:
+        """Store the previous step (if any), then act: one round trip per env step."""
+        keep_going = True if transition is None else self.store(_writable_transition(transition))
+        actions, messages = self.act(_writable(inputs), inbox_present, active, episode_starts)
+        return keep_going, actions, messages
+
+    def end_rollout(
+        self, transition: Transition, final_inputs: dict[str, np.ndarray], inbox_present: np.ndarray | None, starts: np.ndarray
+    ) -> bool:
+        """Store the last step, then the agent's returns and influence rewards."""
+        keep_going = self.store(_writable_transition(transition))
+        self.finish_rollout(_writable(final_inputs), inbox_present, starts)
+        return keep_going
+
+
+def _queued(queue: list[LifeInfos]) -> LifeSink:
+    def sink(infos: list[dict[str, Any]], ended: np.ndarray) -> None:
+        queue.append((infos, ended))
+
+    return sink
+
+
+class RayEngine:
+    """
+    The agents of a team as Ray actors (one per agent); the driver's side of their rollouts, updates and saves.
+
+    :param possible_agents: the team's agents, in slot order
+    :param recipes: per agent, how its actor builds its agent
+    :param options: where the actors run
+    """
+
+    def __init__(self, possible_agents: list[str], recipes: dict[str, AgentRecipe], options: RayOptions):
+        self.ray = import_ray()
+        if not self.ray.is_initialized():
+            self.ray.init(address=options.address, include_dashboard=False, log_to_driver=True)
+        actor_class = self.ray.remote(AgentActor)
+        self.possible_agents = list(possible_agents)
+        self.actors = {
+            agent_id: actor_class.options(
+                num_cpus=options.num_cpus, scheduling_strategy=options.scheduling_strategy, runtime_env=options.runtime_env
+            ).remote(recipes[agent_id])
+            for agent_id in self.possible_agents
+        }
+        self.settings = dict(zip(self.possible_agents, self.call_all("settings"), strict=True))
+        self._lives: dict[str, list[LifeInfos]] = {agent_id: [] for agent_id in self.possible_agents}
+
+    def call_all(self, method: str, *args: Any, per_agent: dict[str, tuple] | None = None) -> list[Any]:
+        """Call ``method`` on every actor (with ``per_agent[agent_id]`` as its arguments, else ``args``) and wait."""
+        calls = [
+            getattr(self.actors[agent_id], method).remote(*(per_agent[agent_id] if per_agent else args))
+            for agent_id in self.possible_agents
+        ]
+        return self.ray.get(calls)
+
+    def life_sinks(self) -> list[LifeSink]:
+        """Finished lives are queued and sent with each agent's next transition."""
+        return [_queued(self._lives[agent_id]) for agent_id in self.possible_agents]
+
+    def take_lives(self, agent_id: str) -> list[LifeInfos]:
+        """The lives of ``agent_id`` that ended since the last call (they go with its next transition)."""
+        lives = list(self._lives[agent_id])
+        self._lives[agent_id].clear()
+        return lives
+
+    def setup_learn(
+        self, total_timesteps: int, num_timesteps: int, reset_num_timesteps: bool, tb_log_name: str, progress_bar: bool
+    ) -> None:
+        """Every actor's :meth:`AgentLearner.setup_learn` (the progress bar is the first agent's)."""
+        self.call_all(
+            "setup_learn",
+            per_agent={
+                agent_id: (
+                    total_timesteps,
+                    num_timesteps,
+                    reset_num_timesteps,
+                    f"{tb_log_name}_{agent_id}",
+                    progress_bar and slot == 0,
+                )
+                for slot, agent_id in enumerate(self.possible_agents)
+            },
+        )
+
+    # -------------------------------------------------------------------- save
+    def save_agents(self, folder: str) -> dict[str, SavedAgent]:
+        """Every actor saves its own zip into ``folder`` (a path on the actor's node)."""
+        saved = self.call_all("save", per_agent={agent_id: (folder, agent_id) for agent_id in self.possible_agents})
+        return dict(zip(self.possible_agents, saved, strict=True))
