@@ -10,24 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RAY_ADDRESS = os.environ.get("SB3_FDMARL_TEST_RAY_ADDRESS")
 TIMING = {"train_wall_s", "train_cpu_s", "env_steps_per_s", "eval_wall_s", "influence_probe_wall_s"}
-
-
-@pytest.fixture(scope="module")
-def ray_address() -> str:
-    reason = None
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        reason = "Ray is not installed: pip install 'sb3_fdmarl[ray]'"
-    if reason is None and RAY_ADDRESS is None:
-        reason = "no Ray cluster: set SB3_FDMARL_TEST_RAY_ADDRESS (.ci/run starts a two-node one with .ci/ray.sh)"
-    if reason is not None:
-        if os.environ.get("SB3_FDMARL_REQUIRE_RAY"):
-            pytest.fail(reason)
-        pytest.skip(reason)
-    return RAY_ADDRESS
 
 
 def test_jobs_run_as_tasks_on_every_node_of_the_cluster(ray_address):

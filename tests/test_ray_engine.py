@@ -1,0 +1,127 @@
+"""``engine="ray"``: every agent in a Ray actor of its own, on the two-node test cluster."""
+
+import functools
+import gc
+import json
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_fdmarl import FDMARL
+from sb3_fdmarl.agent_inputs import INBOX_KEY, OBS_KEY
+from sb3_fdmarl.envs import traffic_junction_v1
+from sb3_fdmarl.envs.registry import make
+from sb3_fdmarl.policies import CommActorCriticPolicy
+from sb3_fdmarl.team.ray_engine import RayOptions
+
+pytestmark = pytest.mark.xdist_group("ray")  # one xdist worker drives the cluster
+
+TRAFFIC_JUNCTION = functools.partial(traffic_junction_v1.parallel_env, difficulty="easy")
+SPEAKER_LISTENER = functools.partial(make, "simple_speaker_listener_v4")
+SETTINGS = dict(n_envs=4, comm_dim=8, seed=3, agent_kwargs=dict(n_steps=5))
+ON_THE_CLUSTER = dict(num_cpus=0)  # the test cluster has one CPU per node: the actors reserve none
+
+
+@pytest.fixture(scope="module")
+def cluster(ray_address):
+    import ray
+
+    ray.init(address=ray_address, include_dashboard=False)
+    yield ray
+    ray.shutdown()
+
+
+def _parameters(team: FDMARL) -> dict[str, th.Tensor]:
+    return {f"{a}.{k}": v for a, agent in team.agents.items() for k, v in agent.policy.state_dict().items()}
+
+
+@pytest.mark.parametrize("env_fn", [TRAFFIC_JUNCTION, SPEAKER_LISTENER], ids=["traffic_junction", "speaker_listener"])
+def test_three_updates_on_actors_equal_the_loop_engine(cluster, env_fn, tmp_path):
+    n_updates = 3
+    loop = FDMARL("MlpCommPolicy", env_fn, engine="loop", **SETTINGS).learn(n_updates * 4 * 5)
+    remote = FDMARL("MlpCommPolicy", env_fn, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
+    remote.learn(n_updates * 4 * 5)
+    remote.save(tmp_path / "team")
+    back = FDMARL.load(tmp_path / "team", env_fn, engine="loop")
+    assert back.num_timesteps == loop.num_timesteps == n_updates * 4 * 5
+    before, ours, theirs = _parameters(FDMARL("MlpCommPolicy", env_fn, **SETTINGS)), _parameters(back), _parameters(loop)
+    assert ours.keys() == theirs.keys()
+    assert any(not th.equal(before[name], theirs[name]) for name in theirs)  # the updates changed the parameters
+    for name in theirs:
+        assert th.allclose(ours[name], theirs[name], atol=1e-5, rtol=0), (name, (ours[name] - theirs[name]).abs().max())
+
+
+def test_an_actor_receives_only_its_own_agents_inputs_and_rewards(cluster):
+    team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
+    calls, steps = [], []
+    call_all, step = team.engine.call_all, team.vec_env.step
+
+    def recording_call_all(method, *args, per_agent=None):
+        calls.append((method, args, per_agent))
+        return call_all(method, *args, per_agent=per_agent)
+
+    def recording_step(actions):
+        steps.append(step(actions))
+        return steps[-1]
+
+    team.engine.call_all, team.vec_env.step = recording_call_all, recording_step
+    reset = team.vec_env.reset
+    team.vec_env.reset = lambda seed=None: steps.append(reset(seed=seed)) or steps[-1]
+    team.learn(2 * 4 * 5)
+
+    step_calls = [per_agent for method, _, per_agent in calls if method == "step"]
+    assert len(step_calls) == 10 and len(steps) == 11  # the reset, then one env step per call
+    acted: dict[str, np.ndarray] = {}  # where each agent acted at the previous step
+    for t, per_agent in enumerate(step_calls):
+        assert set(per_agent) == set(team.possible_agents)
+        for slot, agent_id in enumerate(team.possible_agents):
+            transition, inputs, _, active, _ = per_agent[agent_id]
+            assert set(inputs) == {OBS_KEY, INBOX_KEY}  # its observation and its inbox, nothing else
+            np.testing.assert_array_equal(inputs[OBS_KEY], steps[t].observations[agent_id])
+            assert inputs[INBOX_KEY].shape == (4, (len(team.possible_agents) - 1) * 8)
+            if transition is not None:  # the previous step's rewards: its own
+                own = np.where(acted[agent_id], steps[t].rewards[slot], 0.0)
+                np.testing.assert_allclose(transition.rewards, own, rtol=1e-6)
+            acted[agent_id] = active
+    for method, args, per_agent in calls:  # nothing but the step counts goes to every actor alike
+        if per_agent is None:
+            assert all(isinstance(arg, int | type(None)) for arg in args), (method, args)
+
+
+def test_the_driver_holds_no_agents_parameters(cluster):
+    gc.collect()
+    policies_before = sum(isinstance(obj, CommActorCriticPolicy) for obj in gc.get_objects())
+    team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
+    team.learn(20)
+    gc.collect()
+    assert team.agents == {}
+    assert sum(isinstance(obj, CommActorCriticPolicy) for obj in gc.get_objects()) == policies_before
+    with pytest.raises(ValueError, match="each agent's parameters stay in its own actor: save the team"):
+        team.predict({agent_id: np.zeros(3) for agent_id in team.possible_agents})
+
+
+def test_a_saved_team_goes_on_training_on_actors(cluster, tmp_path):
+    team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
+    team.learn(20)
+    team.save(tmp_path / "team")
+    local = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="loop", **SETTINGS).learn(20)
+    local.save(tmp_path / "local")
+    manifests = [json.loads((tmp_path / name / "manifest.json").read_text()) for name in ("team", "local")]
+    assert manifests[0] == manifests[1]  # the same folder, whichever engine wrote it
+    resumed = FDMARL.load(tmp_path / "team", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER)
+    resumed.learn(20, reset_num_timesteps=False)
+    assert resumed.num_timesteps == 40
+    resumed.save(tmp_path / "team")
+    assert json.loads((tmp_path / "team" / "manifest.json").read_text())["num_timesteps"] == 40
+
+
+def test_bad_engine_options_are_rejected_early():
+    with pytest.raises(ValueError, match=r"unknown engine_options \['cpus'\] for engine='ray'; allowed: \('address'"):
+        RayOptions.from_dict({"cpus": 1})
+    with pytest.raises(ValueError, match="num_cpus must be a number >= 0, got -1"):
+        RayOptions.from_dict({"num_cpus": -1})
+    with pytest.raises(ValueError, match="scheduling_strategy must be 'SPREAD' or 'DEFAULT', got 'PACK'"):
+        RayOptions.from_dict({"scheduling_strategy": "PACK"})
+    with pytest.raises(ValueError, match=r"engine_options are options of engine='ray', got \['num_cpus'\]"):
+        FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="loop", engine_options={"num_cpus": 1})
