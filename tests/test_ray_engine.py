@@ -3,10 +3,12 @@
 import functools
 import gc
 import json
+import shutil
 
 import numpy as np
 import pytest
 import torch as th
+import yaml
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.agent_inputs import INBOX_KEY, OBS_KEY
@@ -125,3 +127,20 @@ def test_bad_engine_options_are_rejected_early():
         RayOptions.from_dict({"scheduling_strategy": "PACK"})
     with pytest.raises(ValueError, match=r"engine_options are options of engine='ray', got \['num_cpus'\]"):
         FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="loop", engine_options={"num_cpus": 1})
+
+
+def test_the_zoo_trains_evaluates_and_resumes_on_actors(ray_address, tmp_path):
+    from tests.test_zoo import TINY, check_ok, progress_timesteps, run_zoo
+
+    options = ["-params", *TINY[1:4], "engine_options:{num_cpus: 0}", *TINY[4:]]
+    folder = tmp_path / "fdmarl" / "traffic_junction_v1-easy_1"
+    common = ["--eval-freq", "64", "--eval-episodes", "2", "--save-freq", "64", "-f", str(tmp_path), "--verbose", "0"]
+    zoo_args = ["--algo", "fdmarl", "--env", "traffic_junction_v1-easy", "-n", "128", "--ray-address", ray_address]
+    check_ok(run_zoo("train", *zoo_args, *common, *options))
+    assert (folder / "team" / "manifest.json").is_file() and (folder / "evaluations.npz").is_file()
+    for agent in ("car_0", "car_4"):  # each actor wrote its own agent's logs into the run folder
+        assert progress_timesteps(folder / "agents" / agent / "progress.csv").max() == 128
+    assert yaml.safe_load((folder / "traffic_junction_v1-easy" / "config.yml").read_text())["engine"] == "ray"
+    shutil.rmtree(folder / "team")  # as if killed after its last checkpoint
+    check_ok(run_zoo("train", "--resume", str(folder)))
+    assert (folder / "team" / "manifest.json").is_file()

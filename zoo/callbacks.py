@@ -1,6 +1,9 @@
 """Team callbacks of the zoo: periodic evaluation (evaluations.npz, best team), checkpoints and Optuna reporting."""
 
+import contextlib
 import os
+import tempfile
+from collections.abc import Iterator
 
 import numpy as np
 import optuna
@@ -9,10 +12,25 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_fdmarl import FDMARL, evaluate_team
 from sb3_fdmarl.evaluation import check_n_envs
 from sb3_fdmarl.team import EnvFn
+from sb3_fdmarl.team.ray_engine import RayEngine
 
 CHECKPOINT_PREFIX = "team_"
 CHECKPOINT_SUFFIX = "_steps"
 EVALUATION_KEYS = ("timesteps", "results", "ep_lengths", "agent_results", "successes", "trajectory_differences")
+
+
+@contextlib.contextmanager
+def playable(team: FDMARL, env_fn: EnvFn) -> Iterator[FDMARL]:
+    """
+    The team, or on ``engine="ray"`` (whose agents' parameters stay in their actors) a local copy loaded from the
+    zips the actors save into a temporary folder (on a cluster: a folder every node sees).
+    """
+    if not isinstance(team.engine, RayEngine):
+        yield team
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        team.save(os.path.join(folder, "team"))
+        yield FDMARL.load(os.path.join(folder, "team"), env_fn)
 
 
 class TeamEvalCallback(BaseCallback):
@@ -105,14 +123,15 @@ class TeamEvalCallback(BaseCallback):
 
     def evaluate(self) -> None:
         """Play the evaluation episodes now; log, save ``evaluations.npz`` and the best team."""
-        episodes = evaluate_team(
-            self.model,
-            self.env_fn,
-            n_episodes=self.n_eval_episodes,
-            deterministic=self.deterministic,
-            seed=self.eval_seed,
-            n_envs=self.n_eval_envs,
-        )["episodes"]
+        with playable(self.model, self.env_fn) as team:
+            episodes = evaluate_team(
+                team,
+                self.env_fn,
+                n_episodes=self.n_eval_episodes,
+                deterministic=self.deterministic,
+                seed=self.eval_seed,
+                n_envs=self.n_eval_envs,
+            )["episodes"]
         returns = np.array([episode["return"] for episode in episodes])
         lengths = np.array([episode["length"] for episode in episodes], dtype=np.int64)
         agents = list(self.model.possible_agents)

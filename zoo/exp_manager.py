@@ -31,6 +31,7 @@ from stable_baselines3.common.utils import set_random_seed
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.team import EnvFn
+from sb3_fdmarl.team.ray_engine import RayEngine
 from zoo.callbacks import TeamCheckpointCallback, TeamEvalCallback, TrialEvalCallback, latest_checkpoint
 from zoo.envs import curriculum_env_fn, make_env_fn
 from zoo.hyperparams import TeamArguments, hyperparams_file, load_hyperparams, team_arguments, validate
@@ -85,6 +86,9 @@ class ExperimentManager:
             env_kwargs = {**hyperparams.get("env_kwargs", {}), **(args.env_kwargs or {})}
             if env_kwargs:
                 hyperparams["env_kwargs"] = env_kwargs
+            if getattr(args, "ray_address", None):
+                hyperparams["engine"] = "ray"
+                hyperparams["engine_options"] = {**hyperparams.get("engine_options", {}), "address": args.ray_address}
         else:
             validate(hyperparams, self.algo, "config.yml")
             self.entry_n_timesteps = hyperparams.get("n_timesteps")
@@ -138,9 +142,21 @@ class ExperimentManager:
         assert self.save_path is not None
         verbose = self.args.verbose
         team.set_logger(run_logger(self.save_path, self._tensorboard_folder("team"), verbose >= 2, keep_until))
+        arguments = {
+            agent_id: (
+                os.path.join(self.save_path, AGENTS_FOLDER, agent_id),
+                self._tensorboard_folder(agent_id),
+                verbose >= 2,
+                keep_until,
+            )
+            for agent_id in team.possible_agents
+        }
+        if isinstance(team.engine, RayEngine):  # each actor opens its agent's log files itself
+            team.engine.call_all(
+                "build_logger", per_agent={agent_id: (run_logger, *args) for agent_id, args in arguments.items()}
+            )
         for agent_id, agent in team.agents.items():
-            folder = os.path.join(self.save_path, AGENTS_FOLDER, agent_id)
-            agent.set_logger(run_logger(folder, self._tensorboard_folder(agent_id), verbose >= 2, keep_until))
+            agent.set_logger(run_logger(*arguments[agent_id]))
 
     def _save_config(self) -> None:
         os.makedirs(self.params_path, exist_ok=True)
@@ -172,7 +188,8 @@ class ExperimentManager:
             raise ZooError(f"--resume: {self.save_path} has no checkpoint to resume from (train with --save-freq)")
         steps, folder = checkpoint
         try:
-            team = FDMARL.load(folder, self.env_fn, device=self.args.device, n_threads=None)
+            engine = {key: self.arguments.team_kwargs[key] for key in ("engine", "engine_options")}
+            team = FDMARL.load(folder, self.env_fn, device=self.args.device, n_threads=None, **engine)
         except ValueError as error:
             raise ZooError(f"--resume: cannot load {folder}: {error}") from None
         self._append_command()

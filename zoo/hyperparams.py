@@ -21,6 +21,7 @@ from sb3_fdmarl.curriculum import ArrivalCurriculumCallback
 from sb3_fdmarl.learning_aids import LISTENING_COUNTERFACTUALS
 from sb3_fdmarl.message_privacy import DECODER_INPUTS
 from sb3_fdmarl.team import ENGINES
+from sb3_fdmarl.team.ray_engine import RAY_OPTIONS
 from sb3_fdmarl.torch_layers import SmallCnnExtractor
 from sb3_fdmarl.window_lstm import WindowedLstmExtractor
 from zoo.algos import ALGO_CATALOGUE, ALGOS, check_method
@@ -107,6 +108,11 @@ def _pair(value: Any, valid: Callable[[Any], bool]) -> bool:
     return isinstance(value, (list, tuple)) and len(value) == 2 and all(map(valid, value)) and value[0] <= value[1]
 
 
+def _ray_options(value: Any) -> str | None:
+    allowed = f"a mapping with keys among {', '.join(RAY_OPTIONS)} (engine: ray)"
+    return None if _mapping(value) is None and set(value) <= set(RAY_OPTIONS) else allowed
+
+
 CURRICULUM_KEYS = ("fraction", "timesteps", "p_arrive")
 
 
@@ -137,6 +143,7 @@ TEAM_KEYS: dict[str, Check] = {
     "env_kwargs": _mapping,
     "arrival_curriculum": _arrival_curriculum,
     "engine": _choice(ENGINES),
+    "engine_options": _ray_options,
 }
 CHANNEL_KEYS: dict[str, Check] = {"comm_dim": _integer(1)}
 INFLUENCE_KEYS: dict[str, Check] = {
@@ -362,6 +369,7 @@ def team_arguments(hyperparams: dict[str, Any], algo: str, check: bool = True) -
         "policy_kwargs": policy_kwargs_value(hyperparams.get("policy_kwargs", {})),
         "agent_kwargs": agent_kwargs,
         "engine": hyperparams.get("engine", ENGINES[0]),
+        "engine_options": hyperparams.get("engine_options"),
     }
     n_timesteps = int(hyperparams["n_timesteps"])
     env_kwargs, curriculum_timesteps = curriculum_arguments(hyperparams, n_timesteps)

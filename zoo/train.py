@@ -50,6 +50,12 @@ def parse_args(argv: list[str] | None = None):
     parser.add_argument("-tb", "--tensorboard-log", default=None, help="TensorBoard log folder")
     parser.add_argument("-P", "--progress", action="store_true", help="show a progress bar (tqdm + rich)")
     parser.add_argument("--device", default="cpu", help="torch device of every agent")
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="train every agent in a Ray actor of its own on this cluster (engine: ray; auto, HOST:PORT or local)",
+    )
     parser.add_argument("--num-threads", type=int, default=1, help="torch threads of this process (<= 0: torch's default)")
     parser.add_argument("--verbose", type=int, default=1, help="0 quiet, 1 summaries, 2 also every logged value")
     parser.add_argument("--resume", metavar="RUN_FOLDER", help="continue logs/<algo>/<env>_<N> from its last checkpoint")

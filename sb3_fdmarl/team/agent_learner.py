@@ -7,12 +7,14 @@ alone (used by the local engines) and as :class:`AgentLearner`, the agent's side
 same on either.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import Logger
 
 from sb3_fdmarl.buffers import compute_returns_of_buffers
 from sb3_fdmarl.callbacks import InfluenceRewardCallback
@@ -213,6 +215,10 @@ class AgentLearner:
         """The update that follows rollout ``iteration``, with the logging of ``FDMARL.learn``."""
         prepare_update(self.agent, iteration, total_timesteps, log_interval)
         self.agent.train()
+
+    def build_logger(self, make_logger: Callable[..., Logger], *args: Any) -> None:
+        """Give the agent the logger ``make_logger(*args)`` builds here (a logger writes files: it is not sent)."""
+        self.agent.set_logger(make_logger(*args))
 
     def training_end(self) -> None:
         self.callback.on_training_end()
