@@ -3,12 +3,15 @@
 import functools
 import gc
 import json
+import os
 import shutil
+import signal
 
 import numpy as np
 import pytest
 import torch as th
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.agent_inputs import INBOX_KEY, OBS_KEY
@@ -144,3 +147,40 @@ def test_the_zoo_trains_evaluates_and_resumes_on_actors(ray_address, tmp_path):
     shutil.rmtree(folder / "team")  # as if killed after its last checkpoint
     check_ok(run_zoo("train", "--resume", str(folder)))
     assert (folder / "team" / "manifest.json").is_file()
+
+
+class KillOneActor(BaseCallback):
+    """SIGKILL the process of one agent's actor once the team has taken ``at`` env steps."""
+
+    def __init__(self, agent_id: str, at: int):
+        super().__init__()
+        self.agent_id, self.at, self.killed_at = agent_id, at, None
+
+    def _on_step(self) -> bool:
+        if self.killed_at is None and self.num_timesteps >= self.at:
+            import ray
+
+            os.kill(ray.get(self.model.engine.actors[self.agent_id].pid.remote()), signal.SIGKILL)
+            self.killed_at = self.num_timesteps
+        return True
+
+
+def test_a_killed_actor_is_restarted_from_the_last_checkpoint_and_the_run_finishes(cluster, tmp_path):
+    from zoo.callbacks import TeamCheckpointCallback
+
+    save_freq, total = 40, 200
+    team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
+    killer = KillOneActor("car_2", at=100)
+    team.learn(total, callback=[TeamCheckpointCallback(save_freq, str(tmp_path)), killer])
+    assert team.num_timesteps >= total and killer.killed_at is not None
+    [(died_at, restarted_from)] = team.engine.restarts
+    assert killer.killed_at <= died_at <= killer.killed_at + 20  # noticed within a step (one rollout: 20 env steps)
+    assert 0 < died_at - restarted_from <= save_freq + 20  # at most one checkpoint interval lost
+    team.save(tmp_path / "team")
+    assert FDMARL.load(tmp_path / "team", TRAFFIC_JUNCTION).num_timesteps == team.num_timesteps
+
+
+def test_an_actor_dying_without_a_save_is_a_clear_error(cluster):
+    team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
+    with pytest.raises(RuntimeError, match="died at .* env steps and the team has no save to restart from"):
+        team.learn(100, callback=KillOneActor("car_0", at=40))

@@ -15,6 +15,7 @@ Hyperparameter optimisation writes ``logs/<algo>/report_<study>.csv`` and ``logs
 """
 
 import argparse
+import functools
 import os
 import socket
 import time
@@ -151,7 +152,8 @@ class ExperimentManager:
             )
             for agent_id in team.possible_agents
         }
-        if isinstance(team.engine, RayEngine):  # each actor opens its agent's log files itself
+        if isinstance(team.engine, RayEngine):  # each actor opens its agent's log files itself (again after a restart)
+            team.engine.restart_hooks[:] = [functools.partial(self._set_loggers, team)]
             team.engine.call_all(
                 "build_logger", per_agent={agent_id: (run_logger, *args) for agent_id, args in arguments.items()}
             )

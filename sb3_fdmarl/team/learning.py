@@ -97,19 +97,23 @@ class TeamLearning(TeamRollout):
 
         iteration = 0
         while self.num_timesteps < total_timesteps:
-            if remote is None:
-                collected = self.collect_rollouts(agent_callbacks, team_callback)
-            else:
-                collected = self.collect_remote_rollouts(team_callback)
-            if not collected:
+            if remote is not None:
+                try:
+                    if not self.collect_remote_rollouts(team_callback):
+                        break
+                    iteration += 1
+                    remote.call_all("train", iteration, total_timesteps, log_interval)  # in parallel
+                except remote.actor_died_error as error:  # every actor restarts from the last save; on from there
+                    self.num_timesteps = remote.restart_from_last_save(self.num_timesteps, error)
+                    remote.setup_learn(total_timesteps, self.num_timesteps, False, tb_log_name, False)
+                    self._reset_state()
+                continue
+            if not self.collect_rollouts(agent_callbacks, team_callback):
                 break
             iteration += 1
-            if remote is None:
-                for agent in self.agents.values():
-                    prepare_update(agent, iteration, total_timesteps, log_interval)
-                self.local_engine.train()
-            else:  # every actor its own update, in parallel
-                remote.call_all("train", iteration, total_timesteps, log_interval)
+            for agent in self.agents.values():
+                prepare_update(agent, iteration, total_timesteps, log_interval)
+            self.local_engine.train()
 
         if remote is not None:
             remote.call_all("training_end")

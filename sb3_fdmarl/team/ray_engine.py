@@ -15,6 +15,9 @@ Ray is an optional extra: ``pip install 'sb3_fdmarl[ray]'``.
 
 from __future__ import annotations
 
+import dataclasses
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,9 +28,10 @@ from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.team.agent_learner import AgentLearner, LifeInfos, Transition
 from sb3_fdmarl.team.episodes import LifeSink
-from sb3_fdmarl.team.persistence import SavedAgent
+from sb3_fdmarl.team.persistence import SavedAgent, SavedTeam, read_manifest, save_team
 
 RAY_OPTIONS = ("address", "num_cpus", "scheduling_strategy", "runtime_env")
+LOAD_KWARGS = ("device", "tensorboard_log", "verbose", "trusted")  # CommA2C.load's settings a restart keeps
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,12 @@ def _writable_transition(transition: Transition) -> Transition:
     return transition
 
 
+def restart_recipe(recipe: AgentRecipe, saved: str) -> AgentRecipe:
+    """The recipe that loads the agent of ``recipe`` from its zip ``saved`` (same device, logs and trust)."""
+    load_kwargs = {key: recipe.agent_kwargs[key] for key in LOAD_KWARGS if key in recipe.agent_kwargs}
+    return dataclasses.replace(recipe, agent_kwargs=load_kwargs, saved=saved)
+
+
 class AgentActor(AgentLearner):
     """An agent's :class:`AgentLearner` in a Ray actor, built there from its recipe (nothing else crosses)."""
 
@@ -118,6 +128,10 @@ class AgentActor(AgentLearner):
         keep_going = True if transition is None else self.store(_writable_transition(transition))
         actions, messages = self.act(_writable(inputs), inbox_present, active, episode_starts)
         return keep_going, actions, messages
+
+    def pid(self) -> int:
+        """The actor's process id (a test kills it)."""
+        return os.getpid()
 
     def end_rollout(
         self, transition: Transition, final_inputs: dict[str, np.ndarray], inbox_present: np.ndarray | None, starts: np.ndarray
@@ -148,8 +162,23 @@ class RayEngine:
         self.ray = import_ray()
         if not self.ray.is_initialized():
             self.ray.init(address=options.address, include_dashboard=False, log_to_driver=True)
-        actor_class = self.ray.remote(AgentActor)
         self.possible_agents = list(possible_agents)
+        self.options = options
+        self.recipes = dict(recipes)
+        self.last_saved: str | None = None  # the team folder of the last save: where a restart starts from
+        self.restarts: list[tuple[int, int]] = []  # (env steps when an actor died, env steps of the restart's save)
+        self.restart_hooks: list[Callable[[int], None]] = []  # called with the restart's env steps (e.g. loggers)
+        self._lives: dict[str, list[LifeInfos]] = {agent_id: [] for agent_id in self.possible_agents}
+        self._start_actors(self.recipes)
+
+    @property
+    def actor_died_error(self) -> type[Exception]:
+        """What a call to a dead actor raises."""
+        return self.ray.exceptions.RayActorError
+
+    def _start_actors(self, recipes: dict[str, AgentRecipe]) -> None:
+        actor_class = self.ray.remote(AgentActor)
+        options = self.options
         self.actors = {
             agent_id: actor_class.options(
                 num_cpus=options.num_cpus, scheduling_strategy=options.scheduling_strategy, runtime_env=options.runtime_env
@@ -157,7 +186,37 @@ class RayEngine:
             for agent_id in self.possible_agents
         }
         self.settings = dict(zip(self.possible_agents, self.call_all("settings"), strict=True))
-        self._lives: dict[str, list[LifeInfos]] = {agent_id: [] for agent_id in self.possible_agents}
+        for lives in self._lives.values():
+            lives.clear()
+
+    def restart_from_last_save(self, died_at: int, error: Exception) -> int:
+        """
+        Replace every actor (a dead one and its partners, whose rollouts are then incomplete) by one that loads its
+        agent from the team's last save, and run the restart hooks.
+
+        :param died_at: the team's env steps when the actor died
+        :param error: what the dead actor's call raised
+        :return: the env steps of that save (the training goes on from there)
+        :raises RuntimeError: when the team was never saved (there is nothing to restart from)
+        """
+        if self.last_saved is None:
+            raise RuntimeError(
+                f"an agent's actor died at {died_at} env steps and the team has no save to restart from: checkpoint it "
+                "while it trains (zoo: --save-freq; a TeamCheckpointCallback; team.save)"
+            ) from error
+        manifest = read_manifest(self.last_saved)
+        for actor in self.actors.values():
+            self.ray.kill(actor, no_restart=True)
+        self._start_actors(
+            {
+                agent_id: restart_recipe(recipe, os.path.join(self.last_saved, manifest["agent_files"][agent_id]))
+                for agent_id, recipe in self.recipes.items()
+            }
+        )
+        self.restarts.append((died_at, int(manifest["num_timesteps"])))
+        for hook in self.restart_hooks:
+            hook(int(manifest["num_timesteps"]))
+        return int(manifest["num_timesteps"])
 
     def call_all(self, method: str, *args: Any, per_agent: dict[str, tuple] | None = None) -> list[Any]:
         """Call ``method`` on every actor (with ``per_agent[agent_id]`` as its arguments, else ``args``) and wait."""
@@ -196,6 +255,11 @@ class RayEngine:
         )
 
     # -------------------------------------------------------------------- save
+    def save(self, team: SavedTeam, path: str | os.PathLike) -> None:
+        """Save ``team`` at ``path``, each actor its own zip (:func:`~sb3_fdmarl.team.persistence.save_team`)."""
+        save_team(team, path, self.save_agents)
+        self.last_saved = os.path.abspath(path)
+
     def save_agents(self, folder: str) -> dict[str, SavedAgent]:
         """Every actor saves its own zip into ``folder`` (a path on the actor's node)."""
         saved = self.call_all("save", per_agent={agent_id: (folder, agent_id) for agent_id in self.possible_agents})

@@ -228,9 +228,13 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
     def save(self, path: str | os.PathLike) -> None:
         """
         Save the team as a folder: one ordinary SB3 zip per agent plus ``manifest.json``. On the Ray engine each agent's
-        actor writes its own zip, on its own node: ``path`` is a path on every node (a shared file system).
+        actor writes its own zip, on its own node: ``path`` is a path on every node (a shared file system); an actor
+        that dies later is restarted from the last save.
         """
-        save_team(self, path, self.engine.save_agents if isinstance(self.engine, RayEngine) else None)
+        if isinstance(self.engine, RayEngine):
+            self.engine.save(self, path)
+        else:
+            save_team(self, path)
 
     @classmethod
     def load(
@@ -297,6 +301,8 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
                 }
             )
             team.num_timesteps = manifest["num_timesteps"]
+            assert isinstance(team.engine, RayEngine)
+            team.engine.last_saved = os.path.abspath(path)  # a restart point
             return team
         team.agents = load_agents(
             team.possible_agents, team.agent_spaces, team.n_envs, path, manifest, device, tensorboard_log, verbose, trusted
