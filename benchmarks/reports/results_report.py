@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports import influence_report, privacy_report, table2_report, table5_report
+from benchmarks.reports import influence_report, privacy_report, ray_speed_report, table2_report, table5_report
 from benchmarks.reports.result_cells import CONTENT, Row, fmt, read, runs_of, seeds_glob, summary, value
 
 RESULTS_PAGE = REPOSITORY / "docs" / "results.md"
@@ -232,6 +232,7 @@ def pages() -> dict[Path, str]:
         table2_report.PAGE: table2_report.page(),
         privacy_report.PAGE: privacy_report.page(),
         table5_report.PAGE: table5_report.page(),
+        ray_speed_report.PAGE: ray_speed_report.page(),
     }
 
 
