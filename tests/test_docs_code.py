@@ -36,6 +36,7 @@ NOT_RUN = {  # a bash line's start: why the test does not run it
 }
 WHOLE_BLOCK = 'python -c "import sys, nbformat'  # clears notebook outputs in place (tests/test_notebooks.py checks them)
 POSTGRES = "--storage postgresql"  # tests/test_optuna_postgres.py runs such studies against a real server
+RAY = "--ray-address"  # tests/test_ray_engine.py trains, evaluates and resumes a zoo run on the two-node cluster
 
 
 def blocks(language: str) -> list[tuple[str, str]]:
@@ -111,7 +112,7 @@ def test_the_zoo_commands_include_a_resume():
 def test_every_zoo_command_runs_from_another_folder(tmp_path, page):
     commands = [(where, command) for where, command in zoo_commands() if where.rsplit(":", 1)[0] == page]
     for where, command in commands:  # in page order: a resume or enjoy follows the train that made its run folder
-        if POSTGRES in command:
+        if POSTGRES in command or RAY in command:
             continue
         if "--resume" in command:  # a killed run: its checkpoints are there, its final team is not
             shutil.rmtree(tmp_path / shlex.split(command)[-1] / "team")
