@@ -44,6 +44,16 @@ def _file_lines(name: str, report: dict[str, Any]) -> list[str]:
             + " | ".join(f"{ratios[engine]:.2f}" if engine in ratios else "-" for engine in others)
             + " |"
         )
+    split, round_trips = report.get("ray_wall_split_s", {}), report.get("ray_round_trip_ms", {})
+    for task, times in split.items():
+        total = sum(times.values())
+        if total > 0:
+            parts = ", ".join(f"{key} {100 * value / total:.0f} %" for key, value in times.items())
+            lines += [
+                "",
+                f"{task} on Ray, where the driver's wall time goes: {parts}; an empty call to every actor "
+                f"takes {round_trips.get(task, float('nan')):.1f} ms.",
+            ]
     if report["targets"]:
         lines += [
             "",

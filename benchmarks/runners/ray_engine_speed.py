@@ -25,6 +25,7 @@ import torch as th
 from benchmarks.common import RESULTS_DIR, provenance
 from sb3_fdmarl import FDMARL
 from sb3_fdmarl.envs import traffic_junction_v1
+from sb3_fdmarl.team.ray_engine import RayEngine
 
 DEFAULT_OUTPUT = RESULTS_DIR / "ray_engine_speed.json"
 ENGINES = ("stacked", "loop", "ray")
@@ -53,11 +54,47 @@ def build_team(task: str, engine: str, n_envs: int, args: argparse.Namespace) ->
     )
 
 
-def timed_learn(team: FDMARL, timesteps: int) -> float:
-    """Env steps per wall-clock second of ``team.learn(timesteps)``, continuing its run."""
+def timed_learn(team: FDMARL, timesteps: int, split: dict[str, float] | None = None) -> float:
+    """
+    Env steps per wall-clock second of ``team.learn(timesteps)``, continuing its run.
+
+    :param split: on the Ray engine, adds the wall seconds of each kind of actor call (``step``: one per env step,
+        ``end_rollout``: returns and influence, ``train``) and of the env steps (``env``) to it
+    """
+    if split is not None and isinstance(team.engine, RayEngine):
+        call_all, step = team.engine.call_all, team.vec_env.step
+
+        def timed_call_all(method: str, *args: Any, per_agent: dict[str, tuple] | None = None) -> list[Any]:
+            start = time.perf_counter()
+            out = call_all(method, *args, per_agent=per_agent)
+            split[method] = split.get(method, 0.0) + time.perf_counter() - start
+            return out
+
+        def timed_step(actions: Any) -> Any:
+            start = time.perf_counter()
+            out = step(actions)
+            split["env"] = split.get("env", 0.0) + time.perf_counter() - start
+            return out
+
+        team.engine.call_all, team.vec_env.step = timed_call_all, timed_step  # type: ignore[method-assign]
     start_steps, start = team.num_timesteps, time.perf_counter()
     team.learn(timesteps, reset_num_timesteps=False, log_interval=None)
-    return (team.num_timesteps - start_steps) / (time.perf_counter() - start)
+    rate = (team.num_timesteps - start_steps) / (time.perf_counter() - start)
+    if split is not None and isinstance(team.engine, RayEngine):
+        team.engine.call_all, team.vec_env.step = call_all, step  # type: ignore[method-assign]
+    return rate
+
+
+def round_trips(teams: dict[tuple[str, str], FDMARL], calls: int = 100) -> dict[str, float]:
+    """Per task, the milliseconds of one empty call to every actor of the Ray team (the floor of a lock-step)."""
+    out = {}
+    for (task, _), team in teams.items():
+        if isinstance(team.engine, RayEngine):
+            start = time.perf_counter()
+            for _ in range(calls):
+                team.engine.call_all("settings")
+            out[task] = round(1000 * (time.perf_counter() - start) / calls, 2)
+    return out
 
 
 def summary(rates: dict[str, dict[str, list[float]]]) -> dict[str, Any]:
@@ -103,15 +140,18 @@ def main() -> None:
 
         report["ray_nodes"] = sum(node["Alive"] for node in ray.nodes())
     rates: dict[str, dict[str, list[float]]] = {task: {engine: [] for engine in args.engines} for task in args.tasks}
+    split: dict[str, dict[str, float]] = {task: {} for task in args.tasks}  # the Ray engine's wall seconds, summed
     for repeat in range(args.repeats):
         order = list(teams) if repeat % 2 == 0 else list(reversed(teams))
         for task, engine in order:
-            rates[task][engine].append(timed_learn(teams[task, engine], args.timesteps))
+            rates[task][engine].append(timed_learn(teams[task, engine], args.timesteps, split[task]))
             print(f"repeat {repeat}: {task} {engine}: {rates[task][engine][-1]:.0f} env steps/s", flush=True)
     report.update(
         teams={"n_envs": TASKS, "agent_kwargs": AGENT_KWARGS, "net_arch": [128, 128], "comm_dim": 8},
         note=args.note,
         rates=rates,
+        ray_wall_split_s={task: {key: round(value, 3) for key, value in times.items()} for task, times in split.items()},
+        ray_round_trip_ms=round_trips(teams),
         **summary(rates),
     )
     provenance.write_report(report, args.out, start)
