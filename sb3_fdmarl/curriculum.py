@@ -108,4 +108,7 @@ class ArrivalCurriculumCallback(BaseCallback):
         self.progress = float(n >= s1) if s1 == s0 else min(max((n - s0) / (s1 - s0), 0.0), 1.0)
         for env in self.model.envs:
             getattr(env, "unwrapped", env).set_training_progress(self.progress)
+        remote = getattr(getattr(self.model, "vec_env", None), "set_training_progress", None)
+        if remote is not None:  # copies stepped on env runners (FDMARL(env_runners=N)): theirs too
+            remote(self.progress)
         self.logger.record("curriculum/progress", self.progress)

@@ -184,3 +184,36 @@ def test_an_actor_dying_without_a_save_is_a_clear_error(cluster):
     team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **SETTINGS)
     with pytest.raises(RuntimeError, match="died at .* env steps and the team has no save to restart from"):
         team.learn(100, callback=KillOneActor("car_0", at=40))
+
+
+def test_env_runners_step_the_copies_as_one_process_does(cluster):
+    from sb3_fdmarl.envs.batched import batched_env
+    from sb3_fdmarl.envs.remote_batched import RemoteBatchedEnv
+
+    n_envs = 5
+    local = batched_env([TRAFFIC_JUNCTION() for _ in range(n_envs)])
+    remote = RemoteBatchedEnv([TRAFFIC_JUNCTION() for _ in range(n_envs)], TRAFFIC_JUNCTION, n_runners=2, num_cpus=0)
+    assert remote.bounds.tolist() == [0, 3, 5]
+    batches = [(local.reset(seed=11), remote.reset(seed=11))]
+    rng = np.random.default_rng(0)
+    for _ in range(60):  # past the first episode ends (auto-resets)
+        actions = {agent_id: rng.integers(2, size=n_envs) for agent_id in local.possible_agents}
+        batches.append((local.step(actions), remote.step(actions)))
+    assert any(step.episode_ended.any() for step, _ in batches[1:])
+    for ours, theirs in batches:
+        for name in ours._fields:
+            a, b = getattr(ours, name), getattr(theirs, name)
+            if isinstance(a, dict):
+                assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a), name
+            else:
+                assert (a is None and b is None) or np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
+
+
+def test_a_team_trains_on_env_runners_as_in_one_process(cluster):
+    kwargs = dict(SETTINGS, n_envs=4, engine="loop")
+    local = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, **kwargs).learn(60)
+    remote = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, env_runners=2, **kwargs).learn(60)
+    ours, theirs = _parameters(remote), _parameters(local)
+    assert all(th.allclose(ours[name], theirs[name], atol=1e-6, rtol=0) for name in theirs)
+    with pytest.raises(ValueError, match="env_runners must be an integer from 0 to n_envs=4, got 5"):
+        FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, env_runners=5, **kwargs)

@@ -26,6 +26,7 @@ import torch as th
 
 from sb3_fdmarl.agent_env import AgentSpaceVecEnv
 from sb3_fdmarl.comm_a2c import CommA2C
+from sb3_fdmarl.optional_ray import import_ray
 from sb3_fdmarl.team.agent_learner import AgentLearner, LifeInfos, Transition
 from sb3_fdmarl.team.episodes import LifeSink
 from sb3_fdmarl.team.persistence import SavedAgent, SavedTeam, read_manifest, save_team
@@ -64,14 +65,6 @@ class RayOptions:
                 f"engine_options scheduling_strategy must be 'SPREAD' or 'DEFAULT', got {found.scheduling_strategy!r}"
             )
         return found
-
-
-def import_ray() -> Any:
-    try:
-        import ray
-    except ImportError as error:
-        raise ImportError("engine='ray' needs Ray: pip install 'sb3_fdmarl[ray]'") from error
-    return ray
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from sb3_fdmarl.agent_inputs import check_comm_dim
 from sb3_fdmarl.argument_checks import check_env_fn, check_seed, is_integer
 from sb3_fdmarl.comm_a2c import CommA2C
 from sb3_fdmarl.envs.batched import batched_env
+from sb3_fdmarl.envs.remote_batched import RemoteBatchedEnv
 from sb3_fdmarl.policies import CommActorCriticPolicy
 from sb3_fdmarl.router import MessageRouter
 from sb3_fdmarl.team.engines import ENGINES, make_engine
@@ -66,6 +67,8 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
         ``num_cpus`` per agent actor, ``scheduling_strategy``, ``runtime_env``); ``"ray"`` runs every agent in a Ray
         actor of its own, on any node of a cluster (its parameters never leave it: :meth:`predict` needs the team
         saved and loaded on a local engine)
+    :param env_runners: step the env copies on this many Ray actors (:class:`~sb3_fdmarl.envs.remote_batched.RemoteBatchedEnv`,
+        for heavy envs such as SMAX; the same steps as in this process); 0 (default): in this process
     :param native_env_batching: step the env copies with the env's own batched implementation where it has one
         (Traffic Junction, grid_meet, Cleanup); False loops over the PettingZoo copies
     :param n_threads: torch threads while :meth:`learn` runs (torch's count is restored when it returns): 1 by default,
@@ -90,6 +93,7 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
         native_env_batching: bool = True,
         n_threads: int | None = 1,
         engine_options: dict[str, Any] | None = None,
+        env_runners: int = 0,
         _init_setup_model: bool = True,
     ):
         comm_dim = check_comm_dim(comm_dim)
@@ -133,7 +137,12 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
         self.masked_actions = masked_action_counts(self.envs[0], self.possible_agents, self.seed)
         if self.comm_dim > 0 and len(self.possible_agents) < 2:
             raise ValueError(f"a message channel needs at least 2 agents, the env has {self.possible_agents}; use comm_dim=0")
-        self.vec_env = batched_env(self.envs, native=native_env_batching)
+        if not is_integer(env_runners) or not 0 <= env_runners <= n_envs:
+            raise ValueError(f"env_runners must be an integer from 0 to n_envs={n_envs}, got {env_runners!r}")
+        if env_runners > 0:
+            self.vec_env = RemoteBatchedEnv(self.envs, env_fn, env_runners, native=native_env_batching)
+        else:
+            self.vec_env = batched_env(self.envs, native=native_env_batching)
         self.router = MessageRouter(self.possible_agents, self.comm_dim, n_envs)
         self._transpose_image = {a: channels_last_image(self.envs[0].observation_space(a)) for a in self.possible_agents}
         self.num_timesteps = 0
