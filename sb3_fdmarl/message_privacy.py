@@ -230,7 +230,9 @@ class GaussianMessageMechanism:
 def message_mechanism(agent: Any) -> GaussianMessageMechanism | None:
     """
     The Gaussian mechanism of a ``CommA2C`` agent from its ``message_*`` settings, with the counts it was saved with
-    (``None`` without noise or without a channel). Its noise generator is seeded from the agent's seed.
+    (``None`` without noise or without a channel). A new agent's noise generator is seeded from the agent's seed; a
+    loaded agent that has sent messages draws fresh entropy from the operating system instead, so that no message
+    after a load (a resumed run) reuses the noise of a message released before it.
 
     :param agent: the agent
     :return: the mechanism
@@ -238,9 +240,10 @@ def message_mechanism(agent: Any) -> GaussianMessageMechanism | None:
     privacy = MessagePrivacy(agent.message_noise_multiplier, agent.message_clip, agent.message_delta)
     if not privacy.enabled or agent.comm_dim == 0:
         return None
-    seed = None if agent.seed is None else [int(agent.seed), MECHANISM_SEED_TAG]
+    messages_sent, most_in_an_episode = (int(count) for count in agent.message_privacy_counts)
+    seed = None if agent.seed is None or messages_sent > 0 else [int(agent.seed), MECHANISM_SEED_TAG]
     mechanism = GaussianMessageMechanism(privacy, agent.comm_dim, seed)
-    mechanism.messages_sent, mechanism.most_in_an_episode = (int(count) for count in agent.message_privacy_counts)
+    mechanism.messages_sent, mechanism.most_in_an_episode = messages_sent, most_in_an_episode
     return mechanism
 
 

@@ -177,6 +177,20 @@ def test_the_saved_team_keeps_its_counts_and_reports_its_epsilons(tmp_path):
     assert privacy["speaker"]["noise_std"] == pytest.approx(2.0)
 
 
+def test_a_loaded_sender_never_reuses_the_noise_of_its_earlier_messages(tmp_path):
+    team = private_team(1.0)
+    team.save(tmp_path / "new")  # nothing sent yet: the seeded stream, reproducible
+    team.learn(200)
+    team.save(tmp_path / "sent")
+    fresh = [FDMARL.load(tmp_path / "new", ReferentialGame).agents["speaker"].message_mechanism for _ in range(2)]
+    resumed = [FDMARL.load(tmp_path / "sent", ReferentialGame).agents["speaker"].message_mechanism for _ in range(2)]
+    message = np.zeros((1, 4))
+    assert np.array_equal(fresh[0].release(message), fresh[1].release(message))  # same seed, nothing released yet
+    first = private_team(1.0).agents["speaker"].message_mechanism.release(message)  # what the run's first message got
+    noises = [mechanism.release(message) for mechanism in resumed]
+    assert not np.array_equal(noises[0], noises[1]) and not any(np.array_equal(noise, first) for noise in noises)
+
+
 def test_the_received_message_is_the_mechanisms_release_with_a_gradient():
     messages = th.tensor([[0.9, 0.9, 0.0, 0.0], [0.1, 0.0, 0.0, 0.0]], requires_grad=True)
     assert received_message(messages) is messages  # no channel: the identity

@@ -124,6 +124,8 @@ def test_a_saved_team_goes_on_training_on_actors(cluster, tmp_path):
 def test_bad_engine_options_are_rejected_early():
     with pytest.raises(ValueError, match=r"unknown engine_options \['cpus'\] for engine='ray'; allowed: \('address'"):
         RayOptions.from_dict({"cpus": 1})
+    with pytest.raises(ValueError, match="max_restarts must be an integer >= 0, got 1.5"):
+        RayOptions.from_dict({"max_restarts": 1.5})
     with pytest.raises(ValueError, match="num_cpus must be a number >= 0, got -1"):
         RayOptions.from_dict({"num_cpus": -1})
     with pytest.raises(ValueError, match="scheduling_strategy must be 'SPREAD' or 'DEFAULT', got 'PACK'"):
@@ -217,3 +219,17 @@ def test_a_team_trains_on_env_runners_as_in_one_process(cluster):
     assert all(th.allclose(ours[name], theirs[name], atol=1e-6, rtol=0) for name in theirs)
     with pytest.raises(ValueError, match="env_runners must be an integer from 0 to n_envs=4, got 5"):
         FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, env_runners=5, **kwargs)
+
+
+def test_restarts_are_limited_and_refused_for_private_senders(cluster, tmp_path):
+    from zoo.callbacks import TeamCheckpointCallback
+
+    limited = FDMARL(
+        "MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=dict(ON_THE_CLUSTER, max_restarts=0), **SETTINGS
+    )
+    with pytest.raises(RuntimeError, match=r"after 0 restart\(s\) already \(engine_options max_restarts=0\)"):
+        limited.learn(100, callback=[TeamCheckpointCallback(20, str(tmp_path / "a")), KillOneActor("car_1", at=60)])
+    private = dict(SETTINGS, agent_kwargs=dict(n_steps=5, message_noise_multiplier=1.0))
+    team = FDMARL("MlpCommPolicy", TRAFFIC_JUNCTION, engine="ray", engine_options=ON_THE_CLUSTER, **private)
+    with pytest.raises(RuntimeError, match=r"send private messages, and a restart from the last save would not count"):
+        team.learn(100, callback=[TeamCheckpointCallback(20, str(tmp_path / "b")), KillOneActor("car_1", at=60)])

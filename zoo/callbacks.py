@@ -20,16 +20,19 @@ EVALUATION_KEYS = ("timesteps", "results", "ep_lengths", "agent_results", "succe
 
 
 @contextlib.contextmanager
-def playable(team: FDMARL, env_fn: EnvFn) -> Iterator[FDMARL]:
+def playable(team: FDMARL, env_fn: EnvFn, scratch: str | None = None) -> Iterator[FDMARL]:
     """
     The team, or on ``engine="ray"`` (whose agents' parameters stay in their actors) a local copy loaded from the
-    zips the actors save into a temporary folder (on a cluster: a folder every node sees).
+    zips the actors save into a temporary folder inside ``scratch`` (the run folder: on a cluster, a folder every node
+    sees; ``None``: the system's temporary folder). The copy is not a restart point of the team.
     """
     if not isinstance(team.engine, RayEngine):
         yield team
         return
-    with tempfile.TemporaryDirectory() as folder:
-        team.save(os.path.join(folder, "team"))
+    if scratch is not None:
+        os.makedirs(scratch, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=scratch, prefix=".evaluation_") as folder:
+        team.engine.save(team, os.path.join(folder, "team"), restart_point=False)
         yield FDMARL.load(os.path.join(folder, "team"), env_fn)
 
 
@@ -123,7 +126,7 @@ class TeamEvalCallback(BaseCallback):
 
     def evaluate(self) -> None:
         """Play the evaluation episodes now; log, save ``evaluations.npz`` and the best team."""
-        with playable(self.model, self.env_fn) as team:
+        with playable(self.model, self.env_fn, None if self.log_path is None else os.path.dirname(self.log_path)) as team:
             episodes = evaluate_team(
                 team,
                 self.env_fn,

@@ -89,7 +89,7 @@ class ExperimentManager:
                 hyperparams["env_kwargs"] = env_kwargs
             if getattr(args, "ray_address", None):
                 hyperparams["engine"] = "ray"
-                hyperparams["engine_options"] = {**hyperparams.get("engine_options", {}), "address": args.ray_address}
+                hyperparams["engine_options"] = {**(hyperparams.get("engine_options") or {}), "address": args.ray_address}
         else:
             validate(hyperparams, self.algo, "config.yml")
             self.entry_n_timesteps = hyperparams.get("n_timesteps")

@@ -137,8 +137,12 @@ class AgentLearner:
         self._pending: tuple[AgentInputs, np.ndarray | None, AgentDecision, np.ndarray, np.ndarray] | None = None
 
     def settings(self) -> dict[str, Any]:
-        """What the driver needs of the agent: its rollout length and its receiver-side dropout rate."""
-        return {"n_steps": self.agent.n_steps, "message_dropout": self.agent.message_dropout}
+        """What the driver needs of the agent: its rollout length, its receiver-side dropout rate, whether it is private."""
+        return {
+            "n_steps": self.agent.n_steps,
+            "message_dropout": self.agent.message_dropout,
+            "private": self.agent.message_mechanism is not None,
+        }
 
     def setup_learn(
         self, total_timesteps: int, num_timesteps: int, reset_num_timesteps: bool, tb_log_name: str, progress_bar: bool

@@ -31,7 +31,7 @@ from sb3_fdmarl.team.agent_learner import AgentLearner, LifeInfos, Transition
 from sb3_fdmarl.team.episodes import LifeSink
 from sb3_fdmarl.team.persistence import SavedAgent, SavedTeam, read_manifest, save_team
 
-RAY_OPTIONS = ("address", "num_cpus", "scheduling_strategy", "runtime_env")
+RAY_OPTIONS = ("address", "num_cpus", "scheduling_strategy", "runtime_env", "max_restarts")
 LOAD_KWARGS = ("device", "tensorboard_log", "verbose", "trusted")  # CommA2C.load's settings a restart keeps
 
 
@@ -45,12 +45,14 @@ class RayOptions:
     :param num_cpus: CPUs each agent's actor reserves
     :param scheduling_strategy: Ray's placement of the actors: ``"SPREAD"`` (across nodes) or ``"DEFAULT"``
     :param runtime_env: Ray's ``runtime_env`` of the actors (e.g. ``{"env_vars": ...}``)
+    :param max_restarts: how many times a training restarts its actors from the team's last save after one died
     """
 
     address: str | None = None
     num_cpus: float = 1.0
     scheduling_strategy: str = "SPREAD"
     runtime_env: dict[str, Any] | None = None
+    max_restarts: int = 3
 
     @classmethod
     def from_dict(cls, options: dict[str, Any] | None) -> RayOptions:
@@ -60,6 +62,8 @@ class RayOptions:
         found = cls(**(options or {}))
         if isinstance(found.num_cpus, bool) or not isinstance(found.num_cpus, int | float) or found.num_cpus < 0:
             raise ValueError(f"engine_options num_cpus must be a number >= 0, got {found.num_cpus!r}")
+        if isinstance(found.max_restarts, bool) or not isinstance(found.max_restarts, int) or found.max_restarts < 0:
+            raise ValueError(f"engine_options max_restarts must be an integer >= 0, got {found.max_restarts!r}")
         if found.scheduling_strategy not in ("SPREAD", "DEFAULT"):
             raise ValueError(
                 f"engine_options scheduling_strategy must be 'SPREAD' or 'DEFAULT', got {found.scheduling_strategy!r}"
@@ -91,9 +95,12 @@ def _writable_transition(transition: Transition) -> Transition:
 
 
 def restart_recipe(recipe: AgentRecipe, saved: str) -> AgentRecipe:
-    """The recipe that loads the agent of ``recipe`` from its zip ``saved`` (same device, logs and trust)."""
+    """
+    The recipe that loads the agent of ``recipe`` from its zip ``saved``, a zip this run wrote (same device and logs;
+    trusted, so that custom policies and callable schedules load back).
+    """
     load_kwargs = {key: recipe.agent_kwargs[key] for key in LOAD_KWARGS if key in recipe.agent_kwargs}
-    return dataclasses.replace(recipe, agent_kwargs=load_kwargs, saved=saved)
+    return dataclasses.replace(recipe, agent_kwargs=dict(load_kwargs, trusted=True), saved=saved)
 
 
 class AgentActor(AgentLearner):
@@ -192,6 +199,18 @@ class RayEngine:
         :return: the env steps of that save (the training goes on from there)
         :raises RuntimeError: when the team was never saved (there is nothing to restart from)
         """
+        if len(self.restarts) >= self.options.max_restarts:
+            raise RuntimeError(
+                f"an agent's actor died at {died_at} env steps, after {len(self.restarts)} restart(s) already "
+                f"(engine_options max_restarts={self.options.max_restarts}): {error}"
+            ) from error
+        private = [agent_id for agent_id, settings in self.settings.items() if settings["private"]]
+        if private:
+            raise RuntimeError(
+                f"an agent's actor died at {died_at} env steps; agents {private} send private messages, and a restart "
+                "from the last save would not count the messages they released since that save (their privacy "
+                "accounting would understate what left them): resume the run from its last checkpoint instead"
+            ) from error
         if self.last_saved is None:
             raise RuntimeError(
                 f"an agent's actor died at {died_at} env steps and the team has no save to restart from: checkpoint it "
@@ -248,10 +267,15 @@ class RayEngine:
         )
 
     # -------------------------------------------------------------------- save
-    def save(self, team: SavedTeam, path: str | os.PathLike) -> None:
-        """Save ``team`` at ``path``, each actor its own zip (:func:`~sb3_fdmarl.team.persistence.save_team`)."""
+    def save(self, team: SavedTeam, path: str | os.PathLike, restart_point: bool = True) -> None:
+        """
+        Save ``team`` at ``path``, each actor its own zip (:func:`~sb3_fdmarl.team.persistence.save_team`).
+
+        :param restart_point: a dead actor restarts from this save (False for a copy deleted afterwards)
+        """
         save_team(team, path, self.save_agents)
-        self.last_saved = os.path.abspath(path)
+        if restart_point:
+            self.last_saved = os.path.abspath(path)
 
     def save_agents(self, folder: str) -> dict[str, SavedAgent]:
         """Every actor saves its own zip into ``folder`` (a path on the actor's node)."""

@@ -62,7 +62,8 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
     :param agent_kwargs: forwarded to every ``CommA2C`` (``n_steps``, ``learning_rate``, ``ent_coef``, ...)
     :param engine: ``"stacked"`` (default): agents with one architecture and equal settings run as batched calls
         over their own parameters (``MlpCommPolicy`` with Discrete actions; the others fall back to the loop);
-        ``"loop"``: every agent's own SB3 methods one agent at a time (the reference implementation)
+        ``"loop"``: every agent's own SB3 methods one agent at a time (the reference implementation); ``"ray"``: every
+        agent in a Ray actor of its own (``engine_options``)
     :param engine_options: options of ``engine="ray"`` (:class:`~sb3_fdmarl.team.ray_engine.RayOptions`: ``address``,
         ``num_cpus`` per agent actor, ``scheduling_strategy``, ``runtime_env``); ``"ray"`` runs every agent in a Ray
         actor of its own, on any node of a cluster (its parameters never leave it: :meth:`predict` needs the team
@@ -271,7 +272,7 @@ class FDMARL(TeamLearning, TeamPrediction, TeamRollout):
         :param device: torch device of the agents
         :param tensorboard_log: TensorBoard folder of further training
         :param verbose: verbosity of the agents
-        :param engine: ``"stacked"`` or ``"loop"``, as in the constructor
+        :param engine: ``"stacked"``, ``"loop"`` or ``"ray"``, as in the constructor
         :param n_threads: torch threads while :meth:`learn` runs, as in the constructor
         :param engine_options: options of ``engine="ray"``, as in the constructor (each actor loads its own agent's
             zip from ``path``, a path on its node)
