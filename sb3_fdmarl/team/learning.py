@@ -116,6 +116,7 @@ class TeamLearning(TeamRollout):
             self.local_engine.train()
 
         if remote is not None:
+            remote.flush()  # a team callback stopped the training mid-rollout: the last step is stored
             remote.call_all("training_end")
         for agent_callback in agent_callbacks.values():
             agent_callback.on_training_end()

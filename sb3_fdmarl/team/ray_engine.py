@@ -133,11 +133,19 @@ class AgentActor(AgentLearner):
         """The actor's process id (a test kills it)."""
         return os.getpid()
 
+    def store_pending(self, transition: Transition | None) -> bool:
+        """Store the step the agent last acted in, if the driver has its transition (a flush before a save)."""
+        return True if transition is None else self.store(_writable_transition(transition))
+
     def end_rollout(
-        self, transition: Transition, final_inputs: dict[str, np.ndarray], inbox_present: np.ndarray | None, starts: np.ndarray
+        self,
+        transition: Transition | None,
+        final_inputs: dict[str, np.ndarray],
+        inbox_present: np.ndarray | None,
+        starts: np.ndarray,
     ) -> bool:
-        """Store the last step, then the agent's returns and influence rewards."""
-        keep_going = self.store(_writable_transition(transition))
+        """Store the last step (unless a save stored it), then the agent's returns and influence rewards."""
+        keep_going = self.store_pending(transition)
         self.finish_rollout(_writable(final_inputs), inbox_present, starts)
         return keep_going
 
@@ -169,6 +177,9 @@ class RayEngine:
         self.restarts: list[tuple[int, int]] = []  # (env steps when an actor died, env steps of the restart's save)
         self.restart_hooks: list[Callable[[int], None]] = []  # called with the restart's env steps (e.g. loggers)
         self._lives: dict[str, list[LifeInfos]] = {agent_id: [] for agent_id in self.possible_agents}
+        # each agent's last transition, not stored yet: it goes with the agent's next call (one round trip per step)
+        self.pending: dict[str, Transition | None] = dict.fromkeys(self.possible_agents)
+        self.stop_requested = False  # an agent's callback asked to stop during a flush
         self._start_actors(self.recipes)
 
     @property
@@ -188,6 +199,7 @@ class RayEngine:
         self.settings = dict(zip(self.possible_agents, self.call_all("settings"), strict=True))
         for lives in self._lives.values():
             lives.clear()
+        self.pending = dict.fromkeys(self.possible_agents)
 
     def restart_from_last_save(self, died_at: int, error: Exception) -> int:
         """
@@ -252,6 +264,7 @@ class RayEngine:
         self, total_timesteps: int, num_timesteps: int, reset_num_timesteps: bool, tb_log_name: str, progress_bar: bool
     ) -> None:
         """Every actor's :meth:`AgentLearner.setup_learn` (the progress bar is the first agent's)."""
+        self.stop_requested = False
         self.call_all(
             "setup_learn",
             per_agent={
@@ -273,9 +286,17 @@ class RayEngine:
 
         :param restart_point: a dead actor restarts from this save (False for a copy deleted afterwards)
         """
+        self.flush()  # the zips hold every step the team took
         save_team(team, path, self.save_agents)
         if restart_point:
             self.last_saved = os.path.abspath(path)
+
+    def flush(self) -> None:
+        """Store every agent's pending transition now (before a save, or when training stops)."""
+        if any(transition is not None for transition in self.pending.values()):
+            flags = self.call_all("store_pending", per_agent={agent_id: (t,) for agent_id, t in self.pending.items()})
+            self.stop_requested = self.stop_requested or not all(flags)
+            self.pending = dict.fromkeys(self.possible_agents)
 
     def save_agents(self, folder: str) -> dict[str, SavedAgent]:
         """Every actor saves its own zip into ``folder`` (a path on the actor's node)."""

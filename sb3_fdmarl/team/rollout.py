@@ -208,20 +208,20 @@ class TeamRollout:
         assert isinstance(engine, RayEngine)
         engine.call_all("start_rollout")
         callback.on_rollout_start()
-        transitions: dict[str, Transition | None] = dict.fromkeys(self.possible_agents)
         for _ in range(self.n_steps):
             calls = {}
             for slot, agent_id in enumerate(self.possible_agents):
                 inputs, inbox_present = self._agent_inputs(slot, agent_id)
                 calls[agent_id] = (
-                    transitions[agent_id],
+                    engine.pending[agent_id],
                     inputs,
                     inbox_present,
                     self._active[slot],
                     self._episode_starts[slot],
                 )
             replies = dict(zip(self.possible_agents, engine.call_all("step", per_agent=calls), strict=True))
-            if not all(keep_going for keep_going, _, _ in replies.values()):
+            engine.pending = dict.fromkeys(self.possible_agents)  # stored now
+            if not all(keep_going for keep_going, _, _ in replies.values()) or engine.stop_requested:
                 return False
             step = self.vec_env.step({agent_id: actions for agent_id, (_, actions, _) in replies.items()})
             senders = [slot for slot, agent_id in enumerate(self.possible_agents) if replies[agent_id][2] is not None]
@@ -233,8 +233,8 @@ class TeamRollout:
             truncated = [agent_id for slot, agent_id in enumerate(self.possible_agents) if bootstrap[slot].any()]
             terminal = self.terminal_inputs(step, truncated)
             self._advance(step, env_rewards)
-            for slot, agent_id in enumerate(self.possible_agents):
-                transitions[agent_id] = Transition(
+            for slot, agent_id in enumerate(self.possible_agents):  # stored with the next call (or a save's flush)
+                engine.pending[agent_id] = Transition(
                     env_rewards[slot], bootstrap[slot], terminal.get(agent_id), step.episode_ended, engine.take_lives(agent_id)
                 )
             self.num_timesteps += self.n_envs
@@ -244,7 +244,7 @@ class TeamRollout:
 
         last = {
             agent_id: (
-                transitions[agent_id],
+                engine.pending[agent_id],
                 self._agent_inputs_peek(slot, agent_id, self._obs[agent_id], self._episode_starts[slot]),
                 self._inbox_present(agent_id),
                 self._episode_starts[slot],
@@ -252,6 +252,7 @@ class TeamRollout:
             for slot, agent_id in enumerate(self.possible_agents)
         }
         keep_going = all(engine.call_all("end_rollout", per_agent=last))
+        engine.pending = dict.fromkeys(self.possible_agents)
         callback.on_rollout_end()
         return keep_going
 
