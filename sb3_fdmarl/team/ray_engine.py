@@ -8,7 +8,8 @@ Per env step, each actor gets one call with its own input in every env copy (and
 the calls run in parallel and the driver waits for all. At rollout end each actor computes its own returns,
 influence rewards and update, in parallel with the others. Each agent draws from its own random stream
 (:class:`~sb3_fdmarl.random_stream.RandomStream`), so a team trains on this engine as on the loop engine: same seed,
-same parameters up to float rounding.
+same parameters up to float rounding. When an actor dies, every actor restarts from the team's last save
+(:meth:`RayEngine.restart_from_last_save`) and the training goes on from there.
 
 Ray is an optional extra: ``pip install 'sb3_fdmarl[ray]'``.
 """
