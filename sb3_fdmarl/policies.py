@@ -25,10 +25,9 @@ from sb3_fdmarl.agent_inputs import (  # noqa: F401 (re-exported)
 from sb3_fdmarl.comm_options import check_layer_widths
 from sb3_fdmarl.factored_actions import FactoredActionNet, check_action_factors
 from sb3_fdmarl.learning_aids import listening, resent_message, shuffled_inbox
+from sb3_fdmarl.message_decoder import MESSAGE_DECODER_TARGETS, newest_own_frame, own_frame_dim
 from sb3_fdmarl.message_privacy import received_message
 from sb3_fdmarl.moc import ModelOfOtherCommunication
-
-MESSAGE_DECODER_TARGETS = ("observation", "observation_and_action")
 
 
 class CommActorCriticPolicy(ActorCriticPolicy):
@@ -68,7 +67,8 @@ class CommActorCriticPolicy(ActorCriticPolicy):
     :param moc_net_arch: hidden layers of the MOC
     :param moc_learning_rate: Adam learning rate of the MOC
     :param message_decoder_net_arch: hidden layers of a decoder from the agent's own sent message back to its own
-        observation (the message autoencoder of ``CommA2C(message_autoencoder_coef=...)``); ``None``: no decoder
+        observation (the message autoencoder of ``CommA2C(message_autoencoder_coef=...)``; with a window of inputs,
+        ``LstmCommPolicy``: the newest one, the step the message is sent in); ``None``: no decoder
     :param message_decoder_target: what the decoder reconstructs: ``"observation"`` (Lin et al. 2021) or
         ``"observation_and_action"``, the observation followed by the encoded action the message was sent with, so
         that the message also says what its sender just did (a message is heard one step late: with the action the
@@ -142,12 +142,12 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
-        if self.message_decoder_net_arch is not None and (
-            self.window != 1 or isinstance(observation_space.spaces[OBS_KEY], (spaces.Dict, spaces.Tuple))
+        if self.message_decoder_net_arch is not None and isinstance(
+            observation_space.spaces[OBS_KEY], (spaces.Dict, spaces.Tuple)
         ):
             raise ValueError(
-                "a message decoder (message autoencoder) needs a window-1 policy (MlpCommPolicy) and a non-Dict env "
-                f"observation, got window={self.window} and {observation_space.spaces[OBS_KEY]}"
+                "a message decoder (message autoencoder) needs a Box or Discrete env observation, got "
+                f"{observation_space.spaces[OBS_KEY]}"
             )
         mask_space = observation_space.spaces.get(ACTION_MASK_KEY)
         if mask_space is not None and not (
@@ -218,7 +218,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
             self.comm_log_std.requires_grad_(self.learn_comm_std)
             self.comm_value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
             if self.message_decoder_net_arch is not None:
-                target_dim = get_flattened_obs_dim(self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
+                target_dim = own_frame_dim(self.observation_space.spaces[OBS_KEY], self.window)  # type: ignore[attr-defined]
                 if self.message_decoder_target == "observation_and_action":
                     target_dim += self.action_encoding_dim
                 self.message_decoder = nn.Sequential(
@@ -373,9 +373,7 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         assert isinstance(obs, dict) and self.message_decoder is not None
         distribution = self.message_distribution(obs, actions).distribution
         sent = received_message(resent_message(messages, distribution.mean, distribution.stddev), *channel)
-        own_observation = preprocess_obs(obs[OBS_KEY], self.observation_space.spaces[OBS_KEY])  # type: ignore[attr-defined]
-        assert isinstance(own_observation, th.Tensor)
-        target = own_observation.float().flatten(1)
+        target = newest_own_frame(obs[OBS_KEY], self.observation_space.spaces[OBS_KEY], self.window)  # type: ignore[attr-defined]
         if self.message_decoder_target == "observation_and_action":
             target = th.cat([target, self._encoded_actions(actions, len(target))], dim=1)
         return ((self.message_decoder(sent) - target) ** 2).mean(-1)

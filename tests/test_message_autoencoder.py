@@ -11,7 +11,6 @@ from toy_envs import ReferentialGame
 
 from sb3_fdmarl import FDMARL, CommA2C
 from sb3_fdmarl.agent_inputs import OBS_KEY
-from sb3_fdmarl.comm_batches import flatten_steps
 
 AUTOENCODER = dict(message_autoencoder_coef=1.0)
 
@@ -124,10 +123,31 @@ def test_reconstruction_loss_has_zero_gradient_on_other_agents():
                 assert gradient is None or th.count_nonzero(gradient) == 0
 
 
-def test_messages_learn_to_encode_the_own_observation():
+def test_a_windowed_policy_decodes_the_newest_step_of_its_window():
+    team = FDMARL(
+        "LstmCommPolicy", traffic_junction_env, n_envs=4, comm_dim=3, seed=0, agent_kwargs=dict(n_steps=6, **AUTOENCODER)
+    )
+    team.learn(0)
+    collect_rollout(team)
+    agent, obs, actions, messages, _ = _rollout_batch(team, team.possible_agents[0])
+    policy = agent.policy
+    window, frame_width = obs[OBS_KEY].shape[1], obs[OBS_KEY].flatten(2).shape[2]
+    assert window == 4 and policy.message_decoder[-1].out_features == frame_width
+    distribution = policy.message_distribution(obs, actions).distribution
+    noise = ((messages - distribution.mean) / distribution.stddev).detach()
+    decoded = policy.message_decoder(th.tanh(distribution.mean + distribution.stddev * noise))
+    newest = obs[OBS_KEY][:, -1].float().flatten(1)
+    assert th.allclose(
+        policy.message_reconstruction_error(obs, actions, messages), ((decoded - newest) ** 2).mean(-1), atol=1e-6
+    )
+    assert not th.allclose(newest, obs[OBS_KEY][:, 0].float().flatten(1))  # the oldest step is another target
+
+
+@pytest.mark.parametrize("policy", ["MlpCommPolicy", "LstmCommPolicy"])
+def test_messages_learn_to_encode_the_own_observation(policy: str):
     """The speaker's messages start as noise (mean gain 0.01); the aid alone makes them carry its private bit."""
     team = FDMARL(
-        "MlpCommPolicy",
+        policy,
         ReferentialGame,
         n_envs=8,
         comm_dim=2,
@@ -138,8 +158,11 @@ def test_messages_learn_to_encode_the_own_observation():
     )
     team.learn(4096)
     speaker = team.agents["speaker"]
-    own = flatten_steps(speaker.rollout_buffer.observations[OBS_KEY])
-    active = flatten_steps(speaker.rollout_buffer.active) > 0
+    own_space = speaker.observation_space[OBS_KEY]
+    own = speaker.rollout_buffer.observations[OBS_KEY].reshape(-1, *own_space.shape)
+    if policy == "LstmCommPolicy":
+        own = own[:, -1]  # the newest step of each window
+    active = speaker.rollout_buffer.active.reshape(-1) > 0
     constant_guess = float(np.var(own[active], axis=0).mean())  # the best a decoder of noise can do
     assert speaker.logger.name_to_value["train/message_reconstruction"] < 0.1 * constant_guess
 
@@ -154,8 +177,6 @@ def test_a_decoder_is_required_and_saved(tmp_path):
         )
     with pytest.raises(ValueError, match="message_autoencoder_coef"):
         FDMARL("MlpCommPolicy", traffic_junction_env, agent_kwargs=dict(message_autoencoder_coef=-1.0))
-    with pytest.raises(ValueError, match="window"):
-        FDMARL("LstmCommPolicy", traffic_junction_env, agent_kwargs=AUTOENCODER)
     team = FDMARL("MlpCommPolicy", traffic_junction_env, seed=0, agent_kwargs=AUTOENCODER)
     agent = next(iter(team.agents.values()))
     agent.save(tmp_path / "agent.zip")

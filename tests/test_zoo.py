@@ -366,6 +366,17 @@ def test_every_algo_trains_its_own_method_on_every_env_id(algo: str):
     assert (grid["n_envs"], grid["n_steps"], grid["learning_rate"], grid["ent_coef"]) == (16, 8, 7e-4, 0.01)
 
 
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_entry_builds_its_team(algo: str):
+    """Every shipped entry's settings build a team on its env (one env copy), so no entry fails at the start of a run."""
+    for env_id in yaml.safe_load(Path(hyperparams_file(algo)).read_text()):
+        if env_id == "default":
+            continue
+        arguments = team_arguments(load_hyperparams(algo, env_id), algo)
+        team = FDMARL(env_fn=make_env_fn(env_id, arguments.env_kwargs), seed=0, **{**arguments.team_kwargs, "n_envs": 1})
+        assert set(team.agents) == set(team.possible_agents), env_id
+
+
 def test_files_of_one_family_differ_only_in_what_names_their_method():
     files = {algo: yaml.safe_load(Path(hyperparams_file(algo)).read_text()) for algo in ALGOS}
     for env_id, paper in files["fdmarl"].items():
