@@ -46,7 +46,7 @@ def test_cells_summarise_their_methods_runs_and_show_the_paper_beside(results_di
 
 
 def test_a_curve_point_is_the_nearest_within_one_percent():
-    from benchmarks.reports.table2_report import curve_point
+    from benchmarks.reports.result_cells import curve_point
 
     run = {"curve": {"env_steps": [100_002, 200_004, 396_000], "success_deterministic": [0.1, 0.2, 0.4]}}
     assert curve_point(run, 200_000) == 0.2  # 4 steps past: a rollout's multiple

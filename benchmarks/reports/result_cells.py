@@ -55,3 +55,17 @@ def fmt(number: float, metric: str) -> str:
 def summary(numbers: list[float], metric: str) -> str:
     spread = f" ± {fmt(statistics.stdev(numbers), metric)}" if len(numbers) > 1 else ""
     return f"{fmt(statistics.fmean(numbers), metric)}{spread}"
+
+
+def curve_point(run: dict[str, Any], steps: int) -> float | None:
+    """
+    The run's deterministic success at ``steps`` env steps: the curve point nearest to it within 1 % (a point lands
+    on a multiple of the env steps per rollout, e.g. 200,004 for 200k).
+    """
+    curve = run.get("curve") or {}
+    points = [
+        (abs(env_steps - steps), success)
+        for env_steps, success in zip(curve.get("env_steps", []), curve.get("success_deterministic", []), strict=False)
+        if abs(env_steps - steps) <= 0.01 * steps
+    ]
+    return min(points, key=lambda point: point[0])[1] if points else None

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports.result_cells import Row, fmt, runs_of, seeds_glob, summary, value
+from benchmarks.reports.result_cells import Row, curve_point, fmt, runs_of, seeds_glob, summary, value
 
 PAGE = REPOSITORY / "docs" / "results_table2.md"
 LEVELS = ("easy", "medium", "hard")
@@ -162,20 +162,6 @@ def speed_table() -> list[str]:
             cells.append(f"{statistics.median(speeds):,.0f}" if speeds else "-")
         lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
     return lines
-
-
-def curve_point(run: dict[str, Any], steps: int) -> float | None:
-    """
-    The run's deterministic success at ``steps`` env steps: the curve point nearest to it within 1 % (a point lands
-    on a multiple of the env steps per rollout, e.g. 200,004 for 200k).
-    """
-    curve = run.get("curve") or {}
-    points = [
-        (abs(env_steps - steps), success)
-        for env_steps, success in zip(curve.get("env_steps", []), curve.get("success_deterministic", []), strict=False)
-        if abs(env_steps - steps) <= 0.01 * steps
-    ]
-    return min(points, key=lambda point: point[0])[1] if points else None
 
 
 def curve_table(level: str) -> list[str]:

@@ -26,12 +26,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
+from benchmarks.reports.result_cells import CONTENT, curve_point
 
 PAGE = REPOSITORY / "docs" / "results_table5.md"
 SIZES = (8, 16, 32)
 DISTANCE = ("dist", "nodist")
 REWARDED = ("both", "alpha")
 BUDGETS = {8: "500k", 16: "1M", 32: "2M"}
+BUDGET_STEPS = {8: 500_000, 16: 1_000_000, 32: 2_000_000}
+CURVE_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # the runs record a curve point every fifth of their budget
+SPEED_FILE = "batched_grid_speed.json"
 SEEDS = range(5)
 KINDS = {"paper": "fdmarl", "paper_c18": "fdmarl", "grounded_c16": "fdmarl_grounded", "ia2c": "ia2c"}
 METRICS = ("success", "trajectory_difference", "average_reward")
@@ -128,12 +132,20 @@ def _rewarded(rewarded: str) -> tuple[str, ...]:
 
 
 def cell(table_row: TableRow, size: int, distance: str, rewarded: str, name: str) -> str:
-    values = [value for run in runs(table_row, size, distance, rewarded) if (value := metric(run, name, rewarded)) is not None]
+    """
+    The row's mean ± std over seeds in one setting and metric; a success cell of a learner with a channel adds its
+    content value (live minus shuffled messages, in points) when every seed measured it.
+    """
+    found = runs(table_row, size, distance, rewarded)
+    values = [value for run in found if (value := metric(run, name, rewarded)) is not None]
     if not values:
         return "-"
     digits = 1 if name == "success" else 2
     spread = f" ± {statistics.stdev(values):.{digits}f}" if len(values) > 1 else ""
-    return f"{statistics.fmean(values):.{digits}f}{spread} ({len(values)})"
+    text = f"{statistics.fmean(values):.{digits}f}{spread} ({len(values)})"
+    if name == "success" and table_row.kind not in (None, "ia2c") and all(CONTENT in run for run in found):
+        text += f", content {statistics.fmean(100 * run[CONTENT] for run in found):.1f}"
+    return text
 
 
 def table(rewarded: str, name: str) -> list[str]:
@@ -147,6 +159,77 @@ def table(rewarded: str, name: str) -> list[str]:
         ]
         lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
     return lines
+
+
+def _steps(steps: int) -> str:
+    return f"{steps / 1e6:g}M" if steps >= 1_000_000 else f"{steps // 1000}k"
+
+
+def curve_table(size: int, distance: str, rewarded: str) -> list[str]:
+    """Deterministic success (%) of each learner at every fifth of the budget, mean over the seeds with a curve."""
+    points_at = [round(fraction * BUDGET_STEPS[size]) for fraction in CURVE_FRACTIONS]
+    lines = ["| method | " + " | ".join(_steps(steps) for steps in points_at) + " |", "|---|" + "---|" * len(points_at)]
+    for table_row in ROWS:
+        found = [run for run in runs(table_row, size, distance, rewarded) if run.get("curve")]
+        if table_row.kind is None or not found:
+            continue
+        cells = []
+        for steps in points_at:
+            points = [point for run in found if (point := curve_point(run, steps)) is not None]
+            cells.append(f"{100 * statistics.fmean(points):.1f} ({len(points)})" if points else "-")
+        lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
+    return lines if len(lines) > 2 else []
+
+
+def curve_sections() -> list[str]:
+    lines: list[str] = []
+    for rewarded in REWARDED:
+        for size, distance in COLUMNS:
+            table_lines = curve_table(size, distance, rewarded)
+            if table_lines:
+                lines += [f"### {_column(size, distance)}, {'both' if rewarded == 'both' else 'only alpha'} rewarded", ""]
+                lines += [*table_lines, ""]
+    return lines or ["No run recorded a curve yet.", ""]
+
+
+def training_speed_table() -> list[str]:
+    """Median env steps per second of training of each learner per grid size, over every setting's runs."""
+    lines = ["| method | " + " | ".join(f"{size}x{size}" for size in SIZES) + " |", "|---|" + "---|" * len(SIZES)]
+    for table_row in ROWS:
+        if table_row.kind is None:
+            continue
+        cells = []
+        for size in SIZES:
+            speeds = [
+                run["env_steps_per_s"]
+                for distance in DISTANCE
+                for rewarded in REWARDED
+                for run in runs(table_row, size, distance, rewarded)
+                if run.get("env_steps_per_s")
+            ]
+            cells.append(f"{statistics.median(speeds):,.0f}" if speeds else "-")
+        lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def env_speed_lines() -> list[str]:
+    """The batched env's stepping beside the per-copy loop (``benchmarks.runners.env_speed --n-envs 16``)."""
+    path = RESULTS_DIR / SPEED_FILE
+    if not path.is_file():
+        return [f"Not measured yet (`{SPEED_FILE}`).", ""]
+    report = json.loads(path.read_text())
+    lines = [
+        f"Random-action env steps per second of {report['n_envs']} env copies (summed over the copies; median of "
+        f"{report['repeats']} repeats of {report['steps']} steps, the loop and the batched env timed side by side; "
+        f"`{report.get('command', '-')}`, {report.get('date', '-')}).",
+        "",
+        "| env id | per-copy loop | batched | speed-up |",
+        "|---|---|---|---|",
+    ]
+    for result in report["results"]:
+        loop, batched = result["median_loop_steps_per_s"], result["median_batched_steps_per_s"]
+        lines.append(f"| `{result['env_id']}` | {loop:,.0f} | {batched:,.0f} | {batched / loop:.1f}x |")
+    return [*lines, ""]
 
 
 def page() -> str:
@@ -169,4 +252,22 @@ def page() -> str:
         lines += [f"## {heading}", ""]
         for name in METRICS:
             lines += [f"### {titles[name]}", "", *table(rewarded, name), ""]
+    lines += [
+        "## Learning curves (the paper's Figs. 11 and 12)",
+        "",
+        "Success (%) of the deterministic policies on the first 100 evaluation episodes of each seed, at the env steps "
+        "of training in the header (mean over the seeds that recorded a curve, their number in brackets).",
+        "",
+        *curve_sections(),
+        "## Training speed",
+        "",
+        "Env steps per second of training (median over every setting's runs; one training per core on a 2-core "
+        "machine, both cores busy), evaluations excluded.",
+        "",
+        *training_speed_table(),
+        "",
+        "## Env speed",
+        "",
+        *env_speed_lines(),
+    ]
     return "\n".join(lines).rstrip() + "\n"

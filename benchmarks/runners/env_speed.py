@@ -4,6 +4,8 @@ Usage::
 
     python -m benchmarks.runners.env_speed [--steps N] [--repeats R] [--output PATH]
     python -m benchmarks.runners.env_speed --n-envs 16 [--steps N] [--repeats R] [--output PATH]
+    python -m benchmarks.runners.env_speed --n-envs 16 --env-ids grid_meet-8x8 grid_meet_v1-8x8 grid_meet_v2-8x8 \
+        --output benchmarks/results/batched_grid_speed.json
 
 Actions are sampled before the clock starts, so the numbers measure ``env.step`` (plus the resets of the
 episodes that end inside the run). An env whose module or package cannot be imported is skipped.
@@ -16,8 +18,6 @@ native batched class where it has one; steps/s count env steps summed over the c
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import statistics
 import time
 from pathlib import Path
@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS_DIR
-from benchmarks.common.provenance import machine_info
+from benchmarks.common import RESULTS_DIR, provenance
 from sb3_fdmarl.envs import make
 from sb3_fdmarl.envs.batched import batched_env
+from sb3_fdmarl.envs.registry import SHIPPED_IDS
 
 ENV_IDS = (
     "traffic_junction-easy",
@@ -84,7 +84,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="repeats per env (the median is reported)")
     parser.add_argument("--output", type=Path, default=None, help="JSON file to write")
     parser.add_argument("--n-envs", type=int, default=0, help="time batched stepping of this many copies instead")
+    parser.add_argument(
+        "--env-ids", nargs="+", choices=SHIPPED_IDS, default=list(ENV_IDS), metavar="ENV_ID", help="registered env ids"
+    )
     args = parser.parse_args()
+    start = time.perf_counter()
     if args.n_envs:
         results, skipped = batched_runs(args)
         output = args.output or DEFAULT_BATCHED_OUTPUT
@@ -92,24 +96,16 @@ def main() -> None:
         results, skipped = single_runs(args)
         output = args.output or DEFAULT_OUTPUT
 
-    report = {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine_info(),
-        "steps": args.steps,
-        "repeats": args.repeats,
-        **({"n_envs": args.n_envs} if args.n_envs else {}),
-        "results": results,
-        "skipped": skipped,
-    }
-    output.parent.mkdir(parents=True, exist_ok=True)
-    output.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {output}")
+    report = provenance.report_header("env_speed", args)
+    report.update(steps=args.steps, repeats=args.repeats, **({"n_envs": args.n_envs} if args.n_envs else {}))
+    report.update(results=results, skipped=skipped)
+    provenance.write_report(report, output, start)
 
 
 def single_runs(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str, str]]:
     results, skipped = [], {}
     print(f"{'env id':<28} {'agents':>6} {'steps/s':>10} {'agent-steps/s':>14}")
-    for env_id in ENV_IDS:
+    for env_id in args.env_ids:
         try:
             runs = [measure(env_id, args.steps, seed) for seed in range(args.repeats)]
         except ImportError as error:
@@ -126,10 +122,12 @@ def single_runs(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[st
 def batched_runs(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str, str]]:
     results, skipped = [], {}
     print(f"{'env id':<28} {'loop steps/s':>12} {'batched steps/s':>15} {'speed-up':>8}  batched class")
-    for env_id in ENV_IDS:
+    for env_id in args.env_ids:
         try:
-            loop = [measure_batched(env_id, args.n_envs, args.steps, seed, native=False)[0] for seed in range(args.repeats)]
-            runs = [measure_batched(env_id, args.n_envs, args.steps, seed, native=True) for seed in range(args.repeats)]
+            loop, runs = [], []
+            for seed in range(args.repeats):  # side by side, so a busy machine slows both alike
+                loop.append(measure_batched(env_id, args.n_envs, args.steps, seed, native=False)[0])
+                runs.append(measure_batched(env_id, args.n_envs, args.steps, seed, native=True))
         except ImportError as error:
             skipped[env_id] = str(error)
             print(f"{env_id:<28} skipped: {error}")
