@@ -40,3 +40,15 @@ def check_agent_observation_space(observation_space: spaces.Space, comm_dim: int
             f"comm_dim, got {inbox_space}"
         )
     return inbox_space.shape[-1] // comm_dim
+
+
+def check_action_mask_space(observation_space: spaces.Dict, action_space: spaces.Space) -> None:
+    """Raise a ``ValueError`` unless an ``action_mask`` input, if any, has one entry per action of a Discrete space."""
+    mask_space = observation_space.spaces.get(ACTION_MASK_KEY)
+    if mask_space is not None and not (
+        isinstance(action_space, spaces.Discrete) and mask_space.shape == (int(action_space.n),)
+    ):
+        raise ValueError(
+            f"an {ACTION_MASK_KEY!r} input needs a Discrete action space with one mask entry per action, got "
+            f"{mask_space} for {action_space}"
+        )

@@ -1,8 +1,12 @@
 """Checks of argument values shared across the package (integers, seeds, env builders): one clear error per bad value."""
 
 import numbers
-from typing import TypeGuard
+from collections.abc import Sequence
+from typing import TypeGuard, TypeVar
 
+import numpy as np
+
+Choice = TypeVar("Choice")
 MAX_SEED = 2**32 - 1
 """The largest seed NumPy's legacy generator (and so SB3's ``set_random_seed``) accepts."""
 
@@ -10,6 +14,20 @@ MAX_SEED = 2**32 - 1
 def is_integer(value: object) -> TypeGuard[int]:
     """Whether ``value`` is an integer (Python or NumPy), not a ``bool``."""
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def check_flag(name: str, value: object) -> bool:
+    """``value`` as a ``bool``, or a one-line ``ValueError`` unless it is ``True`` or ``False`` (NumPy's included)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_choice(name: str, value: Choice, allowed: Sequence[Choice]) -> Choice:
+    """``value``, or a one-line ``ValueError`` naming the ``allowed`` values unless it is one of them."""
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+    return value
 
 
 def check_seed(seed: object, n_derived: int = 1, name: str = "seed", maximum: int | None = MAX_SEED) -> None:

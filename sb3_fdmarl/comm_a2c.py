@@ -12,7 +12,7 @@ from stable_baselines3.common.utils import FloatSchedule
 
 from sb3_fdmarl.action_influence import seeded_generator
 from sb3_fdmarl.agent_inputs import check_agent_observation_space, check_comm_dim
-from sb3_fdmarl.argument_checks import is_integer
+from sb3_fdmarl.argument_checks import check_choice, is_integer
 from sb3_fdmarl.buffers import CommRolloutBuffer, CommRolloutBufferSamples
 from sb3_fdmarl.comm_batches import MocStats
 from sb3_fdmarl.comm_losses import LossWeights, comm_a2c_loss
@@ -186,9 +186,7 @@ class CommA2C(InfluenceRewardMixin, SafeLoadingMixin, A2C):
             message_clip,
             message_delta,
         )
-        if message_decoder_input not in DECODER_INPUTS:
-            raise ValueError(f"message_decoder_input must be one of {DECODER_INPUTS}, got {message_decoder_input!r}")
-        self.message_decoder_input = message_decoder_input
+        self.message_decoder_input = check_choice("message_decoder_input", message_decoder_input, DECODER_INPUTS)
         self.message_privacy_counts = [0, 0]  # messages sent, most in an episode: what a saved agent keeps
         n_steps = kwargs.get("n_steps", 5)  # A2C's default
         if not is_integer(n_steps) or n_steps < 1:

@@ -8,6 +8,12 @@ from stable_baselines3.common.preprocessing import get_flattened_obs_dim, prepro
 MESSAGE_DECODER_TARGETS = ("observation", "observation_and_action")
 
 
+def check_decoder_observation_space(space: spaces.Space) -> None:
+    """Raise a ``ValueError`` unless a decoder can reconstruct an observation of ``space`` (a Box or a Discrete)."""
+    if isinstance(space, (spaces.Dict, spaces.Tuple)):
+        raise ValueError(f"a message decoder (message autoencoder) needs a Box or Discrete env observation, got {space}")
+
+
 def own_frame_dim(space: spaces.Space, window: int) -> int:
     """
     Width of one step of the agent's own observation.

@@ -19,13 +19,20 @@ from sb3_fdmarl.agent_inputs import (  # noqa: F401 (re-exported)
     ACTION_MASK_KEY,
     INBOX_KEY,
     OBS_KEY,
+    check_action_mask_space,
     check_agent_observation_space,
     check_comm_dim,
 )
+from sb3_fdmarl.argument_checks import check_choice, check_flag
 from sb3_fdmarl.comm_options import check_layer_widths
 from sb3_fdmarl.factored_actions import FactoredActionNet, check_action_factors
 from sb3_fdmarl.learning_aids import listening, resent_message, shuffled_inbox
-from sb3_fdmarl.message_decoder import MESSAGE_DECODER_TARGETS, newest_own_frame, own_frame_dim
+from sb3_fdmarl.message_decoder import (
+    MESSAGE_DECODER_TARGETS,
+    check_decoder_observation_space,
+    newest_own_frame,
+    own_frame_dim,
+)
 from sb3_fdmarl.message_privacy import received_message
 from sb3_fdmarl.moc import ModelOfOtherCommunication
 
@@ -120,43 +127,21 @@ class CommActorCriticPolicy(ActorCriticPolicy):
         self.comm_dim = comm_dim
         self.comm_net_arch = [64] if comm_net_arch is None else list(comm_net_arch)
         self.comm_log_std_init = comm_log_std_init
-        if not isinstance(learn_comm_std, (bool, np.bool_)):
-            raise ValueError(f"learn_comm_std must be True or False, got {learn_comm_std!r}")
-        self.learn_comm_std = bool(learn_comm_std)
+        self.learn_comm_std = check_flag("learn_comm_std", learn_comm_std)
         self.comm_mean_gain = comm_mean_gain
-        if not isinstance(message_sees_inbox, (bool, np.bool_)):
-            raise ValueError(f"message_sees_inbox must be True or False, got {message_sees_inbox!r}")
-        self.message_sees_inbox = bool(message_sees_inbox)
+        self.message_sees_inbox = check_flag("message_sees_inbox", message_sees_inbox)
         self.moc_net_arch = [64, 64] if moc_net_arch is None else list(moc_net_arch)
         self.moc_learning_rate = moc_learning_rate
         self.message_decoder_net_arch = None if message_decoder_net_arch is None else list(message_decoder_net_arch)
-        if message_decoder_target not in MESSAGE_DECODER_TARGETS:
-            raise ValueError(
-                f"message_decoder_target must be one of {MESSAGE_DECODER_TARGETS}, got {message_decoder_target!r}"
-            )
-        self.message_decoder_target = message_decoder_target
-        if influence_target not in INFLUENCE_TARGETS:
-            raise ValueError(f"influence_target must be one of {INFLUENCE_TARGETS}, got {influence_target!r}")
-        self.influence_target = influence_target
+        self.message_decoder_target = check_choice("message_decoder_target", message_decoder_target, MESSAGE_DECODER_TARGETS)
+        self.influence_target = check_choice("influence_target", influence_target, INFLUENCE_TARGETS)
         self.action_factors = None if action_factors is None else check_action_factors(action_factors, action_space)
         self.window = self.default_window if window is None else int(window)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
-        if self.message_decoder_net_arch is not None and isinstance(
-            observation_space.spaces[OBS_KEY], (spaces.Dict, spaces.Tuple)
-        ):
-            raise ValueError(
-                "a message decoder (message autoencoder) needs a Box or Discrete env observation, got "
-                f"{observation_space.spaces[OBS_KEY]}"
-            )
-        mask_space = observation_space.spaces.get(ACTION_MASK_KEY)
-        if mask_space is not None and not (
-            isinstance(action_space, spaces.Discrete) and mask_space.shape == (int(action_space.n),)
-        ):
-            raise ValueError(
-                f"an {ACTION_MASK_KEY!r} input needs a Discrete action space with one mask entry per action, got "
-                f"{mask_space} for {action_space}"
-            )
+        if self.message_decoder_net_arch is not None:
+            check_decoder_observation_space(observation_space.spaces[OBS_KEY])
+        check_action_mask_space(observation_space, action_space)
         self.comm_dist = DiagGaussianDistribution(comm_dim) if comm_dim > 0 else None
         self.action_encoding_dim = get_flattened_obs_dim(action_space)
         super().__init__(

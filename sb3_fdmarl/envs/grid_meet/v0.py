@@ -25,6 +25,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_fdmarl.argument_checks import check_choice
 from sb3_fdmarl.envs.grid_meet.bitboard import cell_bit, reachable, to_bits, to_cells
 from sb3_fdmarl.envs.grid_meet.rules import (
     AGENTS,
@@ -61,10 +62,8 @@ class GridMeetEnv(ParallelEnv):
         wall_prob: float = 0.1,
         render_mode: str | None = None,
     ):
-        if size not in ALLOWED_SIZES:
-            raise ValueError(f"size must be one of {ALLOWED_SIZES}, got {size!r}")
-        if rewarded_agents not in REWARDED_AGENTS:
-            raise ValueError(f"rewarded_agents must be one of {REWARDED_AGENTS}, got {rewarded_agents!r}")
+        check_choice("size", size, ALLOWED_SIZES)
+        check_choice("rewarded_agents", rewarded_agents, REWARDED_AGENTS)
         if not 0.0 <= wall_prob < 0.5:
             raise ValueError(f"wall_prob must be in [0, 0.5), got {wall_prob!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

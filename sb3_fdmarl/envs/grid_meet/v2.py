@@ -32,6 +32,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils import parallel_to_aec
 
+from sb3_fdmarl.argument_checks import check_flag
 from sb3_fdmarl.envs.grid_meet.v0 import GridMeetEnv
 
 WINDOW_CELLS = 9
@@ -59,9 +60,7 @@ class GridMeetV2Env(GridMeetEnv):
         wall_prob: float = 0.1,
         render_mode: str | None = None,
     ):
-        if not isinstance(distance_reward, (bool, np.bool_)):
-            raise ValueError(f"distance_reward must be True or False, got {distance_reward!r}")
-        super().__init__(size, bool(distance_reward), rewarded_agents, wall_prob, render_mode)
+        super().__init__(size, check_flag("distance_reward", distance_reward), rewarded_agents, wall_prob, render_mode)
         self._observation_space = spaces.Box(0.0, 1.0, (2 * WINDOW_CELLS,), dtype=np.float32)
 
     @staticmethod

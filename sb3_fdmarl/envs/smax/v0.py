@@ -32,6 +32,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from sb3_fdmarl.argument_checks import check_flag
 from sb3_fdmarl.envs.smax.core import check_scenario, prng_key, smax_core
 
 if TYPE_CHECKING:
@@ -75,8 +76,7 @@ class SmaxEnv(ParallelEnv):
             "timeout_terminates": timeout_terminates,
         }
         for name, flag in flags.items():
-            if not isinstance(flag, bool):
-                raise ValueError(f"{name} must be True or False, got {flag!r}")
+            check_flag(name, flag)
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported by smax_v0: use None")
         self.scenario, self.max_steps, self.render_mode = scenario, int(max_steps), render_mode
