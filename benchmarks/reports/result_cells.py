@@ -57,15 +57,15 @@ def summary(numbers: list[float], metric: str) -> str:
     return f"{fmt(statistics.fmean(numbers), metric)}{spread}"
 
 
-def curve_point(run: dict[str, Any], steps: int) -> float | None:
+def curve_point(run: dict[str, Any], steps: int, key: str = "success_deterministic") -> float | None:
     """
-    The run's deterministic success at ``steps`` env steps: the curve point nearest to it within 1 % (a point lands
-    on a multiple of the env steps per rollout, e.g. 200,004 for 200k).
+    The run's curve value ``key`` at ``steps`` env steps: the curve point nearest to it within 1 % (a point lands on
+    a multiple of the env steps per rollout, e.g. 200,004 for 200k).
     """
     curve = run.get("curve") or {}
     points = [
-        (abs(env_steps - steps), success)
-        for env_steps, success in zip(curve.get("env_steps", []), curve.get("success_deterministic", []), strict=False)
+        (abs(env_steps - steps), value)
+        for env_steps, value in zip(curve.get("env_steps", []), curve.get(key, []), strict=False)
         if abs(env_steps - steps) <= 0.01 * steps
     ]
     return min(points, key=lambda point: point[0])[1] if points else None

@@ -13,7 +13,9 @@ It writes
 - ``docs/results_influence.md`` (``influence_report.py``);
 - ``docs/results_table2.md``, the paper's Table II beside ours (``table2_report.py``);
 - ``docs/results_privacy.md``, what messages give away and what privacy costs (``privacy_report.py``);
-- ``docs/results_table5.md``, the paper's Table V (the grid-world) beside ours (``table5_report.py``).
+- ``docs/results_table5.md``, the paper's Table V (the grid-world) beside ours (``table5_report.py``);
+- ``docs/results_cleanup.md``, the paper's Fig. 10 (Cleanup) beside ours (``cleanup_report.py``);
+- ``docs/results_ray.md``, training speed on the Ray engine (``ray_speed_report.py``).
 
 A cell is declared by the files it reads and the method it picks from them; numbers are never typed by hand. Results
 written before 2026-12-24 call the paper's method ``fdmarl_paper``: it is read as ``fdmarl``.
@@ -28,7 +30,14 @@ import sys
 from pathlib import Path
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports import influence_report, privacy_report, ray_speed_report, table2_report, table5_report
+from benchmarks.reports import (
+    cleanup_report,
+    influence_report,
+    privacy_report,
+    ray_speed_report,
+    table2_report,
+    table5_report,
+)
 from benchmarks.reports.result_cells import CONTENT, Row, fmt, read, runs_of, seeds_glob, summary, value
 
 RESULTS_PAGE = REPOSITORY / "docs" / "results.md"
@@ -232,6 +241,7 @@ def pages() -> dict[Path, str]:
         table2_report.PAGE: table2_report.page(),
         privacy_report.PAGE: privacy_report.page(),
         table5_report.PAGE: table5_report.page(),
+        cleanup_report.PAGE: cleanup_report.page(),
         ray_speed_report.PAGE: ray_speed_report.page(),
     }
 
