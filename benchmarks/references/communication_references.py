@@ -15,6 +15,7 @@ from pettingzoo import ParallelEnv
 
 from benchmarks.common.communication_setup import env_fns, eval_seed, job_task
 from benchmarks.references import grid_meet_references, traffic_junction_references
+from benchmarks.references.grid_meet_references import EAST, NORTH, SOUTH, STAY, WEST
 from sb3_fdmarl.envs.mpe_moves import N_MOVES
 
 Observations = dict[str, np.ndarray]
@@ -63,6 +64,37 @@ class GridMeetWindowReference(GridMeetReference):
         actions = self.reference.act(grid, positioned, self.previous, rng)
         self.previous = positioned
         return actions
+
+
+class CornerConvention(Scripted):
+    """
+    A rendezvous convention on grid_meet_v2 with no channel and no position: each agent steps south while its window
+    shows that cell free, else east, so both make for the south-east corner of the grid; blocked both ways (the
+    corner, or an inner wall) it steps north or west at random with probability ``ESCAPE`` (out of a dead end) and
+    stays otherwise. Once alpha sees beta in its window it steps towards it and beta waits. It reads only the agent's
+    own 3x3 window: a policy an independent learner could find.
+    """
+
+    ESCAPE = 0.3
+
+    def act(self, env: ParallelEnv, observations: Observations, previous: Observations | None, rng) -> dict[str, int]:
+        return {agent: self._step(agent, observation, rng) for agent, observation in observations.items()}
+
+    def _step(self, agent: str, observation: np.ndarray, rng: np.random.Generator) -> int:
+        walls, partner = observation[:9].reshape(3, 3) > 0.5, observation[9:18].reshape(3, 3) > 0.5
+        free = {NORTH: not walls[0, 1], EAST: not walls[1, 2], SOUTH: not walls[2, 1], WEST: not walls[1, 0]}
+        if partner.any():
+            if agent != "alpha":
+                return STAY
+            (row, col), *_ = np.argwhere(partner)
+            wanted = {SOUTH: row == 2, NORTH: row == 0, EAST: col == 2, WEST: col == 0}
+            towards = [move for move, needed in wanted.items() if needed and free[move]]
+            return towards[0] if towards else STAY
+        for move in (SOUTH, EAST):
+            if free[move]:
+                return move
+        escapes = [move for move in (NORTH, WEST) if free[move]]
+        return int(rng.choice(escapes)) if escapes and rng.random() < self.ESCAPE else STAY
 
 
 class TrafficJunctionReference(Scripted):
@@ -185,7 +217,8 @@ TJ_REFERENCES: dict[str, Callable[[], Scripted]] = {
     name: functools.partial(TrafficJunctionReference, name) for name in ("informed", "always_gas", "random")
 }
 GRID_V2_REFERENCES: dict[str, Callable[[], Scripted]] = {
-    name: functools.partial(GridMeetWindowReference, name) for name in ("informed_memory", "random")
+    **{name: functools.partial(GridMeetWindowReference, name) for name in ("informed_memory", "random")},
+    "corner": CornerConvention,
 }
 REFERENCES: dict[str, dict[str, Callable[[], Scripted]]] = {
     "grid_meet_v1-8x8": {name: functools.partial(GridMeetReference, name) for name in ("informed", "centre", "random")},

@@ -10,7 +10,8 @@ window only, LSTM agents over the last 4 steps), one file per (setting, method, 
 
 with ``--env-kwargs distance_reward:True`` for ``dist`` and ``rewarded_agents:alpha`` for ``alpha`` (only alpha gets
 env rewards, the paper's Fig. 12), and ``kind`` one of ``KINDS`` (``-params comm_dim:18`` for ``paper_c18``). The
-scripted references (``--references``) are read from whichever file of the setting holds them. Metrics, on the
+scripted references (``--references``) are read from whichever file of the setting holds them, a learner's or one of
+the references alone (kind ``references``, ``--no-learners``). Metrics, on the
 task's 200 evaluation episodes per seed with deterministic policies: success rate, trajectory difference (steps taken
 minus the shortest meeting time, over the successful episodes) and the average reward: the mean episode return of the
 rewarded agents (both, or alpha). The paper does not define its average reward; its scale (e.g. 18.91 on 8x8 with the
@@ -37,6 +38,7 @@ BUDGET_STEPS = {8: 500_000, 16: 1_000_000, 32: 2_000_000}
 CURVE_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # the runs record a curve point every fifth of their budget
 SPEED_FILE = "batched_grid_speed.json"
 SEEDS = range(5)
+REFERENCES_KIND = "references"  # a file of the scripted references alone (``--no-learners``)
 KINDS = {"paper": "fdmarl", "paper_c18": "fdmarl", "grounded_c16": "fdmarl_grounded", "ia2c": "ia2c"}
 METRICS = ("success", "trajectory_difference", "average_reward")
 
@@ -89,6 +91,7 @@ ROWS = [
         },
     ),
     TableRow("scripted: informed, walls remembered (privileged)", None, "informed_memory", {}),
+    TableRow("scripted: corner convention, no channel (window only)", None, "corner", {}),
     TableRow("scripted: uniform random", None, "random", {}),
 ]
 
@@ -105,7 +108,7 @@ def _read(name: str) -> list[dict[str, Any]]:
 def runs(table_row: TableRow, size: int, distance: str, rewarded: str) -> list[dict[str, Any]]:
     """The row's runs in one setting, one per seed (a reference's from the first file of its seed that holds it)."""
     task = f"grid_meet_v2-{size}x{size}"
-    kinds = [table_row.kind] if table_row.kind is not None else list(KINDS)
+    kinds = [table_row.kind] if table_row.kind is not None else [*KINDS, REFERENCES_KIND]
     found: dict[int, dict[str, Any]] = {}
     for kind in kinds:
         for seed in SEEDS:

@@ -246,6 +246,7 @@ def main() -> None:
     add_ray_arguments(parser)
     parser.add_argument("--eval-envs", type=int, default=1, help="env copies per evaluation (deterministic: as with 1)")
     parser.add_argument("--references", action=argparse.BooleanOptionalAction, default=True, help="scripted references")
+    parser.add_argument("--learners", action=argparse.BooleanOptionalAction, default=True, help="train the methods")
     parser.add_argument("--out", type=Path, default=None, help=f"JSON file (default {DEFAULT_OUTPUT.name})")
     parser.add_argument("--quick", action="store_true", help=f"smoke test: {QUICK} unless given")
     parser.add_argument(
@@ -316,7 +317,7 @@ def main() -> None:
                     checkpoint_dir=None if args.checkpoint_dir is None else str(args.checkpoint_dir.resolve()),
                     checkpoint_every=args.checkpoint_every,
                 )
-                for name in methods
+                for name in (methods if args.learners else [])
             ]
     kept, jobs = keep_recorded(out, jobs) if args.checkpoint_dir is not None else ([], jobs)
     report: dict[str, Any] = {
