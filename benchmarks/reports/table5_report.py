@@ -235,6 +235,25 @@ def env_speed_lines() -> list[str]:
     return [*lines, ""]
 
 
+def meeting_lines() -> list[str]:
+    """The teams' meeting places (``benchmarks.runners.meeting_places``), one table row per player and file."""
+    lines = [
+        "| setting | player | success % | meetings in the fullest quarter | mean distance to a corner (cells) |",
+        "|---|---|---|---|---|",
+    ]
+    for path in sorted(RESULTS_DIR.glob("meeting_places_*.json")):
+        report = json.loads(path.read_text())
+        setting = path.stem.removeprefix("meeting_places_")
+        for label, player in report["players"].items():
+            distance = player["mean_corner_distance"]
+            lines.append(
+                f"| `{setting}` | {label} | {100 * player['success']:.1f} | "
+                f"{100 * player['top_quarter_share']:.0f} % ({player['top_quarter']}) | "
+                f"{'-' if distance is None else f'{distance:.1f}'} |"
+            )
+    return lines if len(lines) > 2 else ["Not measured yet (`benchmarks.runners.meeting_places`)."]
+
+
 def page() -> str:
     budgets = ", ".join(f"{size}x{size}: {budget}" for size, budget in BUDGETS.items())
     lines = [
@@ -262,6 +281,17 @@ def page() -> str:
         "of training in the header (mean over the seeds that recorded a curve, their number in brackets).",
         "",
         *curve_sections(),
+        "## Where the teams meet",
+        "",
+        "Alpha's cell when the agents meet, over the successful episodes of a seed's evaluation episodes "
+        "(deterministic policies, live messages; `python -m benchmarks.runners.meeting_places`, its files "
+        "`meeting_places_<setting>_seed<s>.json`): the share of the meetings in the quarter of the grid that holds "
+        "the most, and the mean Manhattan distance of the meeting cell to the nearest corner. The window shows the "
+        "grid's border as wall, so agents that walk the same way meet in the same corner with no channel (`corner`); "
+        "a team whose meetings crowd into one quarter far above the random walk's share meets by such a convention.",
+        "",
+        *meeting_lines(),
+        "",
         "## Training speed",
         "",
         "Env steps per second of training (median over every setting's runs; one training per core on a 2-core "
