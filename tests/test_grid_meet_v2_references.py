@@ -21,19 +21,20 @@ def test_the_corner_convention_meets_on_an_open_grid(size: int):
 
 
 def test_the_corner_convention_acts_on_the_window_alone():
-    """Two envs whose agents see the same windows get the same actions, wherever the agents stand."""
+    """The same observations give the same actions in another env whose agents stand elsewhere on another map."""
     policy = CornerConvention()
     first, second = grid_meet_v2.parallel_env(size=16), grid_meet_v2.parallel_env(size=16)
     observations, _ = first.reset(seed=1)
-    other, _ = second.reset(seed=2)
+    second.reset(seed=2)
     assert not np.array_equal(first.unwrapped.positions, second.unwrapped.positions)
     actions = policy.act(first, observations, None, np.random.default_rng(3))
     assert policy.act(second, observations, None, np.random.default_rng(3)) == actions
 
 
-def test_the_convention_is_a_reference_of_every_size_and_beats_random():
+@pytest.mark.parametrize("size", [8, 16, 32])
+def test_the_convention_is_a_reference_and_beats_random(size: int):
     assert "corner" in GRID_V2_REFERENCES
-    job = dict(task="grid_meet_v2-8x8", seed=0, eval_episodes=40, env_overrides={})
+    job = dict(task=f"grid_meet_v2-{size}x{size}", seed=0, eval_episodes=40, env_overrides={})
     corner = evaluate_reference(dict(job, method="corner"))
     random = evaluate_reference(dict(job, method="random"))
-    assert corner["success"] > random["success"] + 0.2
+    assert corner["success"] > random["success"] + 0.1

@@ -37,7 +37,7 @@ def test_cells_average_seeds_and_rewarded_agents(results_dir):
 def test_content_curves_and_speeds_read_the_files(results_dir):
     task = "grid_meet_v2-16x16"
     for seed, (success, content) in enumerate(((0.8, 0.3), (0.6, 0.1))):
-        curve = dict(env_steps=[200_004, 400_008, 1_000_020], success_deterministic=[0.1, 0.3 + seed, 0.5])
+        curve = dict(episodes=100, env_steps=[200_004, 400_008, 1_000_020], success_deterministic=[0.1, 0.3 + seed, 0.5])
         run = dict(task=task, method="fdmarl", seed=seed, kind="learner", success=success, content_value=content,
                    curve=curve, env_steps_per_s=1000.0 * (seed + 1))  # fmt: skip
         (results_dir / table5_report.file_name(16, "dist", "both", "paper", seed)).write_text(json.dumps({"runs": [run]}))

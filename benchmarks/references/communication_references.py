@@ -71,7 +71,8 @@ class CornerConvention(Scripted):
     A rendezvous convention on grid_meet_v2 with no channel and no position: each agent steps south while its window
     shows that cell free, else east, so both make for the south-east corner of the grid; blocked both ways (the
     corner, or an inner wall) it steps north or west at random with probability ``ESCAPE`` (out of a dead end) and
-    stays otherwise. Once alpha sees beta in its window it steps towards it and beta waits. It reads only the agent's
+    stays otherwise. Once alpha sees beta in its window it steps towards it (a random free step when walls stand
+    between them) and beta waits. It reads only the agent's
     own 3x3 window: a policy an independent learner could find.
     """
 
@@ -89,7 +90,10 @@ class CornerConvention(Scripted):
             (row, col), *_ = np.argwhere(partner)
             wanted = {SOUTH: row == 2, NORTH: row == 0, EAST: col == 2, WEST: col == 0}
             towards = [move for move, needed in wanted.items() if needed and free[move]]
-            return towards[0] if towards else STAY
+            if towards:
+                return towards[0]
+            # diagonal, both cells between walls: a random free step, as out of a dead end
+            return int(rng.choice([move for move, open_cell in free.items() if open_cell] or [STAY]))
         for move in (SOUTH, EAST):
             if free[move]:
                 return move

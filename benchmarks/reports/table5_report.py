@@ -184,6 +184,20 @@ def curve_table(size: int, distance: str, rewarded: str) -> list[str]:
     return lines if len(lines) > 2 else []
 
 
+def curve_episodes() -> str:
+    """The episodes per curve point of the runs with a curve (``--curve-episodes``), e.g. ``"100"``."""
+    counts = {
+        run["curve"].get("episodes")
+        for table_row in ROWS
+        if table_row.kind is not None
+        for size, distance in COLUMNS
+        for rewarded in REWARDED
+        for run in runs(table_row, size, distance, rewarded)
+        if run.get("curve")
+    }
+    return " / ".join(str(count) for count in sorted(counts - {None})) or "the"
+
+
 def curve_sections() -> list[str]:
     lines: list[str] = []
     for rewarded in REWARDED:
@@ -277,18 +291,20 @@ def page() -> str:
     lines += [
         "## Learning curves (the paper's Figs. 11 and 12)",
         "",
-        "Success (%) of the deterministic policies on the first 100 evaluation episodes of each seed, at the env steps "
-        "of training in the header (mean over the seeds that recorded a curve, their number in brackets).",
+        f"Success (%) of the deterministic policies on the first {curve_episodes()} evaluation episodes of each seed, at "
+        "the env steps of training in the header (mean over the seeds that recorded a curve, their number in brackets).",
         "",
         *curve_sections(),
         "## Where the teams meet",
         "",
         "Alpha's cell when the agents meet, over the successful episodes of a seed's evaluation episodes "
         "(deterministic policies, live messages; `python -m benchmarks.runners.meeting_places`, its files "
-        "`meeting_places_<setting>_seed<s>.json`): the share of the meetings in the quarter of the grid that holds "
-        "the most, and the mean Manhattan distance of the meeting cell to the nearest corner. The window shows the "
-        "grid's border as wall, so agents that walk the same way meet in the same corner with no channel (`corner`); "
-        "a team whose meetings crowd into one quarter far above the random walk's share meets by such a convention.",
+        "`meeting_places_<setting>_seed<s>.json` name the teams it played: a run's checkpoint at the budget, one "
+        "rollout before the team Table V evaluated, or that team): the share of the meetings in the quarter of the "
+        "grid that holds the most, and the mean Manhattan distance of the meeting cell to the nearest corner. The "
+        "window shows the grid's border as wall, so agents that walk the same way meet in the same corner with no "
+        "channel (`corner`); a team whose meetings crowd into one quarter far above the random walk's share meets by "
+        "such a convention.",
         "",
         *meeting_lines(),
         "",

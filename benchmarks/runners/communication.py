@@ -296,6 +296,7 @@ def main() -> None:
     for name, problem in skipped.items():
         print(f"skipping {name}: {problem}", flush=True)
 
+    learners = methods if args.learners else []
     jobs = []
     for seed in seeds:  # seed-major: a killed benchmark keeps whole comparisons
         for task_id in args.tasks:
@@ -317,7 +318,7 @@ def main() -> None:
                     checkpoint_dir=None if args.checkpoint_dir is None else str(args.checkpoint_dir.resolve()),
                     checkpoint_every=args.checkpoint_every,
                 )
-                for name in (methods if args.learners else [])
+                for name in learners
             ]
     kept, jobs = keep_recorded(out, jobs) if args.checkpoint_dir is not None else ([], jobs)
     report: dict[str, Any] = {
@@ -336,7 +337,7 @@ def main() -> None:
             "ray": ray_settings(args),
             "engine": f"{ENGINE} (agents it cannot stack, e.g. LstmCommPolicy, run on the loop engine)",
             "policy": args.hyperparams.get("policy", "each task's (tasks.<id>.policy)"),
-            "methods": {name: {**METHODS[name], **args.hyperparams} for name in methods},
+            "methods": {name: {**METHODS[name], **args.hyperparams} for name in learners},
             "overrides": args.hyperparams,
             "env_overrides": args.env_kwargs,
             "skipped_methods": skipped,

@@ -6,10 +6,12 @@ Where grid_meet_v2 teams meet: does a trained team locate its partner, or follow
         fdmarl:DIR ... [--episodes 200] [--env-kwargs distance_reward:False] \
         [--out benchmarks/results/meeting_places_8x8_nodist_both_seed0.json]
 
-Teams are folders written by ``FDMARL.save`` (a run's checkpoint of ``benchmarks.runners.communication
---checkpoint-dir``, or a team of ``--save-dir``). Every team, and the scripted ``corner`` convention and ``random``
-walk beside them, plays the evaluation episodes of the seed (those of ``benchmarks.runners.communication``: episode
-``i`` reset with ``100000 + 1000 * seed + i``), the teams with deterministic policies and live messages.
+Teams are folders written by ``FDMARL.save``: a team of ``benchmarks.runners.communication --save-dir`` (the team the
+run evaluated), or a run's checkpoint of ``--checkpoint-dir`` (at the budget, the checkpoint precedes the run's last
+update when the budget is not a multiple of the env steps per rollout). Every team, and the scripted ``corner``
+convention and ``random`` walk beside them, plays the evaluation episodes of the seed (those of
+``benchmarks.runners.communication``: episode ``i`` reset with ``100000 + 1000 * seed + i``), the teams with
+deterministic policies and live messages.
 
 Per player: the success rate, and over the successful episodes alpha's cell when the agents meet: the share of
 meetings in each quarter of the grid (``NW``, ``NE``, ``SW``, ``SE``), the share in the quarter that holds the most,
@@ -77,10 +79,17 @@ def summary(ends: list[tuple[bool, tuple[int, int]]], size: int) -> dict[str, An
         "episodes": len(ends),
         "success": len(cells) / len(ends),
         "quarter_shares": shares,
-        "top_quarter": max(QUARTERS, key=lambda name: shares[name]),
+        "top_quarter": max(QUARTERS, key=lambda name: shares[name]) if cells else None,
         "top_quarter_share": max(shares.values()),
         "mean_corner_distance": float(np.mean([corner_distance(cell, size) for cell in cells])) if cells else None,
     }
+
+
+def default_file_name(args: argparse.Namespace) -> str:
+    """``meeting_places_<size>x<size>_<dist|nodist>_<both|alpha>_seed<s>.json``, the setting as Table V names it."""
+    distance = "dist" if args.env_kwargs.get("distance_reward", False) else "nodist"
+    rewarded = args.env_kwargs.get("rewarded_agents", "both")
+    return f"meeting_places_{args.size}x{args.size}_{distance}_{rewarded}_seed{args.seed}.json"
 
 
 def play_team(folder: Path, size: int, env_kwargs: dict[str, Any], seeds: list[int]) -> list[tuple[bool, tuple[int, int]]]:
@@ -115,7 +124,12 @@ def main() -> None:
     parser.add_argument("--teams", nargs="+", action=StoreDict, default={}, help="LABEL:FOLDER ...")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, help="grid_meet_v2 kwargs: k:v ...")
-    parser.add_argument("--out", type=Path, default=None, help="JSON file (default meeting_places_<size>x<size>.json)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="JSON file (default meeting_places_<size>x<size>_<dist>_<rewarded>_seed<s>.json)",
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     start = time.perf_counter()
@@ -134,7 +148,7 @@ def main() -> None:
         shares = " ".join(f"{name} {100 * share:.0f}%" for name, share in player["quarter_shares"].items())
         distance = player["mean_corner_distance"]
         print(f"{label:<10} success {100 * player['success']:.1f}%  meetings: {shares}  corner distance {distance}")
-    provenance.write_report(report, args.out or RESULTS_DIR / f"meeting_places_{args.size}x{args.size}.json", start)
+    provenance.write_report(report, args.out or RESULTS_DIR / default_file_name(args), start)
 
 
 if __name__ == "__main__":

@@ -75,8 +75,7 @@ class SmaxEnv(ParallelEnv):
             "walls_cause_death": walls_cause_death,
             "timeout_terminates": timeout_terminates,
         }
-        for name, flag in flags.items():
-            check_flag(name, flag)
+        dead_allies_stay, walls_cause_death, timeout_terminates = (check_flag(name, flag) for name, flag in flags.items())
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not supported by smax_v0: use None")
         self.scenario, self.max_steps, self.render_mode = scenario, int(max_steps), render_mode
