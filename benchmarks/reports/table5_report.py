@@ -279,8 +279,9 @@ def page() -> str:
         f"distance reward `size / d`. Budgets (env steps, summed over env copies): {budgets}. Ours: mean ± std over "
         "seeds (their number in brackets), 200 evaluation episodes per seed, deterministic policies; `-`: not run yet. "
         "Average reward: the mean episode return of the rewarded agents (the paper does not define it, and its scale "
-        "is not ours); with the distance reward, a team that stays near its partner without meeting collects `size / d` "
-        "at every step, so this metric can rank a team that hovers above one that meets. The paper's numbers: its Table V (both agents rewarded).",
+        "is not ours); with the distance reward, a team that stays near its partner without meeting collects "
+        "`size / d` at every step, so this metric can rank a team that hovers above one that meets. The paper's "
+        "numbers: its Table V (both agents rewarded).",
         "",
     ]
     titles = {"success": "Success rate (%)", "trajectory_difference": "Trajectory difference (steps)",
