@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports.result_cells import CONTENT, curve_point
+from benchmarks.reports.result_cells import CONTENT, curve_cells
 
 PAGE = REPOSITORY / "docs" / "results_cleanup.md"
 TASK = "cleanup"
@@ -106,10 +106,7 @@ def curve_table() -> list[str]:
         found = [run for run in runs(row) if run.get("curve")]
         if not found:
             continue
-        cells = []
-        for steps in points_at:
-            points = [point for run in found if (point := curve_point(run, steps, "return_deterministic")) is not None]
-            cells.append(f"{statistics.fmean(points):.1f} ({len(points)})" if points else "-")
+        cells = curve_cells(found, points_at, key="return_deterministic", scale=1)
         lines.append(f"| {row.title} | " + " | ".join(cells) + " |")
     return lines if len(lines) > 2 else ["No run recorded a curve yet."]
 

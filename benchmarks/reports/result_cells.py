@@ -69,3 +69,17 @@ def curve_point(run: dict[str, Any], steps: int, key: str = "success_determinist
         if abs(env_steps - steps) <= 0.01 * steps
     ]
     return min(points, key=lambda point: point[0])[1] if points else None
+
+
+def curve_cells(
+    runs: list[dict[str, Any]], points_at: list[int], key: str = "success_deterministic", scale: float = 100
+) -> list[str]:
+    """
+    One cell per env-step count of ``points_at``: the mean of the runs' curve points there (times ``scale``: 100 for a
+    success in %) and the number of runs that recorded one, ``-`` where none did.
+    """
+    cells = []
+    for steps in points_at:
+        points = [point for run in runs if (point := curve_point(run, steps, key)) is not None]
+        cells.append(f"{scale * statistics.fmean(points):.1f} ({len(points)})" if points else "-")
+    return cells

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports.result_cells import Row, curve_point, fmt, runs_of, seeds_glob, summary, value
+from benchmarks.reports.result_cells import Row, curve_cells, fmt, runs_of, seeds_glob, summary, value
 
 PAGE = REPOSITORY / "docs" / "results_table2.md"
 LEVELS = ("easy", "medium", "hard")
@@ -171,11 +171,7 @@ def curve_table(level: str) -> list[str]:
         found = [run for run in runs(table_row, level) if run.get("curve")]
         if not found:
             continue
-        cells = []
-        for steps in CURVE_STEPS:
-            points = [point for run in found if (point := curve_point(run, steps)) is not None]
-            cells.append(f"{100 * statistics.fmean(points):.1f} ({len(points)})" if points else "-")
-        lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
+        lines.append(f"| {table_row.title} | " + " | ".join(curve_cells(found, list(CURVE_STEPS))) + " |")
     return lines if len(lines) > 2 else ["No run of this difficulty recorded a curve yet."]
 
 

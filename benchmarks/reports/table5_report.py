@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports.result_cells import CONTENT, curve_point
+from benchmarks.reports.result_cells import CONTENT, curve_cells
 
 PAGE = REPOSITORY / "docs" / "results_table5.md"
 SIZES = (8, 16, 32)
@@ -176,11 +176,7 @@ def curve_table(size: int, distance: str, rewarded: str) -> list[str]:
         found = [run for run in runs(table_row, size, distance, rewarded) if run.get("curve")]
         if table_row.kind is None or not found:
             continue
-        cells = []
-        for steps in points_at:
-            points = [point for run in found if (point := curve_point(run, steps)) is not None]
-            cells.append(f"{100 * statistics.fmean(points):.1f} ({len(points)})" if points else "-")
-        lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
+        lines.append(f"| {table_row.title} | " + " | ".join(curve_cells(found, points_at)) + " |")
     return lines if len(lines) > 2 else []
 
 
