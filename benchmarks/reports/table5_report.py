@@ -9,7 +9,9 @@ window only, LSTM agents over the last 4 steps), one file per (setting, method, 
     communication_grid_v2_<size>_<dist|nodist>_<both|alpha>_<kind>_seed<s>_<budget>.json
 
 with ``--env-kwargs distance_reward:True`` for ``dist`` and ``rewarded_agents:alpha`` for ``alpha`` (only alpha gets
-env rewards, the paper's Fig. 12), and ``kind`` one of ``KINDS`` (``-params comm_dim:18`` for ``paper_c18``). The
+env rewards, the paper's Fig. 12), and ``kind`` one of ``KINDS`` (``-params comm_dim:18`` for ``paper_c18``,
+``-params comm_coef:0`` for ``paper_frozen``: the message head's own layers get no gradient, so messages change only
+with the trunk the action head trains, the paper's Fig. 13 without the communication policy's update). The
 scripted references (``--references``) are read from whichever file of the setting holds them, a learner's or one of
 the references alone (kind ``references``, ``--no-learners``). Metrics, on the
 task's 200 evaluation episodes per seed with deterministic policies: success rate, trajectory difference (steps taken
@@ -39,7 +41,13 @@ CURVE_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # the runs record a curve point eve
 SPEED_FILE = "batched_grid_speed.json"
 SEEDS = range(5)
 REFERENCES_KIND = "references"  # a file of the scripted references alone (``--no-learners``)
-KINDS = {"paper": "fdmarl", "paper_c18": "fdmarl", "grounded_c16": "fdmarl_grounded", "ia2c": "ia2c"}
+KINDS = {
+    "paper": "fdmarl",
+    "paper_c18": "fdmarl",
+    "paper_frozen": "fdmarl",
+    "grounded_c16": "fdmarl_grounded",
+    "ia2c": "ia2c",
+}
 METRICS = ("success", "trajectory_difference", "average_reward")
 
 
@@ -78,6 +86,12 @@ ROWS = [
         "paper_c18",
         "fdmarl",
         {"success": _paper((95.32, 91.81, 83.32, 81.81, 82.11, 81.13))},
+    ),
+    TableRow(
+        "comm. length 8, message policy not updated (`fdmarl`, `comm_coef: 0`; the paper's Fig. 13)",
+        "paper_frozen",
+        "fdmarl",
+        {},
     ),
     TableRow("grounded channel (`fdmarl_grounded`, 16 dims)", "grounded_c16", "fdmarl_grounded", {}),
     TableRow(
