@@ -52,3 +52,14 @@ def test_a_curve_point_is_the_nearest_within_one_percent():
     assert curve_point(run, 200_000) == 0.2  # 4 steps past: a rollout's multiple
     assert curve_point(run, 400_000) == 0.4  # 1 % below
     assert curve_point(run, 800_000) is None
+
+
+def test_reference_cells_read_the_references_file_of_their_difficulty(results_dir):
+    gas = dict(task="traffic_junction_v1-hard", method="always_gas", seed=0, kind="reference", success=0.06)
+    learner = dict(gas, method="informed", kind="learner", success=0.5)  # a learner's run is not a reference
+    write(results_dir, table2_report.reference_file("hard"), [gas, learner])
+    assert table2_report.reference_file("easy") == "communication_tj_references_seed0_2M.json"
+    assert table2_report.reference_cell("always_gas", "hard") == "6.0"
+    assert table2_report.reference_cell("informed", "hard") == "-"
+    assert table2_report.reference_cell("always_gas", "medium") == "-"
+    assert "| always gas (no learning) | - | - | 6.0 |" in table2_report.reference_table()

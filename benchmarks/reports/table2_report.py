@@ -12,6 +12,7 @@ evaluated at the difficulty's final arrival rate on the same 200 episodes per se
 
 from __future__ import annotations
 
+import json
 import statistics
 from dataclasses import dataclass
 from typing import Any
@@ -111,6 +112,39 @@ ROWS = [
 ]
 
 
+REFERENCES = {  # scripted references of the Traffic Junction tasks, as benchmarks.runners.communication names them
+    "always_gas": "always gas (no learning)",
+    "random": "uniform random",
+    "informed": "informed (scripted, privileged: every car knows every car's cell)",
+}
+
+
+def reference_file(level: str) -> str:
+    """The references-only file of a difficulty (``--no-learners --references --seeds 0``)."""
+    prefix = "communication_tj" if level == "easy" else f"communication_tj_{level}"
+    return f"{prefix}_references_seed0_{BUDGET}.json"
+
+
+def reference_cell(name: str, level: str) -> str:
+    path = RESULTS_DIR / reference_file(level)
+    if not path.is_file():
+        return "-"
+    task = f"traffic_junction_v1-{level}"
+    found = [
+        run
+        for run in json.loads(path.read_text())["runs"]
+        if run.get("kind") == "reference" and run["method"] == name and run.get("task") == task
+    ]
+    return f"{100 * found[0]['success']:.1f}" if found else "-"
+
+
+def reference_table() -> list[str]:
+    lines = ["| reference | " + " | ".join(LEVELS) + " |", "|---|" + "---|" * len(LEVELS)]
+    for name, title in REFERENCES.items():
+        lines.append(f"| {title} | " + " | ".join(reference_cell(name, level) for level in LEVELS) + " |")
+    return lines
+
+
 def _row(table_row: TableRow, level: str) -> Row:
     """The cell's files that exist (the table names the files of runs still to come)."""
     files = tuple(name for name in table_row.files.get(level, ()) if (RESULTS_DIR / name).is_file())
@@ -196,6 +230,11 @@ def page() -> str:
         "CommNet and IC3Net are **centralized** ([centralized references](references.md)): one network for all agents, "
         "trained on every agent's observation and reward with gradients through the messages. The other rows are "
         "fully decentralized.",
+        "",
+        "Scripted references on seed 0's 200 evaluation episodes of each difficulty (success %, the same final arrival "
+        "rate): a learner at the always-gas number has learned nothing beyond driving on.",
+        "",
+        *reference_table(),
         "",
         "## Learning curves",
         "",
