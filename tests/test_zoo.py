@@ -157,6 +157,16 @@ def test_enjoy_reproduces_the_training_evaluation(trained_run: Path, tmp_path: P
     assert missing.returncode == 2 and "does not exist" in missing.stderr and "Traceback" not in missing.stderr
 
 
+def test_resume_with_a_ray_address_goes_on_on_that_cluster(trained_run: Path):
+    """A cluster's address can change between sessions: ``--resume RUN --ray-address ADDRESS`` uses the new one."""
+    kept = ExperimentManager.from_run_folder(str(trained_run), "resume")
+    assert kept.arguments.team_kwargs["engine"] == "stacked"  # what the run trained on
+    moved = ExperimentManager.from_run_folder(str(trained_run), "resume", ray_address="10.0.0.2:6379")
+    assert moved.arguments.team_kwargs["engine"] == "ray"
+    assert moved.arguments.team_kwargs["engine_options"] == {"address": "10.0.0.2:6379"}
+    assert moved.arguments.team_kwargs["policy_kwargs"] == kept.arguments.team_kwargs["policy_kwargs"]
+
+
 def test_resume_after_kill(tmp_path: Path):
     run_folder = tmp_path / "fdmarl" / f"{ENV_ID}_1"
     agent_progress = run_folder / "agents" / "alpha" / "progress.csv"

@@ -107,15 +107,20 @@ class ExperimentManager:
         self.save_path = save_path
 
     @classmethod
-    def from_run_folder(cls, run_folder: str, command: str) -> "ExperimentManager":
+    def from_run_folder(cls, run_folder: str, command: str, ray_address: str | None = None) -> "ExperimentManager":
         """
         The manager of an earlier run, from its ``<env>/args.yml`` and ``<env>/config.yml``.
 
         :param run_folder: ``logs/<algo>/<env>_<N>``
         :param command: the command line, appended to ``command.txt``
+        :param ray_address: go on with every agent in a Ray actor on this cluster (``engine: ray``), whatever the run
+            trained on before; ``None``: the run's own engine and options
         :raises ZooError: see :func:`~zoo.run_folder.read_run_folder`
         """
         saved, hyperparams = read_run_folder(run_folder)
+        if ray_address is not None:
+            engine_options = {**(hyperparams.get("engine_options") or {}), "address": ray_address}
+            hyperparams = {**hyperparams, "engine": "ray", "engine_options": engine_options}
         return cls(argparse.Namespace(**saved), command, hyperparams=hyperparams, save_path=os.path.normpath(run_folder))
 
     # ------------------------------------------------------------------ paths

@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     command = shlex.join(["python", "-m", "zoo.train", *(sys.argv[1:] if argv is None else argv)])
     try:
         if args.resume is not None:
-            manager = ExperimentManager.from_run_folder(args.resume, command)
+            manager = ExperimentManager.from_run_folder(args.resume, command, ray_address=args.ray_address)
             team = manager.setup_resume()
         else:
             manager = ExperimentManager(args, command)
