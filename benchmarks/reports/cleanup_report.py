@@ -21,6 +21,7 @@ from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
 from benchmarks.reports.result_cells import CONTENT, curve_cells
+from benchmarks.reports.result_cells import speed_cell as median_speed
 
 PAGE = REPOSITORY / "docs" / "results_cleanup.md"
 TASK = "cleanup"
@@ -94,8 +95,7 @@ def content_cell(row: CleanupRow) -> str:
 
 
 def speed_cell(row: CleanupRow) -> str:
-    speeds = [run["env_steps_per_s"] for run in runs(row) if run.get("env_steps_per_s")]
-    return f"{statistics.median(speeds):,.0f}" if speeds else "-"
+    return median_speed(runs(row))
 
 
 def curve_table() -> list[str]:

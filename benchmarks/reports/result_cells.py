@@ -83,3 +83,9 @@ def curve_cells(
         points = [point for run in runs if (point := curve_point(run, steps, key)) is not None]
         cells.append(f"{scale * statistics.fmean(points):.1f} ({len(points)})" if points else "-")
     return cells
+
+
+def speed_cell(runs: list[dict[str, Any]]) -> str:
+    """The median training speed (env steps per second) of the runs that recorded one, ``-`` if none did."""
+    speeds = [run["env_steps_per_s"] for run in runs if run.get("env_steps_per_s")]
+    return f"{statistics.median(speeds):,.0f}" if speeds else "-"

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports.result_cells import Row, curve_cells, fmt, runs_of, seeds_glob, summary, value
+from benchmarks.reports.result_cells import Row, curve_cells, fmt, runs_of, seeds_glob, speed_cell, summary, value
 
 PAGE = REPOSITORY / "docs" / "results_table2.md"
 LEVELS = ("easy", "medium", "hard")
@@ -192,8 +192,7 @@ def speed_table() -> list[str]:
             continue
         cells = []
         for level in LEVELS:
-            speeds = [run["env_steps_per_s"] for run in runs(table_row, level) if run.get("env_steps_per_s")]
-            cells.append(f"{statistics.median(speeds):,.0f}" if speeds else "-")
+            cells.append(speed_cell(runs(table_row, level)))
         lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
     return lines
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.common import REPOSITORY, RESULTS_DIR
-from benchmarks.reports.result_cells import CONTENT, curve_cells
+from benchmarks.reports.result_cells import CONTENT, curve_cells, speed_cell
 
 PAGE = REPOSITORY / "docs" / "results_table5.md"
 SIZES = (8, 16, 32)
@@ -227,14 +227,10 @@ def training_speed_table() -> list[str]:
             continue
         cells = []
         for size in SIZES:
-            speeds = [
-                run["env_steps_per_s"]
-                for distance in DISTANCE
-                for rewarded in REWARDED
-                for run in runs(table_row, size, distance, rewarded)
-                if run.get("env_steps_per_s")
+            size_runs = [
+                run for distance in DISTANCE for rewarded in REWARDED for run in runs(table_row, size, distance, rewarded)
             ]
-            cells.append(f"{statistics.median(speeds):,.0f}" if speeds else "-")
+            cells.append(speed_cell(size_runs))
         lines.append(f"| {table_row.title} | " + " | ".join(cells) + " |")
     return lines
 
